@@ -1,0 +1,63 @@
+"""Build a `Navigator` from a `Config`: the one place that maps a ``kind`` to a class.
+
+Swapping a planner, tracker, plant or sensing source is one config field (or CLI flag).
+Choices whose part is not built yet raise `NotAvailableError` with the milestone that brings
+them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mjnav.config import Config
+from mjnav.control import PIDTracker
+from mjnav.disturbance import Disturbance
+from mjnav.errors import NotAvailableError
+from mjnav.loop import Navigator
+from mjnav.planning import AStarPlanner
+from mjnav.plants import KinematicPlant
+from mjnav.sensing import TruthSensing
+from mjnav.world import World
+
+AVAILABLE = {
+    "plant": ("kinematic",),
+    "planner": ("astar",),
+    "tracker": ("pid",),
+    "sensing": ("truth",),
+}
+COMING = {
+    ("plant", "mujoco"): "M4", ("plant", "serial"): "M7", ("planner", "rfnn"): "M2",
+    ("planner", "opti"): "M6", ("tracker", "nmpc"): "M3", ("sensing", "lidar"): "M5",
+}
+
+
+def check_available(cfg: Config) -> None:
+    for part, kind in (("plant", cfg.plant.kind), ("planner", cfg.planner.kind),
+                       ("tracker", cfg.tracker.kind), ("sensing", cfg.sensing.kind)):
+        if kind not in AVAILABLE[part]:
+            ms = COMING.get((part, kind), "a later milestone")
+            raise NotAvailableError(
+                f"--{part} {kind}: not available yet (arrives with {ms}); available: "
+                + ", ".join(AVAILABLE[part]))
+
+
+def component_rngs(seed: int) -> dict[str, np.random.Generator]:
+    """Independent streams per component from one seed, so adding noise in one place does not
+    shift the draws of another (SeedSequence.spawn)."""
+    names = ("disturbance", "sensing", "planner", "tracker")
+    children = np.random.SeedSequence(seed).spawn(len(names))
+    return {n: np.random.default_rng(c) for n, c in zip(names, children, strict=True)}
+
+
+def build_navigator(cfg: Config, seed: int) -> Navigator:
+    check_available(cfg)
+    rngs = component_rngs(seed)
+    world = World(cfg.world)
+    dt = cfg.loop.control_period
+    plant = KinematicPlant(cfg.robot, world, Disturbance(cfg.disturbance, rngs["disturbance"]),
+                           dt)
+    sensing = TruthSensing(cfg.sensing, world, rngs["sensing"])
+    planner = AStarPlanner(cfg.planner.astar, cfg.robot, cfg.planner.dt, cfg.sensing.max_range)
+    tracker = PIDTracker(cfg.tracker.pid, cfg.robot, dt)
+    return Navigator(plant=plant, sensing=sensing, planner=planner, tracker=tracker,
+                     fallback=None)

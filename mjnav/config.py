@@ -1,0 +1,405 @@
+"""Configuration: one frozen dataclass per component, loaded from TOML and validated.
+
+Every field carries its unit and its allowed range in ``metadata``; `load_config` rejects
+unknown keys, wrong types and out-of-range values with a `ConfigError` that names the file,
+the key path, the value and what is allowed. Nothing is clamped or silently replaced.
+
+A scenario file is a TOML document whose top-level tables are the components below
+(``[scenario]``, ``[world]``, ``[robot]``, ``[disturbance]``, ``[plant]``, ``[sensing]``,
+``[planner]``, ``[tracker]``, ``[loop]``); every table and key is optional except
+``world.start`` and ``world.target``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from mjnav.errors import ConfigError, UserError
+
+
+def _f(default: Any, doc: str, **rules: Any) -> Any:
+    """A dataclass field with a docstring (unit first) and validation rules."""
+    if isinstance(default, list | dict):
+        raise TypeError("use a tuple default")
+    return field(default=default, metadata={"doc": doc, **rules})
+
+
+def _nested(cls: type, doc: str) -> Any:
+    return field(default_factory=cls, metadata={"doc": doc})
+
+
+# --------------------------------------------------------------------------- components
+
+
+@dataclass(frozen=True, kw_only=True)
+class ScenarioMeta:
+    name: str = _f("custom", "scenario name, shown in listings and run records")
+    description: str = _f("", "one line on what the scenario is")
+    time_limit: float = _f(60.0, "[s] the run stops (unsuccessfully) at this simulated time", gt=0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PathConfig:
+    """A waypoint path followed at constant speed (moving obstacles and targets)."""
+
+    waypoints: tuple[tuple[float, float], ...] = _f((), "[m] (x, y) points, the first is t=0")
+    speed: float = _f(0.0, "[m/s] speed along the path", ge=0)
+    mode: str = _f("pingpong", "what happens at the end", choices=("pingpong", "loop", "stop"))
+
+
+@dataclass(frozen=True, kw_only=True)
+class ObstacleConfig:
+    shape: str = _f("circle", "obstacle shape", choices=("circle", "box"))
+    center: tuple[float, float] = _f((0.0, 0.0), "[m] centre (x, y) at t=0", length=2)
+    radius: float = _f(0.5, "[m] circle radius", gt=0)
+    size: tuple[float, float] = _f((1.0, 1.0), "[m] box full extents (x, y) in its frame",
+                                   length=2, gt=0)
+    yaw: float = _f(0.0, "[rad] box rotation about z")
+    path: PathConfig | None = _f(None, "makes the obstacle move: waypoints relative to nothing, "
+                                 "absolute (x, y); the first waypoint replaces centre")
+    name: str = _f("", "optional label")
+
+
+@dataclass(frozen=True, kw_only=True)
+class TargetConfig:
+    position: tuple[float, float] = _f((0.0, 0.0), "[m] target (x, y) at t=0", length=2)
+    path: PathConfig | None = _f(None, "makes the target move")
+
+
+@dataclass(frozen=True, kw_only=True)
+class WorldConfig:
+    bounds: tuple[float, float, float, float] = _f(
+        (-1.0, 9.0, -1.0, 9.0), "[m] arena (xmin, xmax, ymin, ymax); its edge is a wall",
+        length=4)
+    start: tuple[float, float, float] = _f((0.0, 0.0, 0.0), "[m, m, rad] start pose", length=3)
+    target: TargetConfig = _nested(TargetConfig, "the target")
+    obstacles: tuple[ObstacleConfig, ...] = _f((), "circles and boxes, static or moving")
+
+
+@dataclass(frozen=True, kw_only=True)
+class RobotConfig:
+    radius: float = _f(0.25, "[m] footprint radius used for collisions and inflation", gt=0)
+    half_track: float = _f(0.2, "[m] b of eqs. 50-51 (Table 1)", gt=0)
+    wheel_speed_max: float = _f(1.0, "[m/s] limit on each wheel's rim speed |v_r|, |v_l|", gt=0)
+    v_max: float = _f(0.8, "[m/s] limit on the body linear speed", gt=0)
+    omega_max: float = _f(2.0, "[rad/s] limit on the body angular speed", gt=0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class DisturbanceConfig:
+    """Disturbance injected into the plant (paper section 5.2-5.3).
+
+    ``d1``: Gaussian, mean 0, variance 0.03; ``d2``: mean 0.1, variance 0.03; both added to the
+    applied body velocities [v, omega] every control step (our reading, see method notes).
+    ``custom`` takes ``mean`` and ``variance`` as given.
+    """
+
+    model: str = _f("none", "disturbance model", choices=("none", "d1", "d2", "custom"))
+    mean: tuple[float, float] = _f((0.0, 0.0), "[m/s, rad/s] custom mean on (v, omega), or "
+                                   "[m, m] on (x, y) with enters=state", length=2)
+    variance: tuple[float, float] = _f((0.0, 0.0), "[(m/s)^2, (rad/s)^2] custom variance",
+                                       length=2, ge=0)
+    enters: str = _f("velocity", "where it is added: the applied body velocity, or the state "
+                     "(scaled by the control period)", choices=("velocity", "state"))
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlantConfig:
+    kind: str = _f("kinematic", "which plant", choices=("kinematic", "mujoco", "serial"))
+
+
+@dataclass(frozen=True, kw_only=True)
+class SensingConfig:
+    kind: str = _f("truth", "where the measurement y (eq. 53) comes from",
+                   choices=("truth", "lidar"))
+    max_range: float = _f(10.0, "[m] obstacles farther than this are not seen; d_o saturates",
+                          gt=0)
+    noise_distance: float = _f(0.0, "[m] std of noise on d_g and d_o", ge=0)
+    noise_bearing: float = _f(0.0, "[rad] std of noise on theta_g and theta_o", ge=0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class AStarConfig:
+    resolution: float = _f(0.05, "[m] occupancy grid cell size", gt=0, le=1.0)
+    clearance: float = _f(0.15, "[m] extra inflation beyond the robot radius", ge=0)
+    cruise_speed: float = _f(0.5, "[m/s] speed used to time the path", gt=0)
+    smooth: bool = _f(True, "shortcut the grid path by line-of-sight")
+    sweep_moving: float = _f(2.0, "[s] moving obstacles are blocked along their current "
+                             "velocity for this long (0: plan on the snapshot)", ge=0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlannerConfig:
+    kind: str = _f("astar", "which planner", choices=("astar", "rfnn", "opti"))
+    dt: float = _f(0.2, "[s] time step of a plan", gt=0)
+    astar: AStarConfig = _nested(AStarConfig, "A* options")
+
+
+@dataclass(frozen=True, kw_only=True)
+class PIDConfig:
+    """Heading and distance loops in the manner of the paper's ref. [35]."""
+
+    kp_dist: float = _f(1.5, "[1/s] along-track distance gain", ge=0)
+    ki_dist: float = _f(0.3, "[1/s^2] along-track integral gain", ge=0)
+    kd_dist: float = _f(0.0, "[-] along-track derivative gain", ge=0)
+    kp_heading: float = _f(4.0, "[1/s] heading gain", ge=0)
+    ki_heading: float = _f(0.0, "[1/s^2] heading integral gain", ge=0)
+    kd_heading: float = _f(0.1, "[-] heading derivative gain", ge=0)
+    lookahead: float = _f(0.4, "[s] the heading loop aims at the plan this far ahead", ge=0)
+    integral_limit: float = _f(0.5, "anti-windup clamp on each integrator state", gt=0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrackerConfig:
+    kind: str = _f("pid", "which tracker", choices=("pid", "nmpc"))
+    pid: PIDConfig = _nested(PIDConfig, "PID options")
+
+
+@dataclass(frozen=True, kw_only=True)
+class LoopConfig:
+    control_period: float = _f(0.1, "[s] period of the control loop", gt=0, le=1.0)
+    beta: float = _f(0.5, "[m] brake radius around the target (Table 1)", gt=0)
+    delta_bound: float = _f(0.5, "Delta_bound of eq. 19 (Table 1)", gt=0)
+    q_delta_far: tuple[float, float, float, float] = _f(
+        (0.2, 0.0, 0.0, 0.0), "Q_Delta diagonal on (d_g, theta_g, d_o, theta_o) away from "
+        "target and obstacles (eq. 18)", length=4, ge=0)
+    q_delta_near: tuple[float, float, float, float] = _f(
+        (0.2, 0.0, 4.0, 0.0), "Q_Delta diagonal when an obstacle or the target is near",
+        length=4, ge=0)
+    near_distance: float = _f(1.5, "[m] 'near' for switching Q_Delta", gt=0)
+    check_ahead: float = _f(3.0, "[s] replan when the next seconds of the plan, checked against "
+                            "the current scene, come closer than the robot radius to an obstacle"
+                            " (ours, beside eq. 19; 0 disables)", ge=0)
+    max_plan_failures: int = _f(20, "consecutive failed plans before the run gives up", ge=1)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Config:
+    scenario: ScenarioMeta = _nested(ScenarioMeta, "name, description, time limit")
+    world: WorldConfig = _nested(WorldConfig, "arena, start, target, obstacles")
+    robot: RobotConfig = _nested(RobotConfig, "vehicle geometry and limits")
+    disturbance: DisturbanceConfig = _nested(DisturbanceConfig, "injected disturbance")
+    plant: PlantConfig = _nested(PlantConfig, "the plant")
+    sensing: SensingConfig = _nested(SensingConfig, "the measurement source")
+    planner: PlannerConfig = _nested(PlannerConfig, "the planner")
+    tracker: TrackerConfig = _nested(TrackerConfig, "the tracker")
+    loop: LoopConfig = _nested(LoopConfig, "the navigation loop")
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def _type_name(tp: Any) -> str:
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        return "a table"
+    if tp is float:
+        return "a number"
+    if tp is int:
+        return "an integer"
+    if tp is bool:
+        return "true or false"
+    if tp is str:
+        return "a string"
+    if origin is tuple:
+        return "an array"
+    return str(tp)
+
+
+def _check_number(v: Any, src: str, key: str, meta: dict[str, Any], integer: bool) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float) or (integer and isinstance(v, float)):
+        raise ConfigError(src, key, v, "expected an integer" if integer else "expected a number")
+    if not math.isfinite(v):
+        raise ConfigError(src, key, v, "expected a finite number")
+    for rule, ok, text in (
+        ("gt", lambda x, b: x > b, "> {}"),
+        ("ge", lambda x, b: x >= b, ">= {}"),
+        ("lt", lambda x, b: x < b, "< {}"),
+        ("le", lambda x, b: x <= b, "<= {}"),
+    ):
+        if rule in meta and not ok(v, meta[rule]):
+            bounds = [t.format(meta[r]) for r, t in
+                      (("gt", "> {}"), ("ge", ">= {}"), ("lt", "< {}"), ("le", "<= {}"))
+                      if r in meta]
+            raise ConfigError(src, key, v, "allowed: " + " and ".join(bounds))
+    return int(v) if integer else float(v)
+
+
+def _convert(tp: Any, v: Any, src: str, key: str, meta: dict[str, Any]) -> Any:
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if v is None:
+            return None
+        return _convert(args[0], v, src, key, meta)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(v, dict):
+            raise ConfigError(src, key, v, "expected a table")
+        return _build(tp, v, src, key)
+    if tp is bool:
+        if not isinstance(v, bool):
+            raise ConfigError(src, key, v, "expected true or false")
+        return v
+    if tp is int or tp is float:
+        return _check_number(v, src, key, meta, integer=tp is int)
+    if tp is str:
+        if not isinstance(v, str):
+            raise ConfigError(src, key, v, "expected a string")
+        choices = meta.get("choices")
+        if choices and v not in choices:
+            raise ConfigError(src, key, v, "allowed: " + ", ".join(choices))
+        return v
+    if origin is tuple:
+        if not isinstance(v, list | tuple):
+            raise ConfigError(src, key, v, "expected an array")
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            inner_meta = {} if dataclasses.is_dataclass(args[0]) else meta
+            return tuple(
+                _convert(args[0], x, src, f"{key}[{i}]", inner_meta) for i, x in enumerate(v)
+            )
+        if len(v) != len(args):
+            raise ConfigError(src, key, v, f"expected an array of {len(args)} numbers")
+        return tuple(_convert(a, x, src, f"{key}[{i}]", meta) for i, (a, x) in
+                     enumerate(zip(args, v, strict=True)))
+    raise TypeError(f"unsupported config type {tp!r}")  # a bug in mjnav, not a user error
+
+
+def _build(cls: type, raw: dict[str, Any], src: str, prefix: str) -> Any:
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for k in raw:
+        if k not in fields:
+            key = f"{prefix}.{k}" if prefix else k
+            raise ConfigError(src, key, raw[k], "unknown key; allowed keys: " + ", ".join(fields))
+    kwargs = {}
+    for name, f in fields.items():
+        if name in raw:
+            key = f"{prefix}.{name}" if prefix else name
+            kwargs[name] = _convert(hints[name], raw[name], src, key, dict(f.metadata))
+    return cls(**kwargs)
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def builtin_scenarios() -> dict[str, str]:
+    """Names of the built-in scenarios mapped to their one-line descriptions."""
+    out = {}
+    for entry in sorted(resources.files("mjnav.scenarios").iterdir(), key=lambda p: p.name):
+        if entry.name.endswith(".toml"):
+            data = tomllib.loads(entry.read_text())
+            out[entry.name[:-5]] = data.get("scenario", {}).get("description", "")
+    return out
+
+
+def _read_source(scenario: str) -> tuple[str, dict[str, Any]]:
+    if scenario.endswith(".toml") or "/" in scenario:
+        path = Path(scenario)
+        if not path.is_file():
+            raise UserError(f"{scenario}: no such scenario file")
+        src, text = str(path), path.read_text()
+    else:
+        names = builtin_scenarios()
+        if scenario not in names:
+            raise UserError(
+                f"{scenario}: no such built-in scenario; built-in: {', '.join(names)} "
+                "(or give a path to a .toml file)"
+            )
+        src = f"<built-in {scenario}>"
+        text = resources.files("mjnav.scenarios").joinpath(f"{scenario}.toml").read_text()
+    try:
+        return src, tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"{src}: malformed TOML: {exc}") from None
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """``"tracker.pid.kp_heading=3"`` -> (["tracker", "pid", "kp_heading"], 3)."""
+    if "=" not in text:
+        raise UserError(f"--set {text!r}: expected key.path=value")
+    key, value = text.split("=", 1)
+    parts = key.strip().split(".")
+    if not all(parts):
+        raise UserError(f"--set {text!r}: empty part in the key path")
+    try:
+        parsed = tomllib.loads(f"v = {value.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        parsed = value.strip()  # a bare word is a string: --set planner.kind=astar
+    return parts, parsed
+
+
+def apply_overrides(raw: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    for text in overrides:
+        parts, value = parse_override(text)
+        node = raw
+        for p in parts[:-1]:
+            child = node.setdefault(p, {})
+            if not isinstance(child, dict):
+                raise UserError(f"--set {text!r}: {p} is not a table")
+            node = child
+        node[parts[-1]] = value
+    return raw
+
+
+def config_from_dict(raw: dict[str, Any], source: str = "<dict>") -> Config:
+    cfg = _build(Config, raw, source, "")
+    validate_world(cfg, source)
+    return cfg
+
+
+def load_config(scenario: str, overrides: list[str] | None = None) -> Config:
+    """Load a built-in scenario by name or a TOML file by path, apply ``--set`` overrides."""
+    src, raw = _read_source(scenario)
+    raw = apply_overrides(raw, overrides or [])
+    if "name" not in raw.get("scenario", {}):
+        raw.setdefault("scenario", {})["name"] = Path(scenario).stem
+    return config_from_dict(raw, src)
+
+
+def validate_world(cfg: Config, source: str) -> None:
+    """Cross-field checks: bounds ordered, start and target free, paths well formed."""
+    from mjnav.world import World  # local: world imports config
+
+    w = cfg.world
+    xmin, xmax, ymin, ymax = w.bounds
+    if not (xmin < xmax and ymin < ymax):
+        raise ConfigError(source, "world.bounds", list(w.bounds), "need xmin < xmax, ymin < ymax")
+    for i, ob in enumerate(w.obstacles):
+        if ob.path is not None and len(ob.path.waypoints) < 1:
+            raise ConfigError(source, f"world.obstacles[{i}].path.waypoints", [],
+                              "need at least one waypoint")
+    world = World(cfg.world)
+    r = cfg.robot.radius
+    sx, sy, _ = w.start
+    tx, ty = world.target_position(0.0)
+    for label, key, (px, py) in (("start", "world.start", (sx, sy)),
+                                 ("target", "world.target.position", (tx, ty))):
+        if not (xmin < px < xmax and ymin < py < ymax):
+            raise ConfigError(source, key, [px, py], f"the {label} must lie inside world.bounds")
+        clearance, idx = world.clearance((px, py), 0.0)
+        if label == "start" and clearance < r:
+            what = (f"obstacle world.obstacles[{idx}]" if idx >= 0 else "the arena wall")
+            raise ConfigError(source, key, list(w.start),
+                              f"the start is inside {what} (clearance {clearance:.3f} m < robot "
+                              f"radius {r} m)")
+        if label == "target" and clearance < 0:
+            what = (f"obstacle world.obstacles[{idx}]" if idx >= 0 else "the arena wall")
+            raise ConfigError(source, key, [px, py], f"the target is inside {what}")
+
+
+def config_to_dict(cfg: Any) -> Any:
+    """A plain-data copy (tuples as lists) of a config, for JSON run records."""
+    if dataclasses.is_dataclass(cfg):
+        return {f.name: config_to_dict(getattr(cfg, f.name)) for f in dataclasses.fields(cfg)}
+    if isinstance(cfg, tuple):
+        return [config_to_dict(x) for x in cfg]
+    return cfg

@@ -1,0 +1,6 @@
+"""Trackers: PID (baseline, the paper's ref. [35]); tube NMPC + iterative learning (M3)."""
+
+from mjnav.control.base import Tracker
+from mjnav.control.pid import PIDTracker
+
+__all__ = ["PIDTracker", "Tracker"]

@@ -1,0 +1,50 @@
+"""Typed exceptions. A user's mistake is a `UserError`; the CLI prints its one-line message."""
+
+from __future__ import annotations
+
+
+class MjnavError(Exception):
+    """Base of every mjnav exception."""
+
+
+class UserError(MjnavError):
+    """A mistake in the user's input: the CLI prints it on one line and exits with code 2."""
+
+
+class ConfigError(UserError):
+    """A configuration value is malformed, unknown, of the wrong type or out of range.
+
+    The message names the file, the key path, the value and what is allowed.
+    """
+
+    def __init__(self, source: str, key: str, value: object, allowed: str) -> None:
+        self.source = source
+        self.key = key
+        self.value = value
+        self.allowed = allowed
+        where = f"{source}: {key}" if key else source
+        super().__init__(f"{where} = {value!r}: {allowed}")
+
+
+class NotAvailableError(UserError):
+    """A CLI choice names a component that is not built yet."""
+
+
+class PlanningFailure(MjnavError):
+    """A planner could not produce a plan; subclasses say why, so the caller can act."""
+
+
+class StartOccupied(PlanningFailure):
+    """The start cell is inside an (inflated) obstacle."""
+
+
+class GoalOccupied(PlanningFailure):
+    """The goal cell is inside an (inflated) obstacle."""
+
+
+class NoValidPath(PlanningFailure):
+    """No collision-free path connects start and goal."""
+
+
+class PlannerTimedOut(PlanningFailure):
+    """Planning ran past its time budget (eq. 17)."""

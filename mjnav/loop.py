@@ -1,0 +1,195 @@
+"""The navigation loop of Algorithm 1.
+
+    while the robot is farther than beta from the target:
+        plan (predict)                               planner.plan   (fallback: A*)
+        while Delta < Delta_bound and the plan lasts:
+            track                                    tracker.track
+            act                                      plant.step
+            sense + locate                           sensing.sense
+            update Delta (eq. 18)
+    brake inside beta
+
+Components meet the loop through one verb each; the loop never reads ground truth except to
+log it and to detect collisions and the time limit.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mjnav.config import Config, LoopConfig
+from mjnav.control.base import Tracker
+from mjnav.errors import PlanningFailure
+from mjnav.planning.base import Planner
+from mjnav.plants.base import Plant
+from mjnav.record import RunRecord
+from mjnav.sensing.base import Sensing
+from mjnav.types import Perception, Plan, wrap_angle
+
+
+def deviation(plan: Plan, seen: Perception, t: float, loop: LoopConfig) -> float:
+    """Delta of eq. 18: quadratic form of planned minus measured y, Q_Delta switched by
+    proximity (``near_distance``) to the target or an obstacle."""
+    e = plan.measurement_at(t) - seen.y
+    e[1], e[3] = wrap_angle(e[1]), wrap_angle(e[3])
+    near = min(seen.y[0], seen.y[2]) < loop.near_distance
+    q = np.asarray(loop.q_delta_near if near else loop.q_delta_far)
+    return float(e @ (q * e))
+
+
+def blocked_ahead(plan: Plan, seen: Perception, t: float, horizon: float, radius: float
+                  ) -> bool:
+    """True when the plan's next ``horizon`` seconds, against the scene as sensed now, pass
+    closer than ``radius`` to an obstacle surface (a moving obstacle crossed the plan)."""
+    if horizon <= 0 or not seen.scene.obstacles:
+        return False
+    ts = np.arange(t, min(t + horizon, plan.t_end) + 1e-9, 0.1)
+    pts = np.array([plan.state_at(s)[:2] for s in ts])
+    d = np.min([sh.signed_distance(pts[:, 0], pts[:, 1]) for sh in seen.scene.obstacles], axis=0)
+    return bool(np.any(d < radius))
+
+
+@dataclass
+class Episode:
+    """What one run produced, kept in memory for the metrics (the record has it on disk)."""
+
+    outcome: str = "running"  # reached | collided | timeout | plan_failed
+    times: list[float] = field(default_factory=list)  # [s] after each step
+    poses: list[np.ndarray] = field(default_factory=list)
+    references: list[np.ndarray] = field(default_factory=list)
+    velocities: list[np.ndarray] = field(default_factory=list)
+    control_ms: list[float] = field(default_factory=list)
+    plans: list[Plan] = field(default_factory=list)
+    events: list[dict[str, Any]] = field(default_factory=list)
+    wall_time_s: float = 0.0
+    final_pose: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    final_speed: float = 0.0  # [m/s or rad/s] largest body speed after the last step
+    final_t: float = 0.0
+
+
+@dataclass
+class Navigator:
+    """The parts Algorithm 1 wires together. ``fallback`` plans when ``planner`` fails."""
+
+    plant: Plant
+    sensing: Sensing
+    planner: Planner
+    tracker: Tracker
+    fallback: Planner | None = None
+
+
+class _Log:
+    def __init__(self, ep: Episode, record: RunRecord | None) -> None:
+        self.ep, self.record = ep, record
+
+    def event(self, kind: str, t: float, **data: Any) -> None:
+        rec = {"t": t, "event": kind, **data}
+        self.ep.events.append(rec)
+        if self.record:
+            self.record.event(rec)
+
+    def step(self, rec: dict[str, Any]) -> None:
+        if self.record:
+            self.record.step(rec)
+
+
+def _plan(nav: Navigator, seen: Perception, t: float, log: _Log, reason: str) -> Plan | None:
+    for planner in (nav.planner, nav.fallback):
+        if planner is None:
+            continue
+        if planner is nav.fallback:
+            log.event("fallback", t, planner=planner.name)
+        try:
+            plan = planner.plan(seen.pose, t, seen.scene)
+        except PlanningFailure as exc:
+            log.event("plan_failure", t, planner=planner.name, error=type(exc).__name__,
+                      message=str(exc))
+            continue
+        log.event("plan", t, planner=plan.planner, reason=reason, wall_time_s=plan.wall_time_s,
+                  steps=plan.steps, **plan.info)
+        return plan
+    return None
+
+
+def run_episode(cfg: Config, nav: Navigator, record: RunRecord | None = None,
+                on_step: Callable[[float], None] | None = None) -> Episode:
+    """Run Algorithm 1 once; returns the in-memory episode (the record is written as it goes)."""
+    loop, limit = cfg.loop, cfg.scenario.time_limit
+    ep = Episode()
+    log = _Log(ep, record)
+    wall0 = time.perf_counter()
+    state = nav.plant.reset(np.asarray(cfg.world.start, dtype=float))
+    seen = nav.sensing.sense(state)
+    plan: Plan | None = None
+    reason: str | None = "start"
+    failures, k = 0, 0
+    while True:
+        if seen.y[0] <= loop.beta:  # inside beta: brake (Algorithm 1, section 5.1)
+            log.event("brake", state.t, d_g=float(seen.y[0]))
+            state = nav.plant.step(np.zeros(2), brake=True)
+            ep.outcome = "reached"
+            break
+        if state.t >= limit - 1e-9:
+            log.event("timeout", state.t, time_limit=limit)
+            ep.outcome = "timeout"
+            break
+        if reason is not None:
+            plan = _plan(nav, seen, state.t, log, reason)
+            if plan is None:
+                failures += 1
+                if failures >= loop.max_plan_failures:
+                    log.event("gave_up", state.t, failures=failures)
+                    ep.outcome = "plan_failed"
+                    break
+                state = nav.plant.step(np.zeros(2), brake=True)  # never drive blind
+                seen = nav.sensing.sense(state)
+                if state.collided:  # a moving obstacle can still run into a stopped robot
+                    log.event("collision", state.t, pose=state.pose)
+                    ep.outcome = "collided"
+                    break
+                continue
+            failures, reason = 0, None
+            ep.plans.append(plan)
+            nav.tracker.reset(plan)
+        tic = time.perf_counter()
+        control = nav.tracker.track(seen.pose, state.t, plan)
+        control_ms = 1e3 * (time.perf_counter() - tic)
+        state = nav.plant.step(control.u)
+        seen = nav.sensing.sense(state)
+        delta = deviation(plan, seen, state.t, loop)
+        ref = plan.state_at(state.t)  # the planned state at the time the pose is reached
+        ep.times.append(state.t)
+        ep.poses.append(state.pose)
+        ep.references.append(ref)
+        ep.velocities.append(state.velocity)
+        ep.control_ms.append(control_ms)
+        log.step({"k": k, "t": state.t, "pose": state.pose, "estimate": seen.pose,
+                  "reference": ref, "command": control.u,
+                  "velocity": state.velocity, "delta": delta, "y": seen.y,
+                  "plan": len(ep.plans) - 1, "control_ms": control_ms,
+                  **{f"tracker_{key}": v for key, v in control.info.items()}})
+        k += 1
+        if on_step:
+            on_step(state.t)
+        if state.collided:
+            log.event("collision", state.t, pose=state.pose)
+            ep.outcome = "collided"
+            break
+        if delta >= loop.delta_bound:
+            reason = "delta"
+            log.event("replan", state.t, reason="delta", delta=delta)
+        elif blocked_ahead(plan, seen, state.t, loop.check_ahead, cfg.robot.radius):
+            reason = "blocked"
+            log.event("replan", state.t, reason="blocked")
+        elif state.t >= plan.t_end - 1e-9:
+            reason = "plan_end"
+            log.event("replan", state.t, reason="plan_end")
+    ep.final_pose, ep.final_t = state.pose, state.t
+    ep.final_speed = float(np.abs(state.velocity).max())
+    ep.wall_time_s = time.perf_counter() - wall0
+    return ep

@@ -1,0 +1,71 @@
+"""Per-run metrics (the keys of ``summary.json``) and their aggregate."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from mjnav.config import Config
+from mjnav.loop import Episode
+from mjnav.world import World
+
+STOPPED_SPEED = 1e-3  # [m/s, rad/s] "stopped" for the success test
+
+
+def run_metrics(cfg: Config, ep: Episode, seed: int) -> dict[str, Any]:
+    world = World(cfg.world)
+    poses = np.array(ep.poses) if ep.poses else np.zeros((0, 3))
+    start = np.asarray(cfg.world.start, dtype=float)
+    path = np.vstack([start[None, :2], poses[:, :2]]) if len(poses) else start[None, :2]
+    path_length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+    target = world.target_position(ep.final_t)
+    terminal = float(np.hypot(*(ep.final_pose[:2] - target)))
+    clear = [world.clearance(p[:2], t)[0] - cfg.robot.radius
+             for p, t in zip(path[1:], ep.times, strict=True)]
+    clear.insert(0, world.clearance(start[:2], 0.0)[0] - cfg.robot.radius)
+    track = _tracking_errors(ep)
+    collided = ep.outcome == "collided"
+    success = (ep.outcome == "reached" and not collided and terminal <= cfg.loop.beta
+               and ep.final_speed <= STOPPED_SPEED
+               and ep.final_t <= cfg.scenario.time_limit + 1e-9)
+    ms = np.array(ep.control_ms) if ep.control_ms else np.zeros(1)
+    return {
+        "seed": seed,
+        "success": bool(success),
+        "outcome": ep.outcome,
+        "collided": collided,
+        "steps": len(ep.poses),
+        "sim_time_s": float(ep.final_t),
+        "wall_time_s": float(ep.wall_time_s),
+        "path_length_m": path_length,
+        "terminal_error_m": terminal,
+        "tracking_error_m": float(np.mean(track)) if len(track) else float("nan"),
+        "min_clearance_m": float(min(clear)),
+        "plans": len(ep.plans),
+        "plan_time_s_total": float(sum(p.wall_time_s for p in ep.plans)),
+        "control_time_ms_p50": float(np.percentile(ms, 50)),
+        "control_time_ms_p99": float(np.percentile(ms, 99)),
+    }
+
+
+def _tracking_errors(ep: Episode) -> np.ndarray:
+    """[m] |actual - planned| position at the same time, against the plan active then."""
+    if not ep.poses:
+        return np.zeros(0)
+    poses, refs = np.array(ep.poses), np.array(ep.references)
+    return np.hypot(poses[:, 0] - refs[:, 0], poses[:, 1] - refs[:, 1])
+
+
+def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """``success_rate`` and the mean of every numeric run key (booleans excluded)."""
+    if not runs:
+        return {"runs": 0}
+    out: dict[str, Any] = {"runs": len(runs),
+                           "success_rate": float(np.mean([r["success"] for r in runs]))}
+    for key, val in runs[0].items():
+        if key == "seed" or isinstance(val, bool) or not isinstance(val, int | float):
+            continue
+        vals = [r[key] for r in runs if r.get(key) is not None and np.isfinite(r[key])]
+        out[f"{key}_mean"] = float(np.mean(vals)) if vals else None
+    return out

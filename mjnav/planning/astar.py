@@ -1,0 +1,187 @@
+"""A* on an occupancy grid inflated by the robot radius: the paper's baseline planner.
+
+Cells whose clearance is below the robot radius are lethal; cells within the extra
+``clearance`` margin are passable at a higher cost (like Nav2's inflation layer), so a robot
+that drifted into the margin can still leave it. The grid path is shortcut by line of sight and
+timed at the cruise speed. Failures are typed: `StartOccupied`, `GoalOccupied`, `NoValidPath`.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from mjnav.config import AStarConfig, RobotConfig
+from mjnav.errors import GoalOccupied, NoValidPath, StartOccupied
+from mjnav.planning.base import make_plan, time_path
+from mjnav.types import Plan, Scene
+from mjnav.world import Shape, clearance_grid
+
+_SQRT2 = math.sqrt(2.0)
+_MOVES = ((1, 0, 1.0), (-1, 0, 1.0), (0, 1, 1.0), (0, -1, 1.0),
+          (1, 1, _SQRT2), (1, -1, _SQRT2), (-1, 1, _SQRT2), (-1, -1, _SQRT2))
+INFLATION_COST = 8.0  # cost multiplier of a cell in the soft margin [-]
+SWEPT_COST = 30.0  # cost multiplier where a moving obstacle is heading, near the start [-]
+ESCAPE_RADIUS = 0.5  # [m] beyond the margin around the start, swept cells stay passable
+
+
+def astar_grid(cost: np.ndarray, start: tuple[int, int], goal: tuple[int, int]
+               ) -> list[tuple[int, int]]:
+    """8-connected A* on a (rows, cols) cost grid; ``inf`` marks a blocked cell.
+
+    A move costs its length times the cost of the cell entered. Octile heuristic (admissible
+    since every cost is >= 1). Diagonal moves may not cut a blocked corner. Returns the
+    (row, col) cells from start to goal; raises `NoValidPath`.
+    """
+    rows, cols = cost.shape
+    flat = cost.ravel()
+    gr, gc = goal
+    g = np.full(rows * cols, np.inf)
+    parent = np.full(rows * cols, -1, dtype=np.int64)
+    closed = np.zeros(rows * cols, dtype=bool)
+    s = start[0] * cols + start[1]
+    goal_i = gr * cols + gc
+    g[s] = 0.0
+    heap = [(0.0, 0.0, s)]
+    while heap:
+        _, gs, i = heapq.heappop(heap)
+        if closed[i]:
+            continue
+        closed[i] = True
+        if i == goal_i:
+            break
+        r, c = divmod(i, cols)
+        for dr, dc, step in _MOVES:
+            nr, nc = r + dr, c + dc
+            if not (0 <= nr < rows and 0 <= nc < cols):
+                continue
+            j = nr * cols + nc
+            cj = flat[j]
+            if cj == np.inf or closed[j]:
+                continue
+            if dr and dc and (flat[r * cols + nc] == np.inf or flat[nr * cols + c] == np.inf):
+                continue
+            ng = gs + step * cj
+            if ng < g[j]:
+                g[j] = ng
+                parent[j] = i
+                ddr, ddc = abs(nr - gr), abs(nc - gc)
+                h = (ddr + ddc) + (_SQRT2 - 2.0) * min(ddr, ddc)
+                heapq.heappush(heap, (ng + h, ng, j))
+    if not closed[goal_i]:
+        raise NoValidPath(f"no collision-free path from cell {start} to cell {goal}")
+    path = [goal_i]
+    while path[-1] != s:
+        path.append(int(parent[path[-1]]))
+    return [divmod(k, cols) for k in reversed(path)]
+
+
+class AStarPlanner:
+    """A* + line-of-sight smoothing + constant-speed timing."""
+
+    name = "astar"
+
+    def __init__(self, cfg: AStarConfig, robot: RobotConfig, dt: float, max_range: float
+                 ) -> None:
+        self.cfg = cfg
+        self.robot = robot
+        self.dt = dt
+        self.max_range = max_range
+
+    def grid(self, scene: Scene, start: np.ndarray | None = None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(xs, ys, clearance, cost) of the scene: cell centres [m] and the A* cost grid.
+
+        Where a moving obstacle is heading is blocked too, except near ``start``, where it is
+        only expensive, so that a robot in an obstacle's way can still get out of it.
+        """
+        xmin, xmax, ymin, ymax = scene.bounds
+        res = self.cfg.resolution
+        xs = np.arange(xmin + res / 2, xmax, res)
+        ys = np.arange(ymin + res / 2, ymax, res)
+        clearance = clearance_grid(xs, ys, scene.bounds, scene.obstacles)
+        margin = self.robot.radius + self.cfg.clearance
+        cost = np.ones_like(clearance)
+        swept = self._swept(scene)
+        if swept:
+            in_way = clearance_grid(xs, ys, scene.bounds, swept) < margin
+            cost[in_way] = np.inf
+            if start is not None:
+                gx, gy = np.meshgrid(xs, ys)
+                near = np.hypot(gx - start[0], gy - start[1]) < margin + ESCAPE_RADIUS
+                cost[in_way & near] = SWEPT_COST
+        cost[clearance < margin] = np.maximum(cost[clearance < margin], INFLATION_COST)
+        cost[clearance < self.robot.radius] = np.inf
+        return xs, ys, clearance, cost
+
+    def _swept(self, scene: Scene) -> list[Shape]:
+        """Copies of each moving obstacle along its velocity over ``sweep_moving`` seconds
+        (a cheap space-time margin for a planner that sees a snapshot)."""
+        shapes: list[Shape] = []
+        if scene.velocities is None or self.cfg.sweep_moving <= 0:
+            return shapes
+        for sh, v in zip(scene.obstacles, scene.velocities, strict=True):
+            if np.hypot(*v) < 1e-6:
+                continue
+            for tau in np.arange(0.25, self.cfg.sweep_moving + 1e-9, 0.25):
+                shapes.append(replace(sh, cx=sh.cx + v[0] * tau, cy=sh.cy + v[1] * tau))
+        return shapes
+
+    def plan(self, pose: np.ndarray, t: float, scene: Scene) -> Plan:
+        t_start = time.perf_counter()
+        xs, ys, clearance, cost = self.grid(scene, pose[:2])
+        res = self.cfg.resolution
+
+        def cell(p: np.ndarray) -> tuple[int, int]:
+            c = int(np.clip(np.floor((p[0] - scene.bounds[0]) / res), 0, len(xs) - 1))
+            r = int(np.clip(np.floor((p[1] - scene.bounds[2]) / res), 0, len(ys) - 1))
+            return r, c
+
+        s, goal = cell(pose[:2]), cell(scene.target)
+        if cost[s] == np.inf:
+            raise StartOccupied(f"start ({pose[0]:.2f}, {pose[1]:.2f}) m is within the robot "
+                                f"radius of an obstacle (clearance {clearance[s]:.3f} m)")
+        if cost[goal] == np.inf:
+            raise GoalOccupied(f"goal ({scene.target[0]:.2f}, {scene.target[1]:.2f}) m is within"
+                               f" the robot radius of an obstacle (clearance "
+                               f"{clearance[goal]:.3f} m)")
+        cells = astar_grid(cost, s, goal)
+        pts = np.array([[xs[c], ys[r]] for r, c in cells])
+        pts[0], pts[-1] = pose[:2], scene.target
+        if self.cfg.smooth:
+            pts = shortcut(pts, lambda p: cost[cell(p)], res)
+        times, states, commands = time_path(pts, pose, t, self.cfg.cruise_speed, self.dt)
+        wall = time.perf_counter() - t_start
+        return make_plan(self.name, times, states, commands, scene, self.max_range, wall,
+                         grid_cells=int(cost.size), path_cells=len(cells))
+
+
+def shortcut(pts: np.ndarray, cost_at, res: float) -> np.ndarray:
+    """Greedy line-of-sight shortcut: keep a point only where the straight segment from the last
+    kept point would enter a cell costlier than every cell of the original sub-path."""
+    out = [pts[0]]
+    i = 0
+    n = len(pts)
+    while i < n - 1:
+        j = n - 1
+        while j > i + 1:
+            limit = max(cost_at(p) for p in pts[i:j + 1])
+            if _segment_ok(pts[i], pts[j], cost_at, res, limit):
+                break
+            j -= 1
+        out.append(pts[j])
+        i = j
+    return np.array(out)
+
+
+def _segment_ok(a: np.ndarray, b: np.ndarray, cost_at, res: float, limit: float) -> bool:
+    n = max(2, int(np.ceil(np.linalg.norm(b - a) / (res / 2))) + 1)
+    for s in np.linspace(0.0, 1.0, n):
+        c = cost_at(a + s * (b - a))
+        if c == np.inf or c > limit:
+            return False
+    return True

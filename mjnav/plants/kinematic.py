@@ -1,0 +1,74 @@
+"""The kinematic unicycle of eqs. 49-52 with wheel-speed limits and injected disturbance."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mjnav.config import RobotConfig
+from mjnav.disturbance import Disturbance
+from mjnav.types import PlantState, wrap_angle
+from mjnav.world import World
+
+
+def wheel_limited(u: np.ndarray, robot: RobotConfig) -> np.ndarray:
+    """Apply the body and wheel limits to a command [v, omega].
+
+    Body limits clip each component; wheel rim speeds ``v_r, v_l = v +- b omega`` (eqs. 49-50)
+    above ``wheel_speed_max`` are scaled down together, which keeps the turning radius of
+    eq. 51 (a motor driver that saturates one wheel alone would bend the path).
+    """
+    v = float(np.clip(u[0], -robot.v_max, robot.v_max))
+    w = float(np.clip(u[1], -robot.omega_max, robot.omega_max))
+    b = robot.half_track
+    peak = max(abs(v + b * w), abs(v - b * w))
+    if peak > robot.wheel_speed_max:
+        s = robot.wheel_speed_max / peak
+        v, w = v * s, w * s
+    return np.array([v, w])
+
+
+class KinematicPlant:
+    """Explicit-Euler unicycle (eq. 52) stepped at the control period ``dt`` [s]."""
+
+    def __init__(self, robot: RobotConfig, world: World, disturbance: Disturbance,
+                 dt: float) -> None:
+        self.robot = robot
+        self.world = world
+        self.disturbance = disturbance
+        self.dt = dt
+        self._t = 0.0
+        self._pose = np.zeros(3)
+
+    def reset(self, pose: np.ndarray) -> PlantState:
+        self._t = 0.0
+        self._pose = np.asarray(pose, dtype=float).copy()
+        return PlantState(0.0, self._pose.copy(), np.zeros(2), self._collided())
+
+    def _collided(self) -> bool:
+        clearance, _ = self.world.clearance(self._pose[:2], self._t)
+        return clearance < self.robot.radius
+
+    def step(self, u: np.ndarray, brake: bool = False) -> PlantState:
+        noise = self.disturbance.sample()  # drawn every step: same stream whatever happens
+        if brake:
+            vel = np.zeros(2)
+            dx = np.zeros(2)
+        else:
+            vel = wheel_limited(u, self.robot)
+            dx = np.zeros(2)
+            if self.disturbance.enters == "velocity":
+                vel = vel + noise
+            else:
+                dx = noise * self.dt
+        x, y, th = self._pose
+        self._pose = np.array([
+            x + self.dt * vel[0] * np.cos(th) + dx[0],
+            y + self.dt * vel[0] * np.sin(th) + dx[1],
+            wrap_angle(th + self.dt * vel[1]),
+        ])
+        self._t = round(self._t + self.dt, 9)
+        return PlantState(self._t, self._pose.copy(), vel, self._collided(),
+                          {"disturbance": noise.tolist()})
+
+    def close(self) -> None:
+        pass

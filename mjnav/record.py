@@ -1,0 +1,103 @@
+"""The run record: one directory per run, written as the run goes.
+
+Layout of ``<out>/seed-<S>/``:
+  config.json   the resolved configuration
+  meta.json     versions (mjnav, mujoco, casadi, numpy, Python), seed, start time, command
+  steps.jsonl   one JSON object per control step, line-flushed (a killed run keeps them)
+  events.jsonl  plan, replan, brake, collision, fallback, plan_failure, timeout, ...
+  result.json   the run's metrics, written at the end
+  COMPLETE      marker written last: its absence means the run did not finish
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+import mjnav
+from mjnav.config import Config, config_to_dict
+
+MARKER = "COMPLETE"
+
+
+def to_jsonable(x: Any) -> Any:
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, dict):
+        return {str(k): to_jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [to_jsonable(v) for v in x]
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    return x
+
+
+def versions() -> dict[str, str]:
+    out = {"mjnav": mjnav.__version__, "python": platform.python_version(),
+           "numpy": np.__version__}
+    for name in ("mujoco", "casadi"):
+        try:
+            mod = __import__(name)
+            out[name] = getattr(mod, "__version__", "unknown")
+        except ImportError:  # pragma: no cover - both are dependencies
+            out[name] = "not installed"
+    return out
+
+
+def write_json(path: Path, data: Any) -> None:
+    """Write JSON atomically (a reader never sees half a file)."""
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(to_jsonable(data), indent=2) + "\n")
+    tmp.replace(path)
+
+
+class RunRecord:
+    """Writes one run's directory; every line is flushed to the OS as soon as it is written."""
+
+    def __init__(self, directory: Path, cfg: Config, seed: int) -> None:
+        self.dir = Path(directory)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        write_json(self.dir / "config.json", config_to_dict(cfg))
+        write_json(self.dir / "meta.json", {
+            "versions": versions(), "seed": seed, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "argv": sys.argv, "platform": platform.platform(),
+        })
+        self._steps: IO[str] = open(self.dir / "steps.jsonl", "w", buffering=1)  # noqa: SIM115
+        self._events: IO[str] = open(self.dir / "events.jsonl", "w", buffering=1)  # noqa: SIM115
+
+    def step(self, rec: dict[str, Any]) -> None:
+        self._steps.write(json.dumps(to_jsonable(rec)) + "\n")
+
+    def event(self, rec: dict[str, Any]) -> None:
+        self._events.write(json.dumps(to_jsonable(rec)) + "\n")
+
+    def finish(self, result: dict[str, Any]) -> None:
+        self.close()
+        write_json(self.dir / "result.json", result)
+        (self.dir / MARKER).write_text("ok\n")
+
+    def close(self) -> None:
+        for f in (self._steps, self._events):
+            if not f.closed:
+                f.close()
+
+
+def read_jsonl(path: Path) -> list[dict[str, Any]]:
+    """Read a JSON Lines file, ignoring a last line cut short by a crash."""
+    out = []
+    lines = Path(path).read_text().splitlines()
+    for k, line in enumerate(lines):
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:
+            if k != len(lines) - 1:
+                raise
+    return out

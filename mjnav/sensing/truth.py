@@ -1,0 +1,31 @@
+"""Truth sensing: the pose and the world as they are, with optional noise on y."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mjnav.config import SensingConfig
+from mjnav.measurement import measure
+from mjnav.types import Perception, PlantState, Scene, wrap_angle
+from mjnav.world import World
+
+
+class TruthSensing:
+    """Ground-truth pose and scene; y of eq. 53 with Gaussian noise if configured."""
+
+    def __init__(self, cfg: SensingConfig, world: World, rng: np.random.Generator) -> None:
+        self.cfg = cfg
+        self.world = world
+        self.rng = rng
+
+    def sense(self, state: PlantState) -> Perception:
+        t = state.t
+        scene = Scene(t, self.world.target_position(t), tuple(self.world.obstacles_at(t)),
+                      self.world.bounds, self.world.obstacle_velocities(t))
+        y = measure(state.pose, scene.target, scene.obstacles, self.cfg.max_range)
+        noise = self.rng.standard_normal(4) * np.array(
+            [self.cfg.noise_distance, self.cfg.noise_bearing] * 2)
+        y = y + noise
+        y[0], y[2] = max(y[0], 0.0), float(np.clip(y[2], 0.0, self.cfg.max_range))
+        y[1], y[3] = wrap_angle(y[1]), wrap_angle(y[3])
+        return Perception(state.pose.copy(), y, scene)

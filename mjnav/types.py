@@ -1,0 +1,122 @@
+"""Values that flow through the loop: plant state, perception, plans, control outputs.
+
+Poses are ``[x, y, theta]`` in the world frame [m, m, rad]; commands are ``[v, omega]`` in the
+body frame [m/s, rad/s]; measurements are ``y = [d_g, theta_g, d_o, theta_o]`` (eq. 53).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mjnav.world import Shape
+
+
+def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
+    """Wrap to (-pi, pi]."""
+    w = np.mod(np.asarray(a, dtype=float) + np.pi, 2 * np.pi) - np.pi
+    w = np.where(w == -np.pi, np.pi, w)
+    return float(w) if np.ndim(w) == 0 else w
+
+
+@dataclass(frozen=True)
+class PlantState:
+    """What a plant reports after a step (ground truth: the loop only logs it)."""
+
+    t: float  # [s] simulated time
+    pose: np.ndarray  # [m, m, rad] true pose
+    velocity: np.ndarray  # [m/s, rad/s] body velocity actually applied (with disturbance)
+    collided: bool = False
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Scene:
+    """What the navigator knows of the world at one instant: target and obstacles."""
+
+    t: float
+    target: np.ndarray  # [m] (x, y)
+    obstacles: tuple[Shape, ...]
+    bounds: tuple[float, float, float, float]
+    velocities: np.ndarray | None = None  # [m/s] (n_obstacles, 2), None if unknown
+
+
+@dataclass(frozen=True)
+class Perception:
+    """The output of sensing and localisation for the loop (Algorithm 1, Sensor + Location)."""
+
+    pose: np.ndarray  # [m, m, rad] pose estimate
+    y: np.ndarray  # eq. 53 measurement
+    scene: Scene
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A timed reference: states z at ``times``, commands v between them, predicted y.
+
+    ``times`` are absolute [s]; ``commands[k]`` drives ``states[k]`` to ``states[k+1]``.
+    """
+
+    times: np.ndarray  # (N+1,)
+    states: np.ndarray  # (N+1, 3)
+    commands: np.ndarray  # (N, 2)
+    measurements: np.ndarray  # (N+1, 4) predicted y along the plan (eq. 53)
+    planner: str
+    wall_time_s: float
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def steps(self) -> int:
+        return len(self.commands)
+
+    @property
+    def t_end(self) -> float:
+        return float(self.times[-1])
+
+    @property
+    def length_m(self) -> float:
+        return float(np.linalg.norm(np.diff(self.states[:, :2], axis=0), axis=1).sum())
+
+    def _index(self, t: float) -> tuple[int, float]:
+        tt = float(np.clip(t, self.times[0], self.times[-1]))
+        i = int(np.clip(np.searchsorted(self.times, tt, side="right") - 1, 0, len(self.times) - 2))
+        span = self.times[i + 1] - self.times[i]
+        return i, 0.0 if span <= 0 else (tt - self.times[i]) / span
+
+    def state_at(self, t: float) -> np.ndarray:
+        """Reference state at time ``t``, linearly interpolated (heading on the circle)."""
+        if len(self.times) == 1:
+            return self.states[0].copy()
+        i, a = self._index(t)
+        z0, z1 = self.states[i], self.states[i + 1]
+        th = z0[2] + a * wrap_angle(z1[2] - z0[2])
+        return np.array([z0[0] + a * (z1[0] - z0[0]), z0[1] + a * (z1[1] - z0[1]),
+                         wrap_angle(th)])
+
+    def command_at(self, t: float) -> np.ndarray:
+        """Reference command held over its step (zero after the plan's end)."""
+        if self.steps == 0 or t >= self.t_end:
+            return np.zeros(2)
+        i, _ = self._index(t)
+        return self.commands[i].copy()
+
+    def measurement_at(self, t: float) -> np.ndarray:
+        if len(self.times) == 1:
+            return self.measurements[0].copy()
+        i, a = self._index(t)
+        m0, m1 = self.measurements[i], self.measurements[i + 1]
+        out = m0 + a * (m1 - m0)
+        out[1] = wrap_angle(m0[1] + a * wrap_angle(m1[1] - m0[1]))
+        out[3] = wrap_angle(m0[3] + a * wrap_angle(m1[3] - m0[3]))
+        return out
+
+
+@dataclass(frozen=True)
+class Control:
+    """A tracker's output: the command and what it wants logged."""
+
+    u: np.ndarray  # [m/s, rad/s]
+    info: dict[str, Any] = field(default_factory=dict)

@@ -1,0 +1,185 @@
+"""The 2D world of a scenario: arena, obstacles (static or moving), target, as functions of time.
+
+Geometry is exact: signed distances to circles and rotated boxes are analytic. Moving obstacles
+and the target follow their waypoint paths at constant speed (`PathConfig`); positions at time
+``t`` are computed from arc length, so every consumer (plant, sensing, plot, MuJoCo mocap)
+sees the same motion.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjnav.config import ObstacleConfig, PathConfig, WorldConfig
+
+
+def path_position(path: PathConfig, t: float) -> np.ndarray:
+    """[m] position on a waypoint path at time ``t`` [s] (constant speed along arc length)."""
+    pts = np.asarray(path.waypoints, dtype=float)
+    if len(pts) == 1 or path.speed == 0.0:
+        return pts[0].copy()
+    if path.mode == "loop":
+        pts = np.vstack([pts, pts[:1]])
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    total = float(seg.sum())
+    if total == 0.0:
+        return pts[0].copy()
+    s = path.speed * max(t, 0.0)
+    if path.mode == "stop":
+        s = min(s, total)
+    elif path.mode == "loop":
+        s = s % total
+    else:  # pingpong
+        s = s % (2 * total)
+        if s > total:
+            s = 2 * total - s
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    i = int(np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1))
+    frac = 0.0 if seg[i] == 0 else (s - cum[i]) / seg[i]
+    return pts[i] + frac * (pts[i + 1] - pts[i])
+
+
+@dataclass(frozen=True)
+class Shape:
+    """An obstacle at one instant: circle (radius) or box (half extents, yaw)."""
+
+    kind: str
+    cx: float
+    cy: float
+    radius: float = 0.0
+    hx: float = 0.0
+    hy: float = 0.0
+    yaw: float = 0.0
+
+    def signed_distance(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """[m] signed distance from points to the surface (negative inside), vectorised."""
+        dx, dy = np.asarray(x, float) - self.cx, np.asarray(y, float) - self.cy
+        if self.kind == "circle":
+            return np.hypot(dx, dy) - self.radius
+        c, s = np.cos(self.yaw), np.sin(self.yaw)
+        lx, ly = c * dx + s * dy, -s * dx + c * dy
+        qx, qy = np.abs(lx) - self.hx, np.abs(ly) - self.hy
+        outside = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0))
+        inside = np.minimum(np.maximum(qx, qy), 0.0)
+        return outside + inside
+
+    def closest_point(self, px: float, py: float) -> np.ndarray:
+        """[m] the point of the surface closest to (px, py)."""
+        dx, dy = px - self.cx, py - self.cy
+        if self.kind == "circle":
+            n = np.hypot(dx, dy)
+            if n == 0.0:
+                return np.array([self.cx + self.radius, self.cy])
+            return np.array([self.cx + dx / n * self.radius, self.cy + dy / n * self.radius])
+        c, s = np.cos(self.yaw), np.sin(self.yaw)
+        lx, ly = c * dx + s * dy, -s * dx + c * dy
+        if abs(lx) <= self.hx and abs(ly) <= self.hy:  # inside: project to the nearest face
+            if self.hx - abs(lx) < self.hy - abs(ly):
+                lx = np.copysign(self.hx, lx)
+            else:
+                ly = np.copysign(self.hy, ly)
+        else:
+            lx, ly = np.clip(lx, -self.hx, self.hx), np.clip(ly, -self.hy, self.hy)
+        return np.array([self.cx + c * lx - s * ly, self.cy + s * lx + c * ly])
+
+
+def _shape(ob: ObstacleConfig, center: np.ndarray) -> Shape:
+    if ob.shape == "circle":
+        return Shape("circle", float(center[0]), float(center[1]), radius=ob.radius)
+    return Shape("box", float(center[0]), float(center[1]), hx=ob.size[0] / 2,
+                 hy=ob.size[1] / 2, yaw=ob.yaw)
+
+
+class World:
+    """Arena, obstacles and target of a scenario, evaluated at a time ``t`` [s]."""
+
+    def __init__(self, cfg: WorldConfig) -> None:
+        self.cfg = cfg
+        self.bounds = cfg.bounds
+        self._static = [
+            _shape(ob, np.asarray(ob.center, float))
+            for ob in cfg.obstacles
+            if ob.path is None
+        ]
+        self._moving_index = [i for i, ob in enumerate(cfg.obstacles) if ob.path is not None]
+
+    @property
+    def n_obstacles(self) -> int:
+        return len(self.cfg.obstacles)
+
+    @property
+    def has_moving(self) -> bool:
+        return bool(self._moving_index) or self.cfg.target.path is not None
+
+    def is_moving(self, i: int) -> bool:
+        return self.cfg.obstacles[i].path is not None
+
+    def obstacles_at(self, t: float) -> list[Shape]:
+        out = []
+        for ob in self.cfg.obstacles:
+            center = path_position(ob.path, t) if ob.path is not None else np.asarray(ob.center)
+            out.append(_shape(ob, center))
+        return out
+
+    def obstacle_velocities(self, t: float, h: float = 1e-3) -> np.ndarray:
+        """[m/s] (n, 2) velocity of each obstacle centre at ``t`` (central difference)."""
+        a, b = self.obstacles_at(max(t - h, 0.0)), self.obstacles_at(t + h)
+        span = t + h - max(t - h, 0.0)
+        return np.array([[(q.cx - p.cx) / span, (q.cy - p.cy) / span] for p, q in
+                         zip(a, b, strict=True)]).reshape(-1, 2)
+
+    def static_obstacles(self) -> list[Shape]:
+        return list(self._static)
+
+    def target_position(self, t: float) -> np.ndarray:
+        tgt = self.cfg.target
+        return path_position(tgt.path, t) if tgt.path is not None else np.asarray(tgt.position,
+                                                                                  float)
+
+    def wall_distance(self, px: float, py: float) -> float:
+        """[m] distance from a point inside the arena to its edge (negative outside)."""
+        xmin, xmax, ymin, ymax = self.bounds
+        return float(min(px - xmin, xmax - px, py - ymin, ymax - py))
+
+    def clearance(self, p: tuple[float, float] | np.ndarray, t: float) -> tuple[float, int]:
+        """[m] distance from a point to the nearest obstacle surface or arena wall.
+
+        Returns (distance, index of the obstacle, -1 for the wall). Negative inside.
+        """
+        px, py = float(p[0]), float(p[1])
+        best, idx = self.wall_distance(px, py), -1
+        for i, sh in enumerate(self.obstacles_at(t)):
+            d = float(sh.signed_distance(px, py))
+            if d < best:
+                best, idx = d, i
+        return best, idx
+
+    def nearest_obstacle(self, p: np.ndarray, t: float) -> tuple[float, np.ndarray | None, int]:
+        """Nearest obstacle surface (walls of the arena excluded): (distance, point, index)."""
+        px, py = float(p[0]), float(p[1])
+        best, point, idx = np.inf, None, -1
+        for i, sh in enumerate(self.obstacles_at(t)):
+            d = float(sh.signed_distance(px, py))
+            if d < best:
+                best, point, idx = d, sh.closest_point(px, py), i
+        return best, point, idx
+
+    def signed_distance_grid(self, xs: np.ndarray, ys: np.ndarray, t: float,
+                             static_only: bool = False) -> np.ndarray:
+        """[m] clearance on the grid ``xs`` (columns) x ``ys`` (rows), walls included."""
+        shapes = self.static_obstacles() if static_only else self.obstacles_at(t)
+        return clearance_grid(xs, ys, self.bounds, shapes)
+
+
+def clearance_grid(xs: np.ndarray, ys: np.ndarray, bounds: tuple[float, float, float, float],
+                   shapes: list[Shape] | tuple[Shape, ...]) -> np.ndarray:
+    """[m] distance to the nearest obstacle surface or arena wall at each grid point (rows = ys).
+    """
+    gx, gy = np.meshgrid(xs, ys)
+    xmin, xmax, ymin, ymax = bounds
+    d = np.minimum.reduce([gx - xmin, xmax - gx, gy - ymin, ymax - gy])
+    for sh in shapes:
+        d = np.minimum(d, sh.signed_distance(gx, gy))
+    return d
