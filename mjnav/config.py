@@ -219,17 +219,13 @@ def _check_number(v: Any, src: str, key: str, meta: dict[str, Any], integer: boo
         raise ConfigError(src, key, v, "expected an integer" if integer else "expected a number")
     if not math.isfinite(v):
         raise ConfigError(src, key, v, "expected a finite number")
-    for rule, ok, text in (
-        ("gt", lambda x, b: x > b, "> {}"),
-        ("ge", lambda x, b: x >= b, ">= {}"),
-        ("lt", lambda x, b: x < b, "< {}"),
-        ("le", lambda x, b: x <= b, "<= {}"),
-    ):
-        if rule in meta and not ok(v, meta[rule]):
-            bounds = [t.format(meta[r]) for r, t in
-                      (("gt", "> {}"), ("ge", ">= {}"), ("lt", "< {}"), ("le", "<= {}"))
-                      if r in meta]
-            raise ConfigError(src, key, v, "allowed: " + " and ".join(bounds))
+    checks = (("gt", "> {}", v > meta.get("gt", -math.inf)),
+              ("ge", ">= {}", v >= meta.get("ge", -math.inf)),
+              ("lt", "< {}", v < meta.get("lt", math.inf)),
+              ("le", "<= {}", v <= meta.get("le", math.inf)))
+    if not all(ok for _, _, ok in checks):
+        bounds = [text.format(meta[rule]) for rule, text, _ in checks if rule in meta]
+        raise ConfigError(src, key, v, "allowed: " + " and ".join(bounds))
     return int(v) if integer else float(v)
 
 

@@ -1,0 +1,156 @@
+"""The ``mjnav`` command line. A user's mistake prints one line on stderr and exits 2."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from mjnav import __version__
+from mjnav.build import check_available
+from mjnav.config import builtin_scenarios, load_config
+from mjnav.errors import NotAvailableError, UserError
+
+DEFAULT_SCENARIO = "paper-static"
+TABLE_COLUMNS = (
+    ("seed", "seed", "{}"), ("success", "ok", "{}"), ("outcome", "outcome", "{}"),
+    ("steps", "steps", "{}"), ("path_length_m", "path[m]", "{:.3f}"),
+    ("terminal_error_m", "term[m]", "{:.3f}"), ("tracking_error_m", "track[m]", "{:.3f}"),
+    ("min_clearance_m", "clear[m]", "{:.3f}"), ("plans", "plans", "{}"),
+    ("plan_time_s_total", "plan[s]", "{:.3f}"), ("control_time_ms_p50", "ctl50[ms]", "{:.3f}"),
+)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="mjnav", description=__doc__)
+    p.add_argument("--version", action="version", version=f"mjnav {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("run", help="run a scenario over one or more seeds")
+    r.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO,
+                   help=f"built-in scenario name or a .toml file (default {DEFAULT_SCENARIO})")
+    r.add_argument("--plant", help="kinematic | mujoco | serial")
+    r.add_argument("--planner", help="astar | rfnn | opti")
+    r.add_argument("--tracker", help="pid | nmpc")
+    r.add_argument("--sensing", help="truth | lidar")
+    r.add_argument("--disturbance", help="none | d1 | d2 | custom")
+    r.add_argument("--seeds", type=int, default=1, help="number of seeds (default 1)")
+    r.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    r.add_argument("--out", type=Path, help="output directory (default runs/<scenario>-<time>)")
+    r.add_argument("--set", dest="overrides", action="append", default=[], metavar="K=V",
+                   help="override a config field, e.g. --set loop.control_period=0.05")
+    r.add_argument("--video", action=argparse.BooleanOptionalAction, default=None,
+                   help="write an MP4 of each run (MuJoCo plant)")
+    r.add_argument("--no-plot", action="store_true", help="skip the trajectory PNG")
+
+    sub.add_parser("scenarios", help="list the built-in scenarios")
+
+    e = sub.add_parser("experiment", help="reproduce one of the paper's tables")
+    e.add_argument("name", help="table2 | table3 | table4 | table5 | plants")
+    return p
+
+
+def _overrides(args: argparse.Namespace) -> list[str]:
+    out = list(args.overrides)
+    for flag, key in (("plant", "plant.kind"), ("planner", "planner.kind"),
+                      ("tracker", "tracker.kind"), ("sensing", "sensing.kind"),
+                      ("disturbance", "disturbance.model")):
+        value = getattr(args, flag)
+        if value is not None:
+            out.append(f'{key}="{value}"')
+    return out
+
+
+def _fmt(value: Any, spec: str) -> str:
+    if value is None or (isinstance(value, float) and value != value):
+        return "-"
+    return spec.format(value)
+
+
+def print_table(summary: dict[str, Any], stream: Any = None) -> None:
+    stream = stream or sys.stdout
+    rows = [[h for _, h, _ in TABLE_COLUMNS]]
+    for run in summary["runs"]:
+        rows.append([_fmt(run.get(k), spec) for k, _, spec in TABLE_COLUMNS])
+    agg = summary["aggregate"]
+    mean_row = ["mean", f"{agg.get('success_rate', 0):.2f}", ""]
+    for k, _, spec in TABLE_COLUMNS[3:]:
+        mean_row.append(_fmt(agg.get(f"{k}_mean"), "{:.3f}" if "{}" == spec else spec))
+    rows.append(mean_row)
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    for k, row in enumerate(rows):
+        if k == len(rows) - 1:
+            print("  ".join("-" * w for w in widths), file=stream)
+        print("  ".join(c.rjust(w) for c, w in zip(row, widths, strict=True)), file=stream)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from mjnav.batch import run_seeds  # heavy imports only when running
+
+    if args.seeds < 1:
+        raise UserError(f"--seeds {args.seeds}: need at least 1")
+    cfg = load_config(args.scenario, _overrides(args))
+    check_available(cfg)
+    if args.video:
+        raise NotAvailableError("--video: not available yet (arrives with M4, the MuJoCo "
+                                "plant); use --no-video")
+    out = args.out or Path("runs") / f"{cfg.scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    seeds = list(range(args.seed, args.seed + args.seeds))
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(seeds), desc="seeds", unit="run", disable=None, leave=False)
+    steps = tqdm(total=cfg.scenario.time_limit, desc="sim time", unit="s", disable=None,
+                 leave=False, bar_format="{l_bar}{bar}| {n:.1f}/{total:.0f} s")
+
+    def on_step(t: float) -> None:
+        steps.n = t
+        steps.refresh() if int(t * 10) % 20 == 0 else None
+
+    def on_run(_: dict[str, Any]) -> None:
+        bar.update(1)
+        steps.reset()
+
+    try:
+        summary = run_seeds(cfg, seeds, out, plot=not args.no_plot, on_step=on_step,
+                            on_run=on_run)
+    finally:
+        steps.close()
+        bar.close()
+    print(f"{cfg.scenario.name}: plant={cfg.plant.kind} planner={cfg.planner.kind} "
+          f"tracker={cfg.tracker.kind} sensing={cfg.sensing.kind} "
+          f"disturbance={cfg.disturbance.model}")
+    print_table(summary)
+    print(f"wrote {out / 'summary.json'} and {len(seeds)} run record(s) under {out}")
+    return 0
+
+
+def cmd_scenarios(_: argparse.Namespace) -> int:
+    names = builtin_scenarios()
+    width = max(map(len, names))
+    for name, desc in names.items():
+        print(f"{name.ljust(width)}  {desc}")
+    return 0
+
+
+def cmd_experiment(args: argparse.Namespace) -> int:
+    raise NotAvailableError(f"experiment {args.name}: not available yet (arrives with M6)")
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return {"run": cmd_run, "scenarios": cmd_scenarios,
+                "experiment": cmd_experiment}[args.command](args)
+    except UserError as exc:
+        print(f"mjnav: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("mjnav: interrupted; finished runs are on disk", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

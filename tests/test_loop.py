@@ -1,0 +1,75 @@
+"""The navigation loop: reproducible, and the A* + PID baseline crosses paper-static."""
+
+import numpy as np
+import pytest
+
+from mjnav.batch import run_seeds
+from mjnav.build import build_navigator
+from mjnav.config import load_config
+from mjnav.loop import run_episode
+from mjnav.metrics import run_metrics
+from mjnav.record import read_jsonl
+
+
+def test_same_seed_gives_identical_step_records(tmp_path):
+    cfg = load_config("paper-dynamic", ['disturbance.model="d1"', "sensing.noise_distance=0.02"])
+    a = run_seeds(cfg, [3], tmp_path / "a", plot=False)
+    b = run_seeds(cfg, [3], tmp_path / "b", plot=False)
+    c = run_seeds(cfg, [4], tmp_path / "c", plot=False)
+
+    def strip(rows):  # wall-clock timings differ between runs by nature
+        return [{k: v for k, v in r.items() if k != "control_ms"} for r in rows]
+
+    sa = strip(read_jsonl(tmp_path / "a" / "seed-3" / "steps.jsonl"))
+    sb = strip(read_jsonl(tmp_path / "b" / "seed-3" / "steps.jsonl"))
+    sc = strip(read_jsonl(tmp_path / "c" / "seed-4" / "steps.jsonl"))
+    assert len(sa) > 50
+    assert sa == sb
+    assert sa != sc
+    assert a["runs"][0]["path_length_m"] == b["runs"][0]["path_length_m"]
+    assert c["runs"][0]["path_length_m"] != a["runs"][0]["path_length_m"]
+
+
+def _batch(scenario, disturbance, seeds):
+    cfg = load_config(scenario, [f'disturbance.model="{disturbance}"'])
+    out = []
+    for seed in seeds:
+        ep = run_episode(cfg, build_navigator(cfg, seed))
+        out.append(run_metrics(cfg, ep, seed))
+    return out
+
+
+def test_astar_pid_paper_static_no_disturbance_5_of_5():
+    runs = _batch("paper-static", "none", range(5))
+    assert [r["success"] for r in runs] == [True] * 5
+    assert not any(r["collided"] for r in runs)
+    assert min(r["min_clearance_m"] for r in runs) > 0
+    assert all(r["terminal_error_m"] <= 0.5 for r in runs)
+
+
+def test_astar_pid_paper_static_d1_success_at_least_90_percent():
+    runs = _batch("paper-static", "d1", range(20))
+    assert np.mean([r["success"] for r in runs]) >= 0.9
+    # the disturbance is real: tracking is worse than without it
+    clean = _batch("paper-static", "none", [0])[0]["tracking_error_m"]
+    assert np.mean([r["tracking_error_m"] for r in runs]) > 1.5 * clean
+
+
+def test_episode_stops_at_time_limit():
+    cfg = load_config("paper-static", ["scenario.time_limit=3.0"])
+    ep = run_episode(cfg, build_navigator(cfg, 0))
+    assert ep.outcome == "timeout"
+    assert ep.final_t == pytest.approx(3.0)
+    assert run_metrics(cfg, ep, 0)["success"] is False
+
+
+def test_collision_ends_the_run():
+    # a tracker with no heading loop drives straight into the first obstacle
+    cfg = load_config("paper-static", ["world.start=[0.0, 2.2, 0.0]",
+                                       "tracker.pid.kp_heading=0.0", "tracker.pid.kd_heading=0.0",
+                                       "world.target.position=[4.0, 2.2]"])
+    ep = run_episode(cfg, build_navigator(cfg, 0))
+    m = run_metrics(cfg, ep, 0)
+    assert ep.outcome == "collided" and m["collided"] is True and m["success"] is False
+    assert m["min_clearance_m"] < 0
+    assert ep.events[-1]["event"] == "collision"

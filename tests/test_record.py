@@ -1,0 +1,49 @@
+"""Run records survive a crash: a run killed with SIGKILL keeps every finished step."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from mjnav.record import MARKER, read_jsonl
+
+
+def test_sigkill_midway_keeps_every_finished_step(tmp_path):
+    out = tmp_path / "out"
+    # many seeds, so the process is certainly inside a run when it is killed
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mjnav", "run", "paper-indoor", "--seeds", "500",
+         "--disturbance", "d1", "--no-plot", "--out", str(out)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            if (out / "seed-2" / "steps.jsonl").exists() and \
+                    (out / "seed-2" / "steps.jsonl").stat().st_size > 20000:
+                break
+            time.sleep(0.005)
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait(timeout=30)
+    assert proc.returncode == -signal.SIGKILL
+    runs = sorted(out.glob("seed-*"), key=lambda p: int(p.name.split("-")[1]))
+    unfinished = [r for r in runs if not (r / MARKER).exists()]
+    assert len(unfinished) == 1  # exactly the run that was cut short
+    cut = unfinished[0]
+    lines = (cut / "steps.jsonl").read_text().splitlines()
+    steps = read_jsonl(cut / "steps.jsonl")
+    assert len(steps) >= 10
+    assert len(steps) >= len(lines) - 1  # at most a torn last line
+    assert [s["k"] for s in steps] == list(range(len(steps)))
+    for s in steps:
+        assert len(s["pose"]) == 3 and len(s["y"]) == 4 and len(s["command"]) == 2
+    # the finished runs are complete and their summary lists them
+    finished = [r for r in runs if (r / MARKER).exists()]
+    assert len(finished) >= 2
+    summary = json.loads((out / "summary.json").read_text())
+    assert [r["seed"] for r in summary["runs"]] == [int(r.name[5:]) for r in finished]
+    for r in finished:
+        result = json.loads((r / "result.json").read_text())
+        assert result["steps"] == len(read_jsonl(r / "steps.jsonl"))
