@@ -16,14 +16,26 @@ from mjnav.record import RunRecord, write_json
 
 
 def summary_header(cfg: Config) -> dict[str, Any]:
-    return {"mjnav_version": mjnav.__version__, "scenario": cfg.scenario.name,
-            "plant": cfg.plant.kind, "planner": cfg.planner.kind, "tracker": cfg.tracker.kind,
-            "sensing": cfg.sensing.kind, "disturbance": cfg.disturbance.model}
+    return {
+        "mjnav_version": mjnav.__version__,
+        "scenario": cfg.scenario.name,
+        "plant": cfg.plant.kind,
+        "planner": cfg.planner.kind,
+        "tracker": cfg.tracker.kind,
+        "sensing": cfg.sensing.kind,
+        "disturbance": cfg.disturbance.model,
+    }
 
 
-def run_seeds(cfg: Config, seeds: list[int], out: Path, *, plot: bool = True,
-              on_step: Callable[[float], None] | None = None,
-              on_run: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+def run_seeds(
+    cfg: Config,
+    seeds: list[int],
+    out: Path,
+    *,
+    plot: bool = True,
+    on_step: Callable[[float], None] | None = None,
+    on_run: Callable[[dict[str, Any]], None] | None = None,
+) -> dict[str, Any]:
     """Run ``cfg`` once per seed under ``out``; ``summary.json`` is rewritten after each run,
     so an interrupted batch keeps the runs it finished."""
     out = Path(out)
@@ -40,9 +52,13 @@ def run_seeds(cfg: Config, seeds: list[int], out: Path, *, plot: bool = True,
                 nav.plant.close()
             metrics = run_metrics(cfg, ep, seed)
             if plot:
-                plot_trajectory(cfg, ep, run_dir / "trajectory.png",
-                                f"{cfg.scenario.name}  {cfg.planner.kind}+{cfg.tracker.kind}  "
-                                f"{cfg.disturbance.model}  seed {seed}: {ep.outcome}")
+                plot_trajectory(
+                    cfg,
+                    ep,
+                    run_dir / "trajectory.png",
+                    f"{cfg.scenario.name}  {cfg.planner.kind}+{cfg.tracker.kind}  "
+                    f"{cfg.disturbance.model}  seed {seed}: {ep.outcome}",
+                )
             record.finish(metrics)
         finally:
             record.close()

@@ -26,19 +26,28 @@ AVAILABLE = {
     "sensing": ("truth",),
 }
 COMING = {
-    ("plant", "mujoco"): "M4", ("plant", "serial"): "M7", ("planner", "rfnn"): "M2",
-    ("planner", "opti"): "M6", ("tracker", "nmpc"): "M3", ("sensing", "lidar"): "M5",
+    ("plant", "mujoco"): "M4",
+    ("plant", "serial"): "M7",
+    ("planner", "rfnn"): "M2",
+    ("planner", "opti"): "M6",
+    ("tracker", "nmpc"): "M3",
+    ("sensing", "lidar"): "M5",
 }
 
 
 def check_available(cfg: Config) -> None:
-    for part, kind in (("plant", cfg.plant.kind), ("planner", cfg.planner.kind),
-                       ("tracker", cfg.tracker.kind), ("sensing", cfg.sensing.kind)):
+    for part, kind in (
+        ("plant", cfg.plant.kind),
+        ("planner", cfg.planner.kind),
+        ("tracker", cfg.tracker.kind),
+        ("sensing", cfg.sensing.kind),
+    ):
         if kind not in AVAILABLE[part]:
             ms = COMING.get((part, kind), "a later milestone")
             raise NotAvailableError(
                 f"--{part} {kind}: not available yet (arrives with {ms}); available: "
-                + ", ".join(AVAILABLE[part]))
+                + ", ".join(AVAILABLE[part])
+            )
 
 
 def component_rngs(seed: int) -> dict[str, np.random.Generator]:
@@ -54,10 +63,8 @@ def build_navigator(cfg: Config, seed: int) -> Navigator:
     rngs = component_rngs(seed)
     world = World(cfg.world)
     dt = cfg.loop.control_period
-    plant = KinematicPlant(cfg.robot, world, Disturbance(cfg.disturbance, rngs["disturbance"]),
-                           dt)
+    plant = KinematicPlant(cfg.robot, world, Disturbance(cfg.disturbance, rngs["disturbance"]), dt)
     sensing = TruthSensing(cfg.sensing, world, rngs["sensing"])
     planner = AStarPlanner(cfg.planner.astar, cfg.robot, cfg.planner.dt, cfg.sensing.max_range)
     tracker = PIDTracker(cfg.tracker.pid, cfg.robot, dt)
-    return Navigator(plant=plant, sensing=sensing, planner=planner, tracker=tracker,
-                     fallback=None)
+    return Navigator(plant=plant, sensing=sensing, planner=planner, tracker=tracker, fallback=None)

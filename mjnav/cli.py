@@ -15,11 +15,17 @@ from mjnav.errors import NotAvailableError, UserError
 
 DEFAULT_SCENARIO = "paper-static"
 TABLE_COLUMNS = (
-    ("seed", "seed", "{}"), ("success", "ok", "{}"), ("outcome", "outcome", "{}"),
-    ("steps", "steps", "{}"), ("path_length_m", "path[m]", "{:.3f}"),
-    ("terminal_error_m", "term[m]", "{:.3f}"), ("tracking_error_m", "track[m]", "{:.3f}"),
-    ("min_clearance_m", "clear[m]", "{:.3f}"), ("plans", "plans", "{}"),
-    ("plan_time_s_total", "plan[s]", "{:.3f}"), ("control_time_ms_p50", "ctl50[ms]", "{:.3f}"),
+    ("seed", "seed", "{}"),
+    ("success", "ok", "{}"),
+    ("outcome", "outcome", "{}"),
+    ("steps", "steps", "{}"),
+    ("path_length_m", "path[m]", "{:.3f}"),
+    ("terminal_error_m", "term[m]", "{:.3f}"),
+    ("tracking_error_m", "track[m]", "{:.3f}"),
+    ("min_clearance_m", "clear[m]", "{:.3f}"),
+    ("plans", "plans", "{}"),
+    ("plan_time_s_total", "plan[s]", "{:.3f}"),
+    ("control_time_ms_p50", "ctl50[ms]", "{:.3f}"),
 )
 
 
@@ -29,8 +35,12 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     r = sub.add_parser("run", help="run a scenario over one or more seeds")
-    r.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO,
-                   help=f"built-in scenario name or a .toml file (default {DEFAULT_SCENARIO})")
+    r.add_argument(
+        "scenario",
+        nargs="?",
+        default=DEFAULT_SCENARIO,
+        help=f"built-in scenario name or a .toml file (default {DEFAULT_SCENARIO})",
+    )
     r.add_argument("--plant", help="kinematic | mujoco | serial")
     r.add_argument("--planner", help="astar | rfnn | opti")
     r.add_argument("--tracker", help="pid | nmpc")
@@ -39,10 +49,20 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--seeds", type=int, default=1, help="number of seeds (default 1)")
     r.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
     r.add_argument("--out", type=Path, help="output directory (default runs/<scenario>-<time>)")
-    r.add_argument("--set", dest="overrides", action="append", default=[], metavar="K=V",
-                   help="override a config field, e.g. --set loop.control_period=0.05")
-    r.add_argument("--video", action=argparse.BooleanOptionalAction, default=None,
-                   help="write an MP4 of each run (MuJoCo plant)")
+    r.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="K=V",
+        help="override a config field, e.g. --set loop.control_period=0.05",
+    )
+    r.add_argument(
+        "--video",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="write an MP4 of each run (MuJoCo plant)",
+    )
     r.add_argument("--no-plot", action="store_true", help="skip the trajectory PNG")
 
     sub.add_parser("scenarios", help="list the built-in scenarios")
@@ -54,9 +74,13 @@ def _parser() -> argparse.ArgumentParser:
 
 def _overrides(args: argparse.Namespace) -> list[str]:
     out = list(args.overrides)
-    for flag, key in (("plant", "plant.kind"), ("planner", "planner.kind"),
-                      ("tracker", "tracker.kind"), ("sensing", "sensing.kind"),
-                      ("disturbance", "disturbance.model")):
+    for flag, key in (
+        ("plant", "plant.kind"),
+        ("planner", "planner.kind"),
+        ("tracker", "tracker.kind"),
+        ("sensing", "sensing.kind"),
+        ("disturbance", "disturbance.model"),
+    ):
         value = getattr(args, flag)
         if value is not None:
             out.append(f'{key}="{value}"')
@@ -77,7 +101,7 @@ def print_table(summary: dict[str, Any], stream: Any = None) -> None:
     agg = summary["aggregate"]
     mean_row = ["mean", f"{agg.get('success_rate', 0):.2f}", ""]
     for k, _, spec in TABLE_COLUMNS[3:]:
-        mean_row.append(_fmt(agg.get(f"{k}_mean"), "{:.3f}" if "{}" == spec else spec))
+        mean_row.append(_fmt(agg.get(f"{k}_mean"), "{:.3f}" if spec == "{}" else spec))
     rows.append(mean_row)
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     for k, row in enumerate(rows):
@@ -94,16 +118,23 @@ def cmd_run(args: argparse.Namespace) -> int:
     cfg = load_config(args.scenario, _overrides(args))
     check_available(cfg)
     if args.video:
-        raise NotAvailableError("--video: not available yet (arrives with M4, the MuJoCo "
-                                "plant); use --no-video")
+        raise NotAvailableError(
+            "--video: not available yet (arrives with M4, the MuJoCo plant); use --no-video"
+        )
     out = args.out or Path("runs") / f"{cfg.scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     seeds = list(range(args.seed, args.seed + args.seeds))
 
     from tqdm import tqdm
 
     bar = tqdm(total=len(seeds), desc="seeds", unit="run", disable=None, leave=False)
-    steps = tqdm(total=cfg.scenario.time_limit, desc="sim time", unit="s", disable=None,
-                 leave=False, bar_format="{l_bar}{bar}| {n:.1f}/{total:.0f} s")
+    steps = tqdm(
+        total=cfg.scenario.time_limit,
+        desc="sim time",
+        unit="s",
+        disable=None,
+        leave=False,
+        bar_format="{l_bar}{bar}| {n:.1f}/{total:.0f} s",
+    )
 
     def on_step(t: float) -> None:
         steps.n = t
@@ -114,14 +145,15 @@ def cmd_run(args: argparse.Namespace) -> int:
         steps.reset()
 
     try:
-        summary = run_seeds(cfg, seeds, out, plot=not args.no_plot, on_step=on_step,
-                            on_run=on_run)
+        summary = run_seeds(cfg, seeds, out, plot=not args.no_plot, on_step=on_step, on_run=on_run)
     finally:
         steps.close()
         bar.close()
-    print(f"{cfg.scenario.name}: plant={cfg.plant.kind} planner={cfg.planner.kind} "
-          f"tracker={cfg.tracker.kind} sensing={cfg.sensing.kind} "
-          f"disturbance={cfg.disturbance.model}")
+    print(
+        f"{cfg.scenario.name}: plant={cfg.plant.kind} planner={cfg.planner.kind} "
+        f"tracker={cfg.tracker.kind} sensing={cfg.sensing.kind} "
+        f"disturbance={cfg.disturbance.model}"
+    )
     print_table(summary)
     print(f"wrote {out / 'summary.json'} and {len(seeds)} run record(s) under {out}")
     return 0
@@ -142,8 +174,9 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"run": cmd_run, "scenarios": cmd_scenarios,
-                "experiment": cmd_experiment}[args.command](args)
+        return {"run": cmd_run, "scenarios": cmd_scenarios, "experiment": cmd_experiment}[
+            args.command
+        ](args)
     except UserError as exc:
         print(f"mjnav: error: {exc}", file=sys.stderr)
         return 2

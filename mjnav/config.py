@@ -60,11 +60,15 @@ class ObstacleConfig:
     shape: str = _f("circle", "obstacle shape", choices=("circle", "box"))
     center: tuple[float, float] = _f((0.0, 0.0), "[m] centre (x, y) at t=0", length=2)
     radius: float = _f(0.5, "[m] circle radius", gt=0)
-    size: tuple[float, float] = _f((1.0, 1.0), "[m] box full extents (x, y) in its frame",
-                                   length=2, gt=0)
+    size: tuple[float, float] = _f(
+        (1.0, 1.0), "[m] box full extents (x, y) in its frame", length=2, gt=0
+    )
     yaw: float = _f(0.0, "[rad] box rotation about z")
-    path: PathConfig | None = _f(None, "makes the obstacle move: waypoints relative to nothing, "
-                                 "absolute (x, y); the first waypoint replaces centre")
+    path: PathConfig | None = _f(
+        None,
+        "makes the obstacle move: waypoints relative to nothing, "
+        "absolute (x, y); the first waypoint replaces centre",
+    )
     name: str = _f("", "optional label")
 
 
@@ -77,8 +81,8 @@ class TargetConfig:
 @dataclass(frozen=True, kw_only=True)
 class WorldConfig:
     bounds: tuple[float, float, float, float] = _f(
-        (-1.0, 9.0, -1.0, 9.0), "[m] arena (xmin, xmax, ymin, ymax); its edge is a wall",
-        length=4)
+        (-1.0, 9.0, -1.0, 9.0), "[m] arena (xmin, xmax, ymin, ymax); its edge is a wall", length=4
+    )
     start: tuple[float, float, float] = _f((0.0, 0.0, 0.0), "[m, m, rad] start pose", length=3)
     target: TargetConfig = _nested(TargetConfig, "the target")
     obstacles: tuple[ObstacleConfig, ...] = _f((), "circles and boxes, static or moving")
@@ -103,12 +107,19 @@ class DisturbanceConfig:
     """
 
     model: str = _f("none", "disturbance model", choices=("none", "d1", "d2", "custom"))
-    mean: tuple[float, float] = _f((0.0, 0.0), "[m/s, rad/s] custom mean on (v, omega), or "
-                                   "[m, m] on (x, y) with enters=state", length=2)
-    variance: tuple[float, float] = _f((0.0, 0.0), "[(m/s)^2, (rad/s)^2] custom variance",
-                                       length=2, ge=0)
-    enters: str = _f("velocity", "where it is added: the applied body velocity, or the state "
-                     "(scaled by the control period)", choices=("velocity", "state"))
+    mean: tuple[float, float] = _f(
+        (0.0, 0.0),
+        "[m/s, rad/s] custom mean on (v, omega), or [m, m] on (x, y) with enters=state",
+        length=2,
+    )
+    variance: tuple[float, float] = _f(
+        (0.0, 0.0), "[(m/s)^2, (rad/s)^2] custom variance", length=2, ge=0
+    )
+    enters: str = _f(
+        "velocity",
+        "where it is added: the applied body velocity, or the state (scaled by the control period)",
+        choices=("velocity", "state"),
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -118,10 +129,10 @@ class PlantConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class SensingConfig:
-    kind: str = _f("truth", "where the measurement y (eq. 53) comes from",
-                   choices=("truth", "lidar"))
-    max_range: float = _f(10.0, "[m] obstacles farther than this are not seen; d_o saturates",
-                          gt=0)
+    kind: str = _f(
+        "truth", "where the measurement y (eq. 53) comes from", choices=("truth", "lidar")
+    )
+    max_range: float = _f(10.0, "[m] obstacles farther than this are not seen; d_o saturates", gt=0)
     noise_distance: float = _f(0.0, "[m] std of noise on d_g and d_o", ge=0)
     noise_bearing: float = _f(0.0, "[rad] std of noise on theta_g and theta_o", ge=0)
 
@@ -132,8 +143,12 @@ class AStarConfig:
     clearance: float = _f(0.15, "[m] extra inflation beyond the robot radius", ge=0)
     cruise_speed: float = _f(0.5, "[m/s] speed used to time the path", gt=0)
     smooth: bool = _f(True, "shortcut the grid path by line-of-sight")
-    sweep_moving: float = _f(2.0, "[s] moving obstacles are blocked along their current "
-                             "velocity for this long (0: plan on the snapshot)", ge=0)
+    sweep_moving: float = _f(
+        2.0,
+        "[s] moving obstacles are blocked along their current "
+        "velocity for this long (0: plan on the snapshot)",
+        ge=0,
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -169,15 +184,25 @@ class LoopConfig:
     beta: float = _f(0.5, "[m] brake radius around the target (Table 1)", gt=0)
     delta_bound: float = _f(0.5, "Delta_bound of eq. 19 (Table 1)", gt=0)
     q_delta_far: tuple[float, float, float, float] = _f(
-        (0.2, 0.0, 0.0, 0.0), "Q_Delta diagonal on (d_g, theta_g, d_o, theta_o) away from "
-        "target and obstacles (eq. 18)", length=4, ge=0)
+        (0.2, 0.0, 0.0, 0.0),
+        "Q_Delta diagonal on (d_g, theta_g, d_o, theta_o) away from target and obstacles (eq. 18)",
+        length=4,
+        ge=0,
+    )
     q_delta_near: tuple[float, float, float, float] = _f(
-        (0.2, 0.0, 4.0, 0.0), "Q_Delta diagonal when an obstacle or the target is near",
-        length=4, ge=0)
+        (0.2, 0.0, 4.0, 0.0),
+        "Q_Delta diagonal when an obstacle or the target is near",
+        length=4,
+        ge=0,
+    )
     near_distance: float = _f(1.5, "[m] 'near' for switching Q_Delta", gt=0)
-    check_ahead: float = _f(3.0, "[s] replan when the next seconds of the plan, checked against "
-                            "the current scene, come closer than the robot radius to an obstacle"
-                            " (ours, beside eq. 19; 0 disables)", ge=0)
+    check_ahead: float = _f(
+        3.0,
+        "[s] replan when the next seconds of the plan, checked against "
+        "the current scene, come closer than the robot radius to an obstacle"
+        " (ours, beside eq. 19; 0 disables)",
+        ge=0,
+    )
     max_plan_failures: int = _f(20, "consecutive failed plans before the run gives up", ge=1)
 
 
@@ -219,10 +244,12 @@ def _check_number(v: Any, src: str, key: str, meta: dict[str, Any], integer: boo
         raise ConfigError(src, key, v, "expected an integer" if integer else "expected a number")
     if not math.isfinite(v):
         raise ConfigError(src, key, v, "expected a finite number")
-    checks = (("gt", "> {}", v > meta.get("gt", -math.inf)),
-              ("ge", ">= {}", v >= meta.get("ge", -math.inf)),
-              ("lt", "< {}", v < meta.get("lt", math.inf)),
-              ("le", "<= {}", v <= meta.get("le", math.inf)))
+    checks = (
+        ("gt", "> {}", v > meta.get("gt", -math.inf)),
+        ("ge", ">= {}", v >= meta.get("ge", -math.inf)),
+        ("lt", "< {}", v < meta.get("lt", math.inf)),
+        ("le", "<= {}", v <= meta.get("le", math.inf)),
+    )
     if not all(ok for _, _, ok in checks):
         bounds = [text.format(meta[rule]) for rule, text, _ in checks if rule in meta]
         raise ConfigError(src, key, v, "allowed: " + " and ".join(bounds))
@@ -264,8 +291,10 @@ def _convert(tp: Any, v: Any, src: str, key: str, meta: dict[str, Any]) -> Any:
             )
         if len(v) != len(args):
             raise ConfigError(src, key, v, f"expected an array of {len(args)} numbers")
-        return tuple(_convert(a, x, src, f"{key}[{i}]", meta) for i, (a, x) in
-                     enumerate(zip(args, v, strict=True)))
+        return tuple(
+            _convert(a, x, src, f"{key}[{i}]", meta)
+            for i, (a, x) in enumerate(zip(args, v, strict=True))
+        )
     raise TypeError(f"unsupported config type {tp!r}")  # a bug in mjnav, not a user error
 
 
@@ -371,24 +400,30 @@ def validate_world(cfg: Config, source: str) -> None:
         raise ConfigError(source, "world.bounds", list(w.bounds), "need xmin < xmax, ymin < ymax")
     for i, ob in enumerate(w.obstacles):
         if ob.path is not None and len(ob.path.waypoints) < 1:
-            raise ConfigError(source, f"world.obstacles[{i}].path.waypoints", [],
-                              "need at least one waypoint")
+            raise ConfigError(
+                source, f"world.obstacles[{i}].path.waypoints", [], "need at least one waypoint"
+            )
     world = World(cfg.world)
     r = cfg.robot.radius
     sx, sy, _ = w.start
     tx, ty = world.target_position(0.0)
-    for label, key, (px, py) in (("start", "world.start", (sx, sy)),
-                                 ("target", "world.target.position", (tx, ty))):
+    for label, key, (px, py) in (
+        ("start", "world.start", (sx, sy)),
+        ("target", "world.target.position", (tx, ty)),
+    ):
         if not (xmin < px < xmax and ymin < py < ymax):
             raise ConfigError(source, key, [px, py], f"the {label} must lie inside world.bounds")
         clearance, idx = world.clearance((px, py), 0.0)
         if label == "start" and clearance < r:
-            what = (f"obstacle world.obstacles[{idx}]" if idx >= 0 else "the arena wall")
-            raise ConfigError(source, key, list(w.start),
-                              f"the start is inside {what} (clearance {clearance:.3f} m < robot "
-                              f"radius {r} m)")
+            what = f"obstacle world.obstacles[{idx}]" if idx >= 0 else "the arena wall"
+            raise ConfigError(
+                source,
+                key,
+                list(w.start),
+                f"the start is inside {what} (clearance {clearance:.3f} m < robot radius {r} m)",
+            )
         if label == "target" and clearance < 0:
-            what = (f"obstacle world.obstacles[{idx}]" if idx >= 0 else "the arena wall")
+            what = f"obstacle world.obstacles[{idx}]" if idx >= 0 else "the arena wall"
             raise ConfigError(source, key, [px, py], f"the target is inside {what}")
 
 

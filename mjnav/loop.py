@@ -42,8 +42,7 @@ def deviation(plan: Plan, seen: Perception, t: float, loop: LoopConfig) -> float
     return float(e @ (q * e))
 
 
-def blocked_ahead(plan: Plan, seen: Perception, t: float, horizon: float, radius: float
-                  ) -> bool:
+def blocked_ahead(plan: Plan, seen: Perception, t: float, horizon: float, radius: float) -> bool:
     """True when the plan's next ``horizon`` seconds, against the scene as sensed now, pass
     closer than ``radius`` to an obstacle surface (a moving obstacle crossed the plan)."""
     if horizon <= 0 or not seen.scene.obstacles:
@@ -107,17 +106,29 @@ def _plan(nav: Navigator, seen: Perception, t: float, log: _Log, reason: str) ->
         try:
             plan = planner.plan(seen.pose, t, seen.scene)
         except PlanningFailure as exc:
-            log.event("plan_failure", t, planner=planner.name, error=type(exc).__name__,
-                      message=str(exc))
+            log.event(
+                "plan_failure", t, planner=planner.name, error=type(exc).__name__, message=str(exc)
+            )
             continue
-        log.event("plan", t, planner=plan.planner, reason=reason, wall_time_s=plan.wall_time_s,
-                  steps=plan.steps, **plan.info)
+        log.event(
+            "plan",
+            t,
+            planner=plan.planner,
+            reason=reason,
+            wall_time_s=plan.wall_time_s,
+            steps=plan.steps,
+            **plan.info,
+        )
         return plan
     return None
 
 
-def run_episode(cfg: Config, nav: Navigator, record: RunRecord | None = None,
-                on_step: Callable[[float], None] | None = None) -> Episode:
+def run_episode(
+    cfg: Config,
+    nav: Navigator,
+    record: RunRecord | None = None,
+    on_step: Callable[[float], None] | None = None,
+) -> Episode:
     """Run Algorithm 1 once; returns the in-memory episode (the record is written as it goes)."""
     loop, limit = cfg.loop, cfg.scenario.time_limit
     ep = Episode()
@@ -168,11 +179,22 @@ def run_episode(cfg: Config, nav: Navigator, record: RunRecord | None = None,
         ep.references.append(ref)
         ep.velocities.append(state.velocity)
         ep.control_ms.append(control_ms)
-        log.step({"k": k, "t": state.t, "pose": state.pose, "estimate": seen.pose,
-                  "reference": ref, "command": control.u,
-                  "velocity": state.velocity, "delta": delta, "y": seen.y,
-                  "plan": len(ep.plans) - 1, "control_ms": control_ms,
-                  **{f"tracker_{key}": v for key, v in control.info.items()}})
+        log.step(
+            {
+                "k": k,
+                "t": state.t,
+                "pose": state.pose,
+                "estimate": seen.pose,
+                "reference": ref,
+                "command": control.u,
+                "velocity": state.velocity,
+                "delta": delta,
+                "y": seen.y,
+                "plan": len(ep.plans) - 1,
+                "control_ms": control_ms,
+                **{f"tracker_{key}": v for key, v in control.info.items()},
+            }
+        )
         k += 1
         if on_step:
             on_step(state.t)

@@ -8,8 +8,12 @@ from mjnav.types import wrap_angle
 from mjnav.world import Shape
 
 
-def measure(pose: np.ndarray, target: np.ndarray, obstacles: tuple[Shape, ...] | list[Shape],
-            max_range: float) -> np.ndarray:
+def measure(
+    pose: np.ndarray,
+    target: np.ndarray,
+    obstacles: tuple[Shape, ...] | list[Shape],
+    max_range: float,
+) -> np.ndarray:
     """``y = [d_g, theta_g, d_o, theta_o]`` from a pose [x, y, theta] and a scene.
 
     ``d_o`` is the distance from the robot centre to the obstacle *surface* (method notes);
@@ -29,7 +33,8 @@ def measure(pose: np.ndarray, target: np.ndarray, obstacles: tuple[Shape, ...] |
     return np.array([dg, thg, do, tho])
 
 
-def measure_along(states: np.ndarray, target: np.ndarray, obstacles: tuple[Shape, ...],
-                  max_range: float) -> np.ndarray:
+def measure_along(
+    states: np.ndarray, target: np.ndarray, obstacles: tuple[Shape, ...], max_range: float
+) -> np.ndarray:
     """eq. 53 at every row of ``states`` (N, 3) against one scene: (N, 4)."""
     return np.array([measure(s, target, obstacles, max_range) for s in states])

@@ -21,14 +21,20 @@ def run_metrics(cfg: Config, ep: Episode, seed: int) -> dict[str, Any]:
     path_length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
     target = world.target_position(ep.final_t)
     terminal = float(np.hypot(*(ep.final_pose[:2] - target)))
-    clear = [world.clearance(p[:2], t)[0] - cfg.robot.radius
-             for p, t in zip(path[1:], ep.times, strict=True)]
+    clear = [
+        world.clearance(p[:2], t)[0] - cfg.robot.radius
+        for p, t in zip(path[1:], ep.times, strict=True)
+    ]
     clear.insert(0, world.clearance(start[:2], 0.0)[0] - cfg.robot.radius)
     track = _tracking_errors(ep)
     collided = ep.outcome == "collided"
-    success = (ep.outcome == "reached" and not collided and terminal <= cfg.loop.beta
-               and ep.final_speed <= STOPPED_SPEED
-               and ep.final_t <= cfg.scenario.time_limit + 1e-9)
+    success = (
+        ep.outcome == "reached"
+        and not collided
+        and terminal <= cfg.loop.beta
+        and ep.final_speed <= STOPPED_SPEED
+        and ep.final_t <= cfg.scenario.time_limit + 1e-9
+    )
     ms = np.array(ep.control_ms) if ep.control_ms else np.zeros(1)
     return {
         "seed": seed,
@@ -61,8 +67,10 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
     """``success_rate`` and the mean of every numeric run key (booleans excluded)."""
     if not runs:
         return {"runs": 0}
-    out: dict[str, Any] = {"runs": len(runs),
-                           "success_rate": float(np.mean([r["success"] for r in runs]))}
+    out: dict[str, Any] = {
+        "runs": len(runs),
+        "success_rate": float(np.mean([r["success"] for r in runs])),
+    }
     for key, val in runs[0].items():
         if key == "seed" or isinstance(val, bool) or not isinstance(val, int | float):
             continue

@@ -53,8 +53,16 @@ def plot_trajectory(cfg: Config, ep: Episode, path: Path, title: str = "") -> Pa
     if cfg.world.target.path is not None:
         ax.plot(*tgt0, "*", color="tab:green", ms=9, alpha=0.4)
     for k, plan in enumerate(ep.plans):
-        ax.plot(plan.states[:, 0], plan.states[:, 1], "--", color="tab:blue", lw=1.2,
-                alpha=0.9, zorder=3, label="plans" if k == 0 else None)
+        ax.plot(
+            plan.states[:, 0],
+            plan.states[:, 1],
+            "--",
+            color="tab:blue",
+            lw=1.2,
+            alpha=0.9,
+            zorder=3,
+            label="plans" if k == 0 else None,
+        )
     if ep.poses:
         p = np.vstack([np.asarray(cfg.world.start)[None], np.array(ep.poses)])
         ax.plot(p[:, 0], p[:, 1], "-", color="tab:red", lw=2, label="actual")

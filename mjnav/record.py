@@ -41,8 +41,7 @@ def to_jsonable(x: Any) -> Any:
 
 
 def versions() -> dict[str, str]:
-    out = {"mjnav": mjnav.__version__, "python": platform.python_version(),
-           "numpy": np.__version__}
+    out = {"mjnav": mjnav.__version__, "python": platform.python_version(), "numpy": np.__version__}
     for name in ("mujoco", "casadi"):
         try:
             mod = __import__(name)
@@ -66,10 +65,16 @@ class RunRecord:
         self.dir = Path(directory)
         self.dir.mkdir(parents=True, exist_ok=True)
         write_json(self.dir / "config.json", config_to_dict(cfg))
-        write_json(self.dir / "meta.json", {
-            "versions": versions(), "seed": seed, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-            "argv": sys.argv, "platform": platform.platform(),
-        })
+        write_json(
+            self.dir / "meta.json",
+            {
+                "versions": versions(),
+                "seed": seed,
+                "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                "argv": sys.argv,
+                "platform": platform.platform(),
+            },
+        )
         self._steps: IO[str] = open(self.dir / "steps.jsonl", "w", buffering=1)  # noqa: SIM115
         self._events: IO[str] = open(self.dir / "events.jsonl", "w", buffering=1)  # noqa: SIM115
 

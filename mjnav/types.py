@@ -93,8 +93,7 @@ class Plan:
         i, a = self._index(t)
         z0, z1 = self.states[i], self.states[i + 1]
         th = z0[2] + a * wrap_angle(z1[2] - z0[2])
-        return np.array([z0[0] + a * (z1[0] - z0[0]), z0[1] + a * (z1[1] - z0[1]),
-                         wrap_angle(th)])
+        return np.array([z0[0] + a * (z1[0] - z0[0]), z0[1] + a * (z1[1] - z0[1]), wrap_angle(th)])
 
     def command_at(self, t: float) -> np.ndarray:
         """Reference command held over its step (zero after the plan's end)."""

@@ -88,8 +88,9 @@ class Shape:
 def _shape(ob: ObstacleConfig, center: np.ndarray) -> Shape:
     if ob.shape == "circle":
         return Shape("circle", float(center[0]), float(center[1]), radius=ob.radius)
-    return Shape("box", float(center[0]), float(center[1]), hx=ob.size[0] / 2,
-                 hy=ob.size[1] / 2, yaw=ob.yaw)
+    return Shape(
+        "box", float(center[0]), float(center[1]), hx=ob.size[0] / 2, hy=ob.size[1] / 2, yaw=ob.yaw
+    )
 
 
 class World:
@@ -99,9 +100,7 @@ class World:
         self.cfg = cfg
         self.bounds = cfg.bounds
         self._static = [
-            _shape(ob, np.asarray(ob.center, float))
-            for ob in cfg.obstacles
-            if ob.path is None
+            _shape(ob, np.asarray(ob.center, float)) for ob in cfg.obstacles if ob.path is None
         ]
         self._moving_index = [i for i, ob in enumerate(cfg.obstacles) if ob.path is not None]
 
@@ -127,16 +126,18 @@ class World:
         """[m/s] (n, 2) velocity of each obstacle centre at ``t`` (central difference)."""
         a, b = self.obstacles_at(max(t - h, 0.0)), self.obstacles_at(t + h)
         span = t + h - max(t - h, 0.0)
-        return np.array([[(q.cx - p.cx) / span, (q.cy - p.cy) / span] for p, q in
-                         zip(a, b, strict=True)]).reshape(-1, 2)
+        return np.array(
+            [[(q.cx - p.cx) / span, (q.cy - p.cy) / span] for p, q in zip(a, b, strict=True)]
+        ).reshape(-1, 2)
 
     def static_obstacles(self) -> list[Shape]:
         return list(self._static)
 
     def target_position(self, t: float) -> np.ndarray:
         tgt = self.cfg.target
-        return path_position(tgt.path, t) if tgt.path is not None else np.asarray(tgt.position,
-                                                                                  float)
+        return (
+            path_position(tgt.path, t) if tgt.path is not None else np.asarray(tgt.position, float)
+        )
 
     def wall_distance(self, px: float, py: float) -> float:
         """[m] distance from a point inside the arena to its edge (negative outside)."""
@@ -166,17 +167,21 @@ class World:
                 best, point, idx = d, sh.closest_point(px, py), i
         return best, point, idx
 
-    def signed_distance_grid(self, xs: np.ndarray, ys: np.ndarray, t: float,
-                             static_only: bool = False) -> np.ndarray:
+    def signed_distance_grid(
+        self, xs: np.ndarray, ys: np.ndarray, t: float, static_only: bool = False
+    ) -> np.ndarray:
         """[m] clearance on the grid ``xs`` (columns) x ``ys`` (rows), walls included."""
         shapes = self.static_obstacles() if static_only else self.obstacles_at(t)
         return clearance_grid(xs, ys, self.bounds, shapes)
 
 
-def clearance_grid(xs: np.ndarray, ys: np.ndarray, bounds: tuple[float, float, float, float],
-                   shapes: list[Shape] | tuple[Shape, ...]) -> np.ndarray:
-    """[m] distance to the nearest obstacle surface or arena wall at each grid point (rows = ys).
-    """
+def clearance_grid(
+    xs: np.ndarray,
+    ys: np.ndarray,
+    bounds: tuple[float, float, float, float],
+    shapes: list[Shape] | tuple[Shape, ...],
+) -> np.ndarray:
+    """[m] distance to the nearest obstacle surface or arena wall at each grid point (rows = ys)."""
     gx, gy = np.meshgrid(xs, ys)
     xmin, xmax, ymin, ymax = bounds
     d = np.minimum.reduce([gx - xmin, xmax - gx, gy - ymin, ymax - gy])

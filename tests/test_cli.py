@@ -36,17 +36,23 @@ def run_cli(capsys, *argv):
         (VALID + "\n[robot]\nwheels = 3\n", ["robot.wheels = 3", "unknown key"]),
         (VALID + "\n[loop]\nbeta = 'wide'\n", ["loop.beta = 'wide'", "expected a number"]),
         (VALID + "\n[robot]\nradius = -0.2\n", ["robot.radius = -0.2", "allowed: > 0"]),
-        (VALID.replace("start = [0.0, 0.0, 0.0]", "start = [1.5, 0.2, 0.0]"),
-         ["world.start", "the start is inside obstacle world.obstacles[0]"]),
-        (VALID.replace("position = [3.0, 0.5]", "position = [1.5, 0.0]"),
-         ["world.target.position", "the target is inside obstacle world.obstacles[0]"]),
-        (VALID.replace("start = [0.0, 0.0, 0.0]", "start = [0.0, 0.0]"),
-         ["world.start", "expected an array of 3 numbers"]),
+        (
+            VALID.replace("start = [0.0, 0.0, 0.0]", "start = [1.5, 0.2, 0.0]"),
+            ["world.start", "the start is inside obstacle world.obstacles[0]"],
+        ),
+        (
+            VALID.replace("position = [3.0, 0.5]", "position = [1.5, 0.0]"),
+            ["world.target.position", "the target is inside obstacle world.obstacles[0]"],
+        ),
+        (
+            VALID.replace("start = [0.0, 0.0, 0.0]", "start = [0.0, 0.0]"),
+            ["world.start", "expected an array of 3 numbers"],
+        ),
     ],
 )
 def test_bad_scenario_file_exits_2_with_one_line(capsys, write_toml, tmp_path, text, fragments):
     path = write_toml(text)
-    code, out, err = run_cli(capsys, "run", str(path), "--out", str(tmp_path / "o"))
+    code, _out, err = run_cli(capsys, "run", str(path), "--out", str(tmp_path / "o"))
     assert code == 2
     assert err.count("\n") == 1 and err.startswith("mjnav: error: ")
     assert str(path) in err or "malformed" in err
@@ -79,8 +85,10 @@ def test_set_override_is_validated(capsys):
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["--planner", "rfnn"], "--planner rfnn: not available yet (arrives with M2); "
-         "available: astar"),
+        (
+            ["--planner", "rfnn"],
+            "--planner rfnn: not available yet (arrives with M2); available: astar",
+        ),
         (["--tracker", "nmpc"], "--tracker nmpc: not available yet (arrives with M3)"),
         (["--plant", "mujoco"], "--plant mujoco: not available yet (arrives with M4)"),
         (["--sensing", "lidar"], "--sensing lidar: not available yet (arrives with M5)"),
@@ -104,18 +112,48 @@ def test_scenarios_lists_one_line_each(capsys):
 def test_run_writes_summary_with_schema(capsys, write_toml, tmp_path):
     path = write_toml(VALID)
     out_dir = tmp_path / "out"
-    code, out, _ = run_cli(capsys, "run", str(path), "--seeds", "2", "--seed", "7",
-                           "--disturbance", "d1", "--out", str(out_dir))
+    code, out, _ = run_cli(
+        capsys,
+        "run",
+        str(path),
+        "--seeds",
+        "2",
+        "--seed",
+        "7",
+        "--disturbance",
+        "d1",
+        "--out",
+        str(out_dir),
+    )
     assert code == 0
     summary = json.loads((out_dir / "summary.json").read_text())
-    assert {k: summary[k] for k in ("scenario", "plant", "planner", "tracker", "sensing",
-                                    "disturbance")} == {
-        "scenario": "tiny", "plant": "kinematic", "planner": "astar", "tracker": "pid",
-        "sensing": "truth", "disturbance": "d1"}
+    assert {
+        k: summary[k] for k in ("scenario", "plant", "planner", "tracker", "sensing", "disturbance")
+    } == {
+        "scenario": "tiny",
+        "plant": "kinematic",
+        "planner": "astar",
+        "tracker": "pid",
+        "sensing": "truth",
+        "disturbance": "d1",
+    }
     assert [r["seed"] for r in summary["runs"]] == [7, 8]
-    keys = {"seed", "success", "collided", "steps", "sim_time_s", "wall_time_s",
-            "path_length_m", "terminal_error_m", "tracking_error_m", "min_clearance_m",
-            "plans", "plan_time_s_total", "control_time_ms_p50", "control_time_ms_p99"}
+    keys = {
+        "seed",
+        "success",
+        "collided",
+        "steps",
+        "sim_time_s",
+        "wall_time_s",
+        "path_length_m",
+        "terminal_error_m",
+        "tracking_error_m",
+        "min_clearance_m",
+        "plans",
+        "plan_time_s_total",
+        "control_time_ms_p50",
+        "control_time_ms_p99",
+    }
     for run in summary["runs"]:
         assert keys <= set(run)
         assert run["success"] is True
@@ -136,13 +174,18 @@ def test_run_writes_summary_with_schema(capsys, write_toml, tmp_path):
 
 
 def test_python_dash_m_entry_point(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "mjnav", "scenarios"], capture_output=True,
-                          text=True, timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-m", "mjnav", "scenarios"], capture_output=True, text=True, timeout=60
+    )
     assert proc.returncode == 0
     assert "paper-static" in proc.stdout
-    proc = subprocess.run([sys.executable, "-m", "mjnav", "run", "--set", "loop.beta=0"],
-                          capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    proc = subprocess.run(
+        [sys.executable, "-m", "mjnav", "run", "--set", "loop.beta=0"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 2
-    assert proc.stderr == ("mjnav: error: <built-in paper-static>: loop.beta = 0: "
-                           "allowed: > 0\n")
+    assert proc.stderr == ("mjnav: error: <built-in paper-static>: loop.beta = 0: allowed: > 0\n")
     assert "Traceback" not in proc.stderr

@@ -65,9 +65,15 @@ def test_episode_stops_at_time_limit():
 
 def test_collision_ends_the_run():
     # a tracker with no heading loop drives straight into the first obstacle
-    cfg = load_config("paper-static", ["world.start=[0.0, 2.2, 0.0]",
-                                       "tracker.pid.kp_heading=0.0", "tracker.pid.kd_heading=0.0",
-                                       "world.target.position=[4.0, 2.2]"])
+    cfg = load_config(
+        "paper-static",
+        [
+            "world.start=[0.0, 2.2, 0.0]",
+            "tracker.pid.kp_heading=0.0",
+            "tracker.pid.kd_heading=0.0",
+            "world.target.position=[4.0, 2.2]",
+        ],
+    )
     ep = run_episode(cfg, build_navigator(cfg, 0))
     m = run_metrics(cfg, ep, 0)
     assert ep.outcome == "collided" and m["collided"] is True and m["success"] is False

@@ -14,14 +14,29 @@ def test_sigkill_midway_keeps_every_finished_step(tmp_path):
     out = tmp_path / "out"
     # many seeds, so the process is certainly inside a run when it is killed
     proc = subprocess.Popen(
-        [sys.executable, "-m", "mjnav", "run", "paper-indoor", "--seeds", "500",
-         "--disturbance", "d1", "--no-plot", "--out", str(out)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        [
+            sys.executable,
+            "-m",
+            "mjnav",
+            "run",
+            "paper-indoor",
+            "--seeds",
+            "500",
+            "--disturbance",
+            "d1",
+            "--no-plot",
+            "--out",
+            str(out),
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:
-            if (out / "seed-2" / "steps.jsonl").exists() and \
-                    (out / "seed-2" / "steps.jsonl").stat().st_size > 20000:
+            if (out / "seed-2" / "steps.jsonl").exists() and (
+                out / "seed-2" / "steps.jsonl"
+            ).stat().st_size > 20000:
                 break
             time.sleep(0.005)
         os.kill(proc.pid, signal.SIGKILL)

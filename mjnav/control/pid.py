@@ -56,6 +56,7 @@ class PIDTracker:
         # anti-windup: integrate only while the loop is not saturated (or the error unwinds it)
         for k, (raw, out) in enumerate(((v_raw, v), (w_raw, w))):
             if raw == out or np.sign(err[k]) != np.sign(self._i[k]):
-                self._i[k] = np.clip(self._i[k] + err[k] * self.dt,
-                                     -c.integral_limit, c.integral_limit)
+                self._i[k] = np.clip(
+                    self._i[k] + err[k] * self.dt, -c.integral_limit, c.integral_limit
+                )
         return Control(np.array([v, w]), {"e_along": e_along, "e_heading": e_head})

@@ -22,15 +22,24 @@ from mjnav.types import Plan, Scene
 from mjnav.world import Shape, clearance_grid
 
 _SQRT2 = math.sqrt(2.0)
-_MOVES = ((1, 0, 1.0), (-1, 0, 1.0), (0, 1, 1.0), (0, -1, 1.0),
-          (1, 1, _SQRT2), (1, -1, _SQRT2), (-1, 1, _SQRT2), (-1, -1, _SQRT2))
+_MOVES = (
+    (1, 0, 1.0),
+    (-1, 0, 1.0),
+    (0, 1, 1.0),
+    (0, -1, 1.0),
+    (1, 1, _SQRT2),
+    (1, -1, _SQRT2),
+    (-1, 1, _SQRT2),
+    (-1, -1, _SQRT2),
+)
 INFLATION_COST = 8.0  # cost multiplier of a cell in the soft margin [-]
 SWEPT_COST = 30.0  # cost multiplier where a moving obstacle is heading, near the start [-]
 ESCAPE_RADIUS = 0.5  # [m] beyond the margin around the start, swept cells stay passable
 
 
-def astar_grid(cost: np.ndarray, start: tuple[int, int], goal: tuple[int, int]
-               ) -> list[tuple[int, int]]:
+def astar_grid(
+    cost: np.ndarray, start: tuple[int, int], goal: tuple[int, int]
+) -> list[tuple[int, int]]:
     """8-connected A* on a (rows, cols) cost grid; ``inf`` marks a blocked cell.
 
     A move costs its length times the cost of the cell entered. Octile heuristic (admissible
@@ -85,15 +94,15 @@ class AStarPlanner:
 
     name = "astar"
 
-    def __init__(self, cfg: AStarConfig, robot: RobotConfig, dt: float, max_range: float
-                 ) -> None:
+    def __init__(self, cfg: AStarConfig, robot: RobotConfig, dt: float, max_range: float) -> None:
         self.cfg = cfg
         self.robot = robot
         self.dt = dt
         self.max_range = max_range
 
-    def grid(self, scene: Scene, start: np.ndarray | None = None
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def grid(
+        self, scene: Scene, start: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(xs, ys, clearance, cost) of the scene: cell centres [m] and the A* cost grid.
 
         Where a moving obstacle is heading is blocked too, except near ``start``, where it is
@@ -143,12 +152,16 @@ class AStarPlanner:
 
         s, goal = cell(pose[:2]), cell(scene.target)
         if cost[s] == np.inf:
-            raise StartOccupied(f"start ({pose[0]:.2f}, {pose[1]:.2f}) m is within the robot "
-                                f"radius of an obstacle (clearance {clearance[s]:.3f} m)")
+            raise StartOccupied(
+                f"start ({pose[0]:.2f}, {pose[1]:.2f}) m is within the robot "
+                f"radius of an obstacle (clearance {clearance[s]:.3f} m)"
+            )
         if cost[goal] == np.inf:
-            raise GoalOccupied(f"goal ({scene.target[0]:.2f}, {scene.target[1]:.2f}) m is within"
-                               f" the robot radius of an obstacle (clearance "
-                               f"{clearance[goal]:.3f} m)")
+            raise GoalOccupied(
+                f"goal ({scene.target[0]:.2f}, {scene.target[1]:.2f}) m is within"
+                f" the robot radius of an obstacle (clearance "
+                f"{clearance[goal]:.3f} m)"
+            )
         cells = astar_grid(cost, s, goal)
         pts = np.array([[xs[c], ys[r]] for r, c in cells])
         pts[0], pts[-1] = pose[:2], scene.target
@@ -156,8 +169,17 @@ class AStarPlanner:
             pts = shortcut(pts, lambda p: cost[cell(p)], res)
         times, states, commands = time_path(pts, pose, t, self.cfg.cruise_speed, self.dt)
         wall = time.perf_counter() - t_start
-        return make_plan(self.name, times, states, commands, scene, self.max_range, wall,
-                         grid_cells=int(cost.size), path_cells=len(cells))
+        return make_plan(
+            self.name,
+            times,
+            states,
+            commands,
+            scene,
+            self.max_range,
+            wall,
+            grid_cells=int(cost.size),
+            path_cells=len(cells),
+        )
 
 
 def shortcut(pts: np.ndarray, cost_at, res: float) -> np.ndarray:
@@ -169,7 +191,7 @@ def shortcut(pts: np.ndarray, cost_at, res: float) -> np.ndarray:
     while i < n - 1:
         j = n - 1
         while j > i + 1:
-            limit = max(cost_at(p) for p in pts[i:j + 1])
+            limit = max(cost_at(p) for p in pts[i : j + 1])
             if _segment_ok(pts[i], pts[j], cost_at, res, limit):
                 break
             j -= 1

@@ -18,8 +18,13 @@ class Planner(Protocol):
     def plan(self, pose: np.ndarray, t: float, scene: Scene) -> Plan: ...
 
 
-def time_path(points: np.ndarray, pose: np.ndarray, t0: float, speed: float, dt: float,
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def time_path(
+    points: np.ndarray,
+    pose: np.ndarray,
+    t0: float,
+    speed: float,
+    dt: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Time a geometric path at constant ``speed``: samples every ``dt``.
 
     Returns (times (N+1,), states (N+1, 3), commands (N, 2)). The first state is ``pose``;
@@ -46,11 +51,26 @@ def time_path(points: np.ndarray, pose: np.ndarray, t0: float, speed: float, dt:
     return times, states, commands
 
 
-def make_plan(planner: str, times: np.ndarray, states: np.ndarray, commands: np.ndarray,
-              scene: Scene, max_range: float, wall_time_s: float, **info: object) -> Plan:
+def make_plan(
+    planner: str,
+    times: np.ndarray,
+    states: np.ndarray,
+    commands: np.ndarray,
+    scene: Scene,
+    max_range: float,
+    wall_time_s: float,
+    **info: object,
+) -> Plan:
     """Assemble a `Plan` with its predicted measurements and the Table 2/4 figures."""
     y = measure_along(states, scene.target, scene.obstacles, max_range)
     length = float(np.linalg.norm(np.diff(states[:, :2], axis=0), axis=1).sum())
     terminal = float(np.hypot(*(states[-1, :2] - scene.target)))
-    return Plan(times, states, commands, y, planner, wall_time_s,
-                {"predicted_distance_m": length, "predicted_terminal_error_m": terminal, **info})
+    return Plan(
+        times,
+        states,
+        commands,
+        y,
+        planner,
+        wall_time_s,
+        {"predicted_distance_m": length, "predicted_terminal_error_m": terminal, **info},
+    )

@@ -30,8 +30,9 @@ def wheel_limited(u: np.ndarray, robot: RobotConfig) -> np.ndarray:
 class KinematicPlant:
     """Explicit-Euler unicycle (eq. 52) stepped at the control period ``dt`` [s]."""
 
-    def __init__(self, robot: RobotConfig, world: World, disturbance: Disturbance,
-                 dt: float) -> None:
+    def __init__(
+        self, robot: RobotConfig, world: World, disturbance: Disturbance, dt: float
+    ) -> None:
         self.robot = robot
         self.world = world
         self.disturbance = disturbance
@@ -61,14 +62,17 @@ class KinematicPlant:
             else:
                 dx = noise * self.dt
         x, y, th = self._pose
-        self._pose = np.array([
-            x + self.dt * vel[0] * np.cos(th) + dx[0],
-            y + self.dt * vel[0] * np.sin(th) + dx[1],
-            wrap_angle(th + self.dt * vel[1]),
-        ])
+        self._pose = np.array(
+            [
+                x + self.dt * vel[0] * np.cos(th) + dx[0],
+                y + self.dt * vel[0] * np.sin(th) + dx[1],
+                wrap_angle(th + self.dt * vel[1]),
+            ]
+        )
         self._t = round(self._t + self.dt, 9)
-        return PlantState(self._t, self._pose.copy(), vel, self._collided(),
-                          {"disturbance": noise.tolist()})
+        return PlantState(
+            self._t, self._pose.copy(), vel, self._collided(), {"disturbance": noise.tolist()}
+        )
 
     def close(self) -> None:
         pass

@@ -20,11 +20,17 @@ class TruthSensing:
 
     def sense(self, state: PlantState) -> Perception:
         t = state.t
-        scene = Scene(t, self.world.target_position(t), tuple(self.world.obstacles_at(t)),
-                      self.world.bounds, self.world.obstacle_velocities(t))
+        scene = Scene(
+            t,
+            self.world.target_position(t),
+            tuple(self.world.obstacles_at(t)),
+            self.world.bounds,
+            self.world.obstacle_velocities(t),
+        )
         y = measure(state.pose, scene.target, scene.obstacles, self.cfg.max_range)
         noise = self.rng.standard_normal(4) * np.array(
-            [self.cfg.noise_distance, self.cfg.noise_bearing] * 2)
+            [self.cfg.noise_distance, self.cfg.noise_bearing] * 2
+        )
         y = y + noise
         y[0], y[2] = max(y[0], 0.0), float(np.clip(y[2], 0.0, self.cfg.max_range))
         y[1], y[3] = wrap_angle(y[1]), wrap_angle(y[3])
