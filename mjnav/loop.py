@@ -63,6 +63,7 @@ class Episode:
     references: list[np.ndarray] = field(default_factory=list)
     velocities: list[np.ndarray] = field(default_factory=list)
     control_ms: list[float] = field(default_factory=list)
+    tracker_info: list[dict[str, Any]] = field(default_factory=list)  # Control.info per step
     plans: list[Plan] = field(default_factory=list)
     events: list[dict[str, Any]] = field(default_factory=list)
     wall_time_s: float = 0.0
@@ -170,7 +171,11 @@ def run_episode(
         tic = time.perf_counter()
         control = nav.tracker.track(seen.pose, state.t, plan)
         control_ms = 1e3 * (time.perf_counter() - tic)
-        state = nav.plant.step(control.u)
+        for ev in control.events:
+            log.event(
+                ev.get("event", "tracker"), state.t, **{k: v for k, v in ev.items() if k != "event"}
+            )
+        state = nav.plant.step(control.u, brake=control.brake)
         seen = nav.sensing.sense(state)
         delta = deviation(plan, seen, state.t, loop)
         ref = plan.state_at(state.t)  # the planned state at the time the pose is reached
@@ -179,6 +184,7 @@ def run_episode(
         ep.references.append(ref)
         ep.velocities.append(state.velocity)
         ep.control_ms.append(control_ms)
+        ep.tracker_info.append(control.info)
         log.step(
             {
                 "k": k,
@@ -202,7 +208,10 @@ def run_episode(
             log.event("collision", state.t, pose=state.pose)
             ep.outcome = "collided"
             break
-        if delta >= loop.delta_bound:
+        if control.replan:
+            reason = "tracker"
+            log.event("replan", state.t, reason="tracker")
+        elif delta >= loop.delta_bound:
             reason = "delta"
             log.event("replan", state.t, reason="delta", delta=delta)
         elif blocked_ahead(plan, seen, state.t, loop.check_ahead, cfg.robot.radius):

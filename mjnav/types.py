@@ -115,7 +115,15 @@ class Plan:
 
 @dataclass(frozen=True)
 class Control:
-    """A tracker's output: the command and what it wants logged."""
+    """A tracker's output: the command, what it wants logged, and its requests to the loop.
+
+    ``brake`` asks for a safe stop this period (the wheels stop, as inside beta); ``replan``
+    asks the loop for a new plan (a tracker that keeps failing); ``events`` are logged as run
+    events (``{"event": name, ...}``), e.g. each rung of a solver-failure ladder.
+    """
 
     u: np.ndarray  # [m/s, rad/s]
     info: dict[str, Any] = field(default_factory=dict)
+    brake: bool = False
+    replan: bool = False
+    events: tuple[dict[str, Any], ...] = ()

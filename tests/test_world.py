@@ -183,7 +183,7 @@ def test_path_stop(t, expected):
     ("t", "expected"),
     [(0.0, (0.0, 0.0)), (5.0, (3.0, 2.0)), (7.0, (3.0, 4.0)), (8.0, (3.0, 3.0)),
      (11.0, (3.0, 0.0)), (12.0, (2.0, 0.0)), (14.0, (0.0, 0.0)), (15.0, (1.0, 0.0)),
-     (22.0, (3.0, 4.0)), (23.5, (3.0, 2.5))],
+     (22.0, (3.0, 3.0)), (23.5, (3.0, 1.5))],
 )
 def test_path_pingpong(t, expected):
     path = PathConfig(waypoints=L_PATH, speed=1.0, mode="pingpong")
@@ -244,7 +244,7 @@ def _world() -> World:
         ((5.0, 2.5), 0.0, 0.5, 0),  # circle below its centre
         ((5.2, 4.0), 0.0, -0.8, 0),  # inside the circle
         ((2.0, 5.2), 0.0, 0.3, 2),  # the moving circle at its first waypoint
-        ((5.0, 2.8), 10.0, -0.3, 2),  # moving circle at (5, 2) after 5 m; inside it
+        ((5.0, 2.2), 10.0, -0.3, 2),  # moving circle at (5, 2) after 5 m; inside it
     ],
 )
 def test_clearance_includes_walls(p, t, dist, idx):
@@ -322,10 +322,12 @@ def test_world_target_and_flags():
 
 
 def test_nearest_obstacle_excludes_walls():
-    d, point, idx = _world().nearest_obstacle(np.array([0.5, 3.0]), 10.0)
-    # the moving circle is at (5, 2) at t = 10; the wall (0.5 m) is ignored
-    expected = math.hypot(4.5, 1.0) - 0.5
+    w = _world()
+    p = np.array([3.0, 1.0])
+    assert w.clearance(p, 10.0) == (pytest.approx(1.0, abs=1e-12), -1)  # the south wall
+    d, point, idx = w.nearest_obstacle(p, 10.0)
+    # the moving circle is at (5, 2) at t = 10, sqrt(5) m from p
     assert idx == 2
-    assert d == pytest.approx(expected, abs=1e-12)
-    np.testing.assert_allclose(point, np.array([5.0, 2.0]) + 0.5 * np.array([-4.5, 1.0]) /
-                               math.hypot(4.5, 1.0), atol=1e-12)
+    assert d == pytest.approx(math.sqrt(5.0) - 0.5, abs=1e-12)
+    toward = np.array([-2.0, -1.0]) / math.sqrt(5.0)
+    np.testing.assert_allclose(point, np.array([5.0, 2.0]) + 0.5 * toward, atol=1e-12)
