@@ -203,6 +203,8 @@ class LoopConfig:
         " (ours, beside eq. 19; 0 disables)",
         ge=0,
     )
+    brake_on_entry: bool = _f(False, "brake as soon as the robot is within beta, instead of "
+                              "when the current plan ends within beta (Algorithm 1)")
     max_plan_failures: int = _f(20, "consecutive failed plans before the run gives up", ge=1)
 
 

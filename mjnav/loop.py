@@ -9,6 +9,12 @@
             update Delta (eq. 18)
     brake inside beta
 
+As in Algorithm 1, the beta test is the outer loop's: it is made whenever the inner tracking
+loop ends (the plan ran out, Delta left its bound, the plan is blocked, the tracker asked), so
+the robot follows its plan to the plan's end before it brakes; a plan that ends within beta
+of the target ends the run with the plan's terminal error (Tables 2 and 4).
+``loop.brake_on_entry = true`` brakes as soon as the robot is within beta instead.
+
 Components meet the loop through one verb each; the loop never reads ground truth except to
 log it and to detect collisions and the time limit.
 """
@@ -141,7 +147,8 @@ def run_episode(
     reason: str | None = "start"
     failures, k = 0, 0
     while True:
-        if seen.y[0] <= loop.beta:  # inside beta: brake (Algorithm 1, section 5.1)
+        inner_done = reason is not None or loop.brake_on_entry
+        if inner_done and seen.y[0] <= loop.beta:  # inside beta: brake (Alg. 1, sec. 5.1)
             log.event("brake", state.t, d_g=float(seen.y[0]))
             state = nav.plant.step(np.zeros(2), brake=True)
             ep.outcome = "reached"
