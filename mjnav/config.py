@@ -123,8 +123,31 @@ class DisturbanceConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
+class MujocoConfig:
+    """The MuJoCo vehicle (models/diffbot): its firmware wheel loop and the video options.
+
+    Physics runs at the model's 2 ms timestep; the firmware's wheel-speed PI loop runs every
+    ``wheel_loop_period`` (50 Hz) on encoder-measured wheel speeds; ``loop.control_period`` must
+    be a whole number of wheel-loop periods.
+    """
+
+    wheel_loop_period: float = _f(0.02, "[s] period of the vehicle's wheel-speed PI loop", gt=0)
+    kp: float = _f(
+        0.5, "[N m s/rad] wheel PI proportional gain (torque per wheel-speed error)", ge=0
+    )
+    ki: float = _f(5.0, "[N m/rad] wheel PI integral gain", ge=0)
+    video_camera: str = _f(
+        "top", "video camera: the arena from above or behind the robot", choices=("top", "chase")
+    )
+    video_width: int = _f(640, "[px] video frame width", ge=16, le=4096)
+    video_height: int = _f(480, "[px] video frame height", ge=16, le=4096)
+    video_fps: float = _f(30.0, "[1/s] video frames per simulated second", gt=0, le=240)
+
+
+@dataclass(frozen=True, kw_only=True)
 class PlantConfig:
     kind: str = _f("kinematic", "which plant", choices=("kinematic", "mujoco", "serial"))
+    mujoco: MujocoConfig = _nested(MujocoConfig, "the MuJoCo vehicle (plant.kind = mujoco)")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -152,10 +175,58 @@ class AStarConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
+class RFNNConfig:
+    """The RFNN planner (eqs. 4-19, 34-42). Defaults are Table 1's where the paper gives one."""
+
+    centers: tuple[tuple[float, float, float, float], tuple[float, float, float, float]] = _f(
+        ((0.0, 0.0, -math.pi / 2, -math.pi / 2), (10.0, 5.0, math.pi / 2, math.pi / 2)),
+        "Table 1 c: two rows of membership centres, columns in `column_order`",
+    )
+    sigma: tuple[float, float, float, float] = _f(
+        (2.5, 1.0, 1.0, 1.0), "Table 1 sigma: membership widths, columns in `column_order`", gt=0
+    )
+    column_order: str = _f(
+        "dg_do_thg_tho",
+        "how Table 1's columns map to the inputs: [d_g, d_o, theta_g, theta_o] (ours, see "
+        "method notes) or the order of eq. 53 [d_g, theta_g, d_o, theta_o]",
+        choices=("dg_do_thg_tho", "eq53"),
+    )
+    gamma: float = _f(0.3, "recurrent self-feedback weight of eq. 8 (Table 1)", ge=0, lt=1)
+    eta: tuple[float, float] = _f((0.3, 0.3), "output bound of eq. 11 per output (Table 1)", gt=0)
+    starts: int = _f(8, "random initial weight sets tried per plan (eq. 42)", ge=1, le=64)
+    init_scale: float = _f(0.1, "std of the random initial weights", gt=0)
+    p0: float = _f(1.0, "initial EKF covariance P = p0 I", gt=0)
+    q_ekf: float = _f(1e-4, "EKF process noise Q = q_ekf I (eq. 15)", ge=0)
+    speed: float = _f(0.6, "[m/s] reference speed of the progress observation", gt=0)
+    turn_rate: float = _f(1.5, "[rad/s] reference turn rate of the heading observations", gt=0)
+    threat_distance: float = _f(
+        1.2,
+        "[m] an obstacle surface closer than this, ahead, brings in the obstacle constraint",
+        gt=0,
+    )
+    safe_clearance: float = _f(
+        0.2, "[m] wanted gap between the footprint and an obstacle surface", ge=0
+    )
+    terminal_radius: float = _f(0.2, "[m] a plan ends this close to the target", gt=0)
+    max_steps: int = _f(600, "longest plan [steps]", ge=1)
+    time_budget: float = _f(0.5, "[s] t of eq. 17: a plan taking longer is a failure", gt=0)
+    predict_moving: float = _f(
+        3.0,
+        "[s] moving obstacles are extrapolated along their velocity this long in the "
+        "rollout (0: the snapshot)",
+        ge=0,
+    )
+    updates_per_step: int = _f(
+        1, "EKF updates of the weights before each rollout step is taken", ge=1, le=10
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
 class PlannerConfig:
     kind: str = _f("astar", "which planner", choices=("astar", "rfnn", "opti"))
     dt: float = _f(0.2, "[s] time step of a plan", gt=0)
     astar: AStarConfig = _nested(AStarConfig, "A* options")
+    rfnn: RFNNConfig = _nested(RFNNConfig, "RFNN options")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -203,8 +274,11 @@ class LoopConfig:
         " (ours, beside eq. 19; 0 disables)",
         ge=0,
     )
-    brake_on_entry: bool = _f(False, "brake as soon as the robot is within beta, instead of "
-                              "when the current plan ends within beta (Algorithm 1)")
+    brake_on_entry: bool = _f(
+        False,
+        "brake as soon as the robot is within beta, instead of "
+        "when the current plan ends within beta (Algorithm 1)",
+    )
     max_plan_failures: int = _f(20, "consecutive failed plans before the run gives up", ge=1)
 
 
@@ -387,8 +461,9 @@ def load_config(scenario: str, overrides: list[str] | None = None) -> Config:
     """Load a built-in scenario by name or a TOML file by path, apply ``--set`` overrides."""
     src, raw = _read_source(scenario)
     raw = apply_overrides(raw, overrides or [])
-    if "name" not in raw.get("scenario", {}):
-        raw.setdefault("scenario", {})["name"] = Path(scenario).stem
+    meta = raw.setdefault("scenario", {})
+    if isinstance(meta, dict) and "name" not in meta:  # else _build says "expected a table"
+        meta["name"] = Path(scenario).stem
     return config_from_dict(raw, src)
 
 
@@ -408,7 +483,7 @@ def validate_world(cfg: Config, source: str) -> None:
     world = World(cfg.world)
     r = cfg.robot.radius
     sx, sy, _ = w.start
-    tx, ty = world.target_position(0.0)
+    tx, ty = (float(v) for v in world.target_position(0.0))
     for label, key, (px, py) in (
         ("start", "world.start", (sx, sy)),
         ("target", "world.target.position", (tx, ty)),

@@ -25,8 +25,7 @@ def test_hand_computed_rotated_and_offset_pose():
     y = measure(np.array([1.0, 1.0, PI / 2]), np.array([4.0, 5.0]), [obstacle], 10.0)
     d_o = math.hypot(1.0, 4.0) - 1.0
     theta_o = math.atan2(4.0, -1.0) - PI / 2
-    np.testing.assert_allclose(y, [5.0, math.atan2(4.0, 3.0) - PI / 2, d_o, theta_o],
-                               atol=1e-12)
+    np.testing.assert_allclose(y, [5.0, math.atan2(4.0, 3.0) - PI / 2, d_o, theta_o], atol=1e-12)
 
 
 @pytest.mark.parametrize(
@@ -57,15 +56,23 @@ def test_target_exactly_behind_is_plus_pi(heading, target):
 
 
 def test_obstacle_exactly_behind_is_plus_pi():
-    y = measure(np.array([0.0, 0.0, 0.0]), np.array([5.0, 0.0]),
-                [Shape("circle", -3.0, 0.0, radius=1.0)], 10.0)
+    y = measure(
+        np.array([0.0, 0.0, 0.0]),
+        np.array([5.0, 0.0]),
+        [Shape("circle", -3.0, 0.0, radius=1.0)],
+        10.0,
+    )
     assert y[2] == pytest.approx(2.0, abs=1e-12)
     assert y[3] == PI
 
 
 def test_distance_to_surface_not_centre():
-    y = measure(np.array([0.0, 0.0, 0.0]), np.array([9.0, 9.0]),
-                [Shape("circle", 3.0, 0.0, radius=1.0)], 10.0)
+    y = measure(
+        np.array([0.0, 0.0, 0.0]),
+        np.array([9.0, 9.0]),
+        [Shape("circle", 3.0, 0.0, radius=1.0)],
+        10.0,
+    )
     assert y[2] == pytest.approx(2.0, abs=1e-12)  # the centre is 3 m away
     assert y[3] == pytest.approx(0.0, abs=1e-12)
 
@@ -92,8 +99,10 @@ def test_nearest_of_several_obstacles():
     np.testing.assert_allclose(y, [1.0, 0.0, 2.5, -PI / 2], atol=1e-12)
 
 
-@pytest.mark.parametrize("obstacles", [[], [Shape("circle", 20.0, 0.0, radius=1.0)],
-                                       [Shape("box", 0.0, 12.0, hx=1.0, hy=1.0)]])
+@pytest.mark.parametrize(
+    "obstacles",
+    [[], [Shape("circle", 20.0, 0.0, radius=1.0)], [Shape("box", 0.0, 12.0, hx=1.0, hy=1.0)]],
+)
 def test_nothing_in_range(obstacles):
     y = measure(np.array([0.0, 0.0, 0.7]), np.array([3.0, 4.0]), obstacles, 10.0)
     np.testing.assert_allclose(y, [5.0, math.atan2(4.0, 3.0) - 0.7, 10.0, 0.0], atol=1e-12)
@@ -108,8 +117,12 @@ def test_max_range_cuts_off():
 
 
 def test_inside_an_obstacle_gives_zero_distance():
-    y = measure(np.array([0.2, 0.0, 0.0]), np.array([5.0, 0.0]),
-                [Shape("circle", 0.0, 0.0, radius=1.0)], 10.0)
+    y = measure(
+        np.array([0.2, 0.0, 0.0]),
+        np.array([5.0, 0.0]),
+        [Shape("circle", 0.0, 0.0, radius=1.0)],
+        10.0,
+    )
     assert y[2] == 0.0
     assert y[3] == pytest.approx(0.0, abs=1e-12)  # the nearest surface point is (1, 0)
 

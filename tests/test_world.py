@@ -152,12 +152,14 @@ def test_closest_point_hand_computed():
     box = Shape("box", 1.0, -1.0, hx=2.0, hy=1.0, yaw=math.pi / 6)
     # outside beyond the corner -> the corner
     np.testing.assert_allclose(
-        box.closest_point(*_local_to_world(box, 4.0, 3.0)), _local_to_world(box, 2.0, 1.0),
+        box.closest_point(*_local_to_world(box, 4.0, 3.0)),
+        _local_to_world(box, 2.0, 1.0),
         atol=1e-12,
     )
     # inside, nearest the -x face -> projected onto it
     np.testing.assert_allclose(
-        box.closest_point(*_local_to_world(box, -1.9, 0.2)), _local_to_world(box, -2.0, 0.2),
+        box.closest_point(*_local_to_world(box, -1.9, 0.2)),
+        _local_to_world(box, -2.0, 0.2),
         atol=1e-12,
     )
     circle = Shape("circle", 1.0, 2.0, radius=0.5)
@@ -171,8 +173,16 @@ L_PATH = ((0.0, 0.0), (3.0, 0.0), (3.0, 4.0))  # 3 m then 4 m: 7 m open, 12 m cl
 
 @pytest.mark.parametrize(
     ("t", "expected"),
-    [(-1.0, (0.0, 0.0)), (0.0, (0.0, 0.0)), (2.0, (2.0, 0.0)), (3.0, (3.0, 0.0)),
-     (5.0, (3.0, 2.0)), (7.0, (3.0, 4.0)), (10.0, (3.0, 4.0)), (1000.0, (3.0, 4.0))],
+    [
+        (-1.0, (0.0, 0.0)),
+        (0.0, (0.0, 0.0)),
+        (2.0, (2.0, 0.0)),
+        (3.0, (3.0, 0.0)),
+        (5.0, (3.0, 2.0)),
+        (7.0, (3.0, 4.0)),
+        (10.0, (3.0, 4.0)),
+        (1000.0, (3.0, 4.0)),
+    ],
 )
 def test_path_stop(t, expected):
     path = PathConfig(waypoints=L_PATH, speed=1.0, mode="stop")
@@ -181,9 +191,18 @@ def test_path_stop(t, expected):
 
 @pytest.mark.parametrize(
     ("t", "expected"),
-    [(0.0, (0.0, 0.0)), (5.0, (3.0, 2.0)), (7.0, (3.0, 4.0)), (8.0, (3.0, 3.0)),
-     (11.0, (3.0, 0.0)), (12.0, (2.0, 0.0)), (14.0, (0.0, 0.0)), (15.0, (1.0, 0.0)),
-     (22.0, (3.0, 3.0)), (23.5, (3.0, 1.5))],
+    [
+        (0.0, (0.0, 0.0)),
+        (5.0, (3.0, 2.0)),
+        (7.0, (3.0, 4.0)),
+        (8.0, (3.0, 3.0)),
+        (11.0, (3.0, 0.0)),
+        (12.0, (2.0, 0.0)),
+        (14.0, (0.0, 0.0)),
+        (15.0, (1.0, 0.0)),
+        (22.0, (3.0, 3.0)),
+        (23.5, (3.0, 1.5)),
+    ],
 )
 def test_path_pingpong(t, expected):
     path = PathConfig(waypoints=L_PATH, speed=1.0, mode="pingpong")
@@ -192,8 +211,15 @@ def test_path_pingpong(t, expected):
 
 @pytest.mark.parametrize(
     ("t", "expected"),
-    [(0.0, (0.0, 0.0)), (5.0, (3.0, 2.0)), (7.0, (3.0, 4.0)), (10.0, (1.2, 1.6)),
-     (12.0, (0.0, 0.0)), (13.0, (1.0, 0.0)), (29.0, (3.0, 2.0))],
+    [
+        (0.0, (0.0, 0.0)),
+        (5.0, (3.0, 2.0)),
+        (7.0, (3.0, 4.0)),
+        (10.0, (1.2, 1.6)),
+        (12.0, (0.0, 0.0)),
+        (13.0, (1.0, 0.0)),
+        (29.0, (3.0, 2.0)),
+    ],
 )
 def test_path_loop(t, expected):
     path = PathConfig(waypoints=L_PATH, speed=1.0, mode="loop")
@@ -228,8 +254,7 @@ def _world() -> World:
                 ObstacleConfig(
                     shape="circle",
                     radius=0.5,
-                    path=PathConfig(waypoints=((2.0, 6.0), (5.0, 2.0)), speed=0.5,
-                                    mode="pingpong"),
+                    path=PathConfig(waypoints=((2.0, 6.0), (5.0, 2.0)), speed=0.5, mode="pingpong"),
                 ),
             ),
         )
@@ -314,9 +339,7 @@ def test_world_target_and_flags():
     assert len(w.static_obstacles()) == 2
     np.testing.assert_array_equal(w.target_position(5.0), (9.0, 7.0))
     moving_target = World(
-        WorldConfig(
-            target=TargetConfig(path=PathConfig(waypoints=L_PATH, speed=1.0, mode="stop"))
-        )
+        WorldConfig(target=TargetConfig(path=PathConfig(waypoints=L_PATH, speed=1.0, mode="stop")))
     )
     np.testing.assert_allclose(moving_target.target_position(5.0), (3.0, 2.0), atol=1e-12)
 

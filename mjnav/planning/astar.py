@@ -124,7 +124,9 @@ class AStarPlanner:
                 near = np.hypot(gx - start[0], gy - start[1]) < margin + ESCAPE_RADIUS
                 cost[in_way & near] = SWEPT_COST
         cost[clearance < margin] = np.maximum(cost[clearance < margin], INFLATION_COST)
-        cost[clearance < self.robot.radius] = np.inf
+        # a cell is lethal when any point within half a diagonal of its centre could be: the
+        # clearance is 1-Lipschitz, so a path through free cells keeps the footprint clear
+        cost[clearance < self.robot.radius + res * np.sqrt(0.5)] = np.inf
         return xs, ys, clearance, cost
 
     def _swept(self, scene: Scene) -> list[Shape]:
@@ -141,9 +143,9 @@ class AStarPlanner:
         return shapes
 
     def plan(self, pose: np.ndarray, t: float, scene: Scene) -> Plan:
-        t_start = time.perf_counter()
-        xs, ys, clearance, cost = self.grid(scene, pose[:2])
         res = self.cfg.resolution
+        t_start = time.perf_counter()
+        xs, ys, _, cost = self.grid(scene, pose[:2])
 
         def cell(p: np.ndarray) -> tuple[int, int]:
             c = int(np.clip(np.floor((p[0] - scene.bounds[0]) / res), 0, len(xs) - 1))
@@ -151,23 +153,31 @@ class AStarPlanner:
             return r, c
 
         s, goal = cell(pose[:2]), cell(scene.target)
-        if cost[s] == np.inf:
-            raise StartOccupied(
-                f"start ({pose[0]:.2f}, {pose[1]:.2f}) m is within the robot "
-                f"radius of an obstacle (clearance {clearance[s]:.3f} m)"
+        for label, p, c, exc in (
+            ("start", pose[:2], s, StartOccupied),
+            ("goal", scene.target, goal, GoalOccupied),
+        ):
+            if cost[c] < np.inf:
+                continue
+            true = float(
+                clearance_grid(np.array([p[0]]), np.array([p[1]]), scene.bounds, scene.obstacles)[
+                    0, 0
+                ]
             )
-        if cost[goal] == np.inf:
-            raise GoalOccupied(
-                f"goal ({scene.target[0]:.2f}, {scene.target[1]:.2f}) m is within"
-                f" the robot radius of an obstacle (clearance "
-                f"{clearance[goal]:.3f} m)"
-            )
+            if true < self.robot.radius:
+                raise exc(
+                    f"{label} ({p[0]:.2f}, {p[1]:.2f}) m is within the robot radius of an"
+                    f" obstacle (clearance {true:.3f} m)"
+                )
+            cost[c] = INFLATION_COST  # clear itself, only its cell's margin is not: leave it
         cells = astar_grid(cost, s, goal)
         pts = np.array([[xs[c], ys[r]] for r, c in cells])
         pts[0], pts[-1] = pose[:2], scene.target
         if self.cfg.smooth:
             pts = shortcut(pts, lambda p: cost[cell(p)], res)
-        times, states, commands = time_path(pts, pose, t, self.cfg.cruise_speed, self.dt)
+        times, states, commands = time_path(
+            pts, pose, t, self.cfg.cruise_speed, self.dt, self.robot.omega_max
+        )
         wall = time.perf_counter() - t_start
         return make_plan(
             self.name,

@@ -1,0 +1,49 @@
+"""EKF training of the RFNN weights, eqs. 12-16 with the r_k adaptation of eq. 41.
+
+The weights ``a`` (flattened, n = 32) are the filter state and ``P`` its covariance. With
+``O = d o^T / d a`` (n x m, eq. 16) and ``e = o - o_d`` (eq. 13):
+
+    eq. 14  K = P O [R + O^T P O]^-1
+    eq. 12  a <- a - K e
+    eq. 15  P <- Q + [I - K O^T] P
+    eq. 41  R = r I,  r = 1/2 (|e|^2 / (64 m) + 3 tr(O^T P O) / m)
+
+Batched over ``S`` weight sets; observation rows may be inactive (``mask`` False): their
+column of ``O`` and their residual are zero and they do not count in ``m``, which leaves the
+update exactly that of the active rows alone (R is diagonal).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def adapt_r(e: np.ndarray, O: np.ndarray, P: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """r_k of eq. 41, shape (S,). ``e`` (S, M), ``O`` (S, n, M), ``P`` (S, n, n)."""
+    OPO = np.einsum("snm,snk,skl->sml", O, P, O)
+    trace = np.einsum("smm->s", OPO)
+    m = np.maximum(m, 1)
+    return 0.5 * (np.sum(e * e, axis=1) / (64.0 * m) + 3.0 * trace / m)
+
+
+def ekf_update(
+    a: np.ndarray, P: np.ndarray, O: np.ndarray, e: np.ndarray, mask: np.ndarray, q: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One step of eqs. 12-15 for each of ``S`` filters.
+
+    ``a`` (S, n), ``P`` (S, n, n), ``O`` (S, n, M), ``e`` (S, M), ``mask`` (S, M) bool.
+    Returns the new ``a``, ``P`` and ``r`` (S,).
+    """
+    O = O * mask[:, None, :]
+    e = e * mask
+    m = mask.sum(axis=1)
+    r = adapt_r(e, O, P, m)
+    M = O.shape[2]
+    PO = P @ O  # (S, n, M)
+    H = np.einsum("snm,snk->smk", O, PO) + r[:, None, None] * np.eye(M)  # R + O^T P O
+    K = np.linalg.solve(H, PO.transpose(0, 2, 1)).transpose(0, 2, 1)  # P O H^-1 (H symmetric)
+    a_new = a - np.einsum("snm,sm->sn", K, e)  # eq. 12
+    n = P.shape[1]
+    P_new = q * np.eye(n) + P - K @ np.transpose(PO, (0, 2, 1))  # eq. 15: (I - K O^T) P
+    P_new = 0.5 * (P_new + np.transpose(P_new, (0, 2, 1)))  # keep it symmetric in floating point
+    return a_new, P_new, r

@@ -1,0 +1,161 @@
+"""mjnav.types.Plan: interpolation of states, commands and measurements."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mjnav.types import Plan, wrap_angle
+
+PI = math.pi
+
+
+def _plan() -> Plan:
+    """Two steps of 1 s: along +x, a quarter turn, then 2 m along +y."""
+    return Plan(
+        times=np.array([1.0, 2.0, 3.0]),
+        states=np.array([[0.0, 0.0, 0.0], [1.0, 0.0, PI / 2], [1.0, 2.0, PI]]),
+        commands=np.array([[1.0, PI / 2], [2.0, PI / 2]]),
+        measurements=np.array([[5.0, 0.4, 2.0, -1.0], [4.0, 0.8, 1.0, 1.0], [2.0, 1.2, 3.0, 0.0]]),
+        planner="test",
+        wall_time_s=0.0,
+    )
+
+
+def test_plan_properties():
+    p = _plan()
+    assert p.steps == 2
+    assert p.t_end == 3.0
+    assert p.length_m == pytest.approx(3.0, abs=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("t", "expected"),
+    [
+        (1.0, (0.0, 0.0, 0.0)),
+        (1.5, (0.5, 0.0, PI / 4)),
+        (1.25, (0.25, 0.0, PI / 8)),
+        (2.0, (1.0, 0.0, PI / 2)),
+        (2.25, (1.0, 0.5, 5 * PI / 8)),
+        (2.75, (1.0, 1.5, 7 * PI / 8)),
+        (3.0, (1.0, 2.0, PI)),
+    ],
+)
+def test_state_at_interpolates(t, expected):
+    np.testing.assert_allclose(_plan().state_at(t), expected, atol=1e-12)
+
+
+@pytest.mark.parametrize(("t", "row"), [(-5.0, 0), (0.999, 0), (3.001, 2), (100.0, 2)])
+def test_state_at_clips(t, row):
+    p = _plan()
+    np.testing.assert_array_equal(p.state_at(t), p.states[row])
+
+
+def test_state_at_returns_a_copy():
+    p = _plan()
+    s = p.state_at(1.0)
+    s[0] = 99.0
+    assert p.states[0, 0] == 0.0
+
+
+@pytest.mark.parametrize(
+    ("a", "expected"),
+    [(0.25, PI - 0.1), (0.5, PI), (0.75, -PI + 0.1), (1.0, -PI + 0.2)],
+)
+def test_heading_interpolates_across_the_seam(a, expected):
+    """From 180 - 11.5 degrees to -180 + 11.5 degrees is a 23 degree turn through +-pi, not a
+    337 degree turn through 0."""
+    p = Plan(
+        times=np.array([0.0, 1.0]),
+        states=np.array([[0.0, 0.0, PI - 0.2], [-1.0, 0.0, -PI + 0.2]]),
+        commands=np.array([[1.0, 0.4]]),
+        measurements=np.zeros((2, 4)),
+        planner="test",
+        wall_time_s=0.0,
+    )
+    th = p.state_at(a)[2]
+    assert -PI < th <= PI
+    assert wrap_angle(th - expected) == pytest.approx(0.0, abs=1e-12)
+    assert abs(th) > PI - 0.2 - 1e-12  # never swings through 0
+    assert p.state_at(a)[0] == pytest.approx(-a, abs=1e-12)
+
+
+def test_heading_interpolates_across_the_seam_the_other_way():
+    p = Plan(
+        times=np.array([0.0, 2.0]),
+        states=np.array([[0.0, 0.0, -PI + 0.1], [0.0, 0.0, PI - 0.3]]),
+        commands=np.array([[0.0, -0.2]]),
+        measurements=np.zeros((2, 4)),
+        planner="test",
+        wall_time_s=0.0,
+    )
+    assert p.state_at(1.0)[2] == pytest.approx(PI - 0.1, abs=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("t", "expected"),
+    [
+        (-1.0, (1.0, PI / 2)),  # before the start: the first command
+        (1.0, (1.0, PI / 2)),
+        (1.999, (1.0, PI / 2)),
+        (2.0, (2.0, PI / 2)),  # a step boundary starts the next command
+        (2.999, (2.0, PI / 2)),
+        (3.0, (0.0, 0.0)),  # the end: stop
+        (50.0, (0.0, 0.0)),
+    ],
+)
+def test_command_at(t, expected):
+    np.testing.assert_array_equal(_plan().command_at(t), expected)
+
+
+def test_command_at_empty_plan_is_zero():
+    p = Plan(np.array([0.0]), np.zeros((1, 3)), np.zeros((0, 2)), np.zeros((1, 4)), "t", 0.0)
+    np.testing.assert_array_equal(p.command_at(0.0), (0.0, 0.0))
+    np.testing.assert_array_equal(p.state_at(4.0), (0.0, 0.0, 0.0))
+
+
+@pytest.mark.parametrize(
+    ("t", "expected"),
+    [
+        (0.0, (5.0, 0.4, 2.0, -1.0)),  # clipped
+        (1.5, (4.5, 0.6, 1.5, 0.0)),
+        (2.5, (3.0, 1.0, 2.0, 0.5)),
+        (2.75, (2.5, 1.1, 2.5, 0.25)),
+        (9.0, (2.0, 1.2, 3.0, 0.0)),  # clipped
+    ],
+)
+def test_measurement_at(t, expected):
+    np.testing.assert_allclose(_plan().measurement_at(t), expected, atol=1e-12)
+
+
+def test_measurement_bearings_interpolate_across_the_seam():
+    p = Plan(
+        times=np.array([0.0, 1.0]),
+        states=np.zeros((2, 3)),
+        commands=np.zeros((1, 2)),
+        measurements=np.array([[4.0, PI - 0.2, 2.0, -PI + 0.1], [2.0, -PI + 0.2, 1.0, PI - 0.3]]),
+        planner="test",
+        wall_time_s=0.0,
+    )
+    m = p.measurement_at(0.75)
+    assert m[0] == pytest.approx(2.5, abs=1e-12)
+    assert m[2] == pytest.approx(1.25, abs=1e-12)
+    assert m[1] == pytest.approx(-PI + 0.1, abs=1e-12)
+    assert m[3] == pytest.approx(PI - 0.2, abs=1e-12)
+
+
+def test_single_state_plan_holds():
+    p = Plan(
+        np.array([2.0]),
+        np.array([[1.0, 2.0, 0.5]]),
+        np.zeros((0, 2)),
+        np.array([[3.0, 0.1, 4.0, -0.1]]),
+        "t",
+        0.0,
+    )
+    np.testing.assert_array_equal(p.state_at(0.0), (1.0, 2.0, 0.5))
+    np.testing.assert_array_equal(p.measurement_at(7.0), (3.0, 0.1, 4.0, -0.1))
+    assert p.steps == 0
+    assert p.length_m == 0.0
