@@ -11,7 +11,7 @@ from mjnav.build import build_navigator
 from mjnav.config import Config
 from mjnav.loop import run_episode
 from mjnav.metrics import aggregate, run_metrics
-from mjnav.plotting import plot_trajectory
+from mjnav.plotting import plot_tracking, plot_trajectory
 from mjnav.record import RunRecord, write_json
 
 
@@ -33,24 +33,31 @@ def run_seeds(
     out: Path,
     *,
     plot: bool = True,
+    video: bool = False,
     on_step: Callable[[float], None] | None = None,
     on_run: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
     """Run ``cfg`` once per seed under ``out``; ``summary.json`` is rewritten after each run,
-    so an interrupted batch keeps the runs it finished."""
+    so an interrupted batch keeps the runs it finished. ``video`` writes ``video.mp4`` (or
+    ``.avi``) per run through MuJoCo (`mjnav.sim.video`; check `gl_problem` first)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     summary = {**summary_header(cfg), "runs": [], "aggregate": {}}
+    nmpc_runs = []  # episodes for the NMPC's tracking figure (Figs. 8 and 11)
     for seed in seeds:
         run_dir = out / f"seed-{seed}"
         record = RunRecord(run_dir, cfg, seed)
         try:
             nav = build_navigator(cfg, seed)
+            if video and hasattr(nav.plant, "record_frames"):
+                nav.plant.record_frames(cfg.plant.mujoco.video_fps)
             try:
                 ep = run_episode(cfg, nav, record, on_step=on_step)
             finally:
                 nav.plant.close()
             metrics = run_metrics(cfg, ep, seed)
+            if plot and cfg.tracker.kind == "nmpc":
+                nmpc_runs.append(ep)
             if plot:
                 plot_trajectory(
                     cfg,
@@ -59,6 +66,10 @@ def run_seeds(
                     f"{cfg.scenario.name}  {cfg.planner.kind}+{cfg.tracker.kind}  "
                     f"{cfg.disturbance.model}  seed {seed}: {ep.outcome}",
                 )
+            if video:
+                from mjnav.sim.video import write_episode_video  # imports MuJoCo
+
+                write_episode_video(cfg, ep, nav.plant, run_dir / "video.mp4")
             record.finish(metrics)
         finally:
             record.close()
@@ -67,4 +78,13 @@ def run_seeds(
         write_json(out / "summary.json", summary)
         if on_run:
             on_run(metrics)
+    if nmpc_runs:
+        plot_tracking(
+            cfg,
+            nmpc_runs,
+            out / "tracking.png",
+            f"{cfg.scenario.name}  {cfg.planner.kind}+nmpc  {cfg.disturbance.model}  "
+            f"learning {'on' if cfg.tracker.learning.enabled else 'off'}",
+            seeds=list(seeds),
+        )
     return summary

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from mjnav.config import Config
-from mjnav.control import PIDTracker
+from mjnav.control import NMPCTracker, PIDTracker
 from mjnav.disturbance import Disturbance
 from mjnav.errors import NotAvailableError
 from mjnav.loop import Navigator
@@ -20,17 +20,15 @@ from mjnav.sensing import TruthSensing
 from mjnav.world import World
 
 AVAILABLE = {
-    "plant": ("kinematic",),
+    "plant": ("kinematic", "mujoco"),
     "planner": ("astar",),
-    "tracker": ("pid",),
+    "tracker": ("pid", "nmpc"),
     "sensing": ("truth",),
 }
 COMING = {
-    ("plant", "mujoco"): "M4",
     ("plant", "serial"): "M7",
     ("planner", "rfnn"): "M2",
     ("planner", "opti"): "M6",
-    ("tracker", "nmpc"): "M3",
     ("sensing", "lidar"): "M5",
 }
 
@@ -48,6 +46,10 @@ def check_available(cfg: Config) -> None:
                 f"--{part} {kind}: not available yet (arrives with {ms}); available: "
                 + ", ".join(AVAILABLE[part])
             )
+    if cfg.plant.kind == "mujoco":  # control period, geometry: fail before anything runs
+        from mjnav.plants.mujoco import check_config
+
+        check_config(cfg)
 
 
 def component_rngs(seed: int) -> dict[str, np.random.Generator]:
@@ -63,8 +65,20 @@ def build_navigator(cfg: Config, seed: int) -> Navigator:
     rngs = component_rngs(seed)
     world = World(cfg.world)
     dt = cfg.loop.control_period
-    plant = KinematicPlant(cfg.robot, world, Disturbance(cfg.disturbance, rngs["disturbance"]), dt)
+    disturbance = Disturbance(cfg.disturbance, rngs["disturbance"])
+    if cfg.plant.kind == "mujoco":
+        from mjnav.plants.mujoco import MujocoPlant  # imports MuJoCo only when asked for
+
+        plant = MujocoPlant(cfg, disturbance)
+    else:
+        plant = KinematicPlant(cfg.robot, world, disturbance, dt)
     sensing = TruthSensing(cfg.sensing, world, rngs["sensing"])
     planner = AStarPlanner(cfg.planner.astar, cfg.robot, cfg.planner.dt, cfg.sensing.max_range)
-    tracker = PIDTracker(cfg.tracker.pid, cfg.robot, dt)
+    if cfg.tracker.kind == "nmpc":
+        # the constraints' obstacles: with truth sensing the world is what the robot senses
+        tracker = NMPCTracker(
+            cfg.tracker.nmpc, cfg.tracker.learning, cfg.robot, dt, obstacles=world.obstacles_at
+        )
+    else:
+        tracker = PIDTracker(cfg.tracker.pid, cfg.robot, dt)
     return Navigator(plant=plant, sensing=sensing, planner=planner, tracker=tracker, fallback=None)

@@ -61,7 +61,7 @@ def _parser() -> argparse.ArgumentParser:
         "--video",
         action=argparse.BooleanOptionalAction,
         default=None,
-        help="write an MP4 of each run (MuJoCo plant)",
+        help="write video.mp4 of each run, rendered in MuJoCo (default: on with --plant mujoco)",
     )
     r.add_argument("--no-plot", action="store_true", help="skip the trajectory PNG")
 
@@ -69,6 +69,22 @@ def _parser() -> argparse.ArgumentParser:
 
     e = sub.add_parser("experiment", help="reproduce one of the paper's tables")
     e.add_argument("name", help="table2 | table3 | table4 | table5 | plants")
+    e.add_argument(
+        "--scenario", action="append", help="scenario name or .toml (repeatable; default: all)"
+    )
+    e.add_argument("--seeds", type=int, default=5, help="number of seeds (default 5)")
+    e.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    e.add_argument("--disturbance", default="d1", help="none | d1 | d2 | custom (default d1)")
+    e.add_argument("--out", type=Path, help="output directory (default runs/<name>-<time>)")
+    e.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="K=V",
+        help="override a config field for every run",
+    )
+    e.add_argument("--no-plot", action="store_true", help="skip the plots")
     return p
 
 
@@ -110,6 +126,22 @@ def print_table(summary: dict[str, Any], stream: Any = None) -> None:
         print("  ".join(c.rjust(w) for c, w in zip(row, widths, strict=True)), file=stream)
 
 
+def _video_wanted(flag: bool | None, plant: str) -> bool:
+    """``--video`` / ``--no-video``; neither: video with the MuJoCo plant. Without usable GL,
+    an asked-for video is an error and a default one a one-line warning (the run goes on)."""
+    if not (plant == "mujoco" if flag is None else flag):
+        return False
+    from mjnav.sim.video import gl_problem  # imports MuJoCo, sets MUJOCO_GL first
+
+    problem = gl_problem()
+    if problem is None:
+        return True
+    if flag:
+        raise UserError(f"--video: {problem}")
+    print(f"mjnav: warning: no video: {problem}", file=sys.stderr)
+    return False
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from mjnav.batch import run_seeds  # heavy imports only when running
 
@@ -117,10 +149,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise UserError(f"--seeds {args.seeds}: need at least 1")
     cfg = load_config(args.scenario, _overrides(args))
     check_available(cfg)
-    if args.video:
-        raise NotAvailableError(
-            "--video: not available yet (arrives with M4, the MuJoCo plant); use --no-video"
-        )
+    video = _video_wanted(args.video, cfg.plant.kind)
     out = args.out or Path("runs") / f"{cfg.scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     seeds = list(range(args.seed, args.seed + args.seeds))
 
@@ -145,7 +174,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         steps.reset()
 
     try:
-        summary = run_seeds(cfg, seeds, out, plot=not args.no_plot, on_step=on_step, on_run=on_run)
+        summary = run_seeds(
+            cfg, seeds, out, plot=not args.no_plot, video=video, on_step=on_step, on_run=on_run
+        )
     finally:
         steps.close()
         bar.close()
@@ -155,7 +186,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         f"disturbance={cfg.disturbance.model}"
     )
     print_table(summary)
-    print(f"wrote {out / 'summary.json'} and {len(seeds)} run record(s) under {out}")
+    videos = " with video" if video else ""
+    print(f"wrote {out / 'summary.json'} and {len(seeds)} run record(s){videos} under {out}")
     return 0
 
 
@@ -168,6 +200,10 @@ def cmd_scenarios(_: argparse.Namespace) -> int:
 
 
 def cmd_experiment(args: argparse.Namespace) -> int:
+    if args.name == "plants":
+        from mjnav.experiments_plants import main as plants
+
+        return plants(args)
     raise NotAvailableError(f"experiment {args.name}: not available yet (arrives with M6)")
 
 

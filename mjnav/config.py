@@ -136,6 +136,9 @@ class MujocoConfig:
         0.5, "[N m s/rad] wheel PI proportional gain (torque per wheel-speed error)", ge=0
     )
     ki: float = _f(5.0, "[N m/rad] wheel PI integral gain", ge=0)
+    integral_band: float = _f(
+        0.02, "[m/s] the PI integrates only while the rim-speed error is within this band", gt=0
+    )
     video_camera: str = _f(
         "top", "video camera: the arena from above or behind the robot", choices=("top", "chase")
     )
@@ -192,11 +195,17 @@ class RFNNConfig:
         choices=("dg_do_thg_tho", "eq53"),
     )
     gamma: float = _f(0.3, "recurrent self-feedback weight of eq. 8 (Table 1)", ge=0, lt=1)
+    consequent: str = _f(
+        "sum_abs",
+        "the factor of eq. 9: the paper's sum of the inputs, the sum of their magnitudes (ours:"
+        " never cancels), or 1",
+        choices=("sum", "sum_abs", "constant"),
+    )
     eta: tuple[float, float] = _f((0.3, 0.3), "output bound of eq. 11 per output (Table 1)", gt=0)
     starts: int = _f(8, "random initial weight sets tried per plan (eq. 42)", ge=1, le=64)
     init_scale: float = _f(0.1, "std of the random initial weights", gt=0)
-    p0: float = _f(1.0, "initial EKF covariance P = p0 I", gt=0)
-    q_ekf: float = _f(1e-4, "EKF process noise Q = q_ekf I (eq. 15)", ge=0)
+    p0: float = _f(1000.0, "initial EKF covariance P = p0 I", gt=0)
+    q_ekf: float = _f(10.0, "EKF process noise Q = q_ekf I (eq. 15), keeps P from collapsing", ge=0)
     speed: float = _f(0.6, "[m/s] reference speed of the progress observation", gt=0)
     turn_rate: float = _f(1.5, "[rad/s] reference turn rate of the heading observations", gt=0)
     threat_distance: float = _f(
@@ -217,7 +226,7 @@ class RFNNConfig:
         ge=0,
     )
     updates_per_step: int = _f(
-        1, "EKF updates of the weights before each rollout step is taken", ge=1, le=10
+        3, "EKF updates of the weights before each rollout step is taken", ge=1, le=10
     )
 
 
@@ -244,9 +253,90 @@ class PIDConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
+class NMPCConfig:
+    """Tube NMPC of eqs. 20-25 (section 3.2.1); the conventions are in mjnav/control/nmpc.py."""
+
+    horizon: int = _f(20, "[steps] N, the prediction horizon", ge=1)
+    dt: float = _f(0.0, "[s] NMPC step; 0: the control period", ge=0)
+    solver: str = _f(
+        "auto", "NLP solver; auto: fatrop if CasADi has it, else ipopt", choices=("auto", "fatrop", "ipopt")
+    )
+    q_position: float = _f(25.0, "[1/m^2] Q on the position error (eq. 22; 25:15:1, sec. 5.2)", gt=0)
+    r_linear: float = _f(15.0, "[s^2/m^2] R on the linear-velocity deviation (eq. 22)", gt=0)
+    r_angular: float = _f(1.0, "[s^2/rad^2] R on the angular-velocity deviation (eq. 22)", gt=0)
+    q_heading: float = _f(
+        1.0, "[1/rad^2] Q on the heading error, as 2(1 - cos e) (ours: the paper gives none)", ge=0
+    )
+    terminal_scale: float = _f(
+        1.5,
+        "[-] c in (d/alpha) Q_f = c P, P the LQ cost-to-go; eq. 25 holds on the tube for "
+        "c >= 1.28 with the default weights (ours)",
+        ge=1,
+    )
+    design_speed: float = _f(
+        0.5, "[m/s] reference speed at which the terminal cost of eq. 25 is designed", gt=0
+    )
+    tube_radius: float = _f(
+        0.1, "[m] the tube level d of eq. 24 is J_min of a lateral offset this large", gt=0
+    )
+    accel_max: float = _f(1.5, "[m/s^2] bound on |dv/dt| between NMPC steps", gt=0)
+    alpha_max: float = _f(6.0, "[rad/s^2] bound on |domega/dt| between NMPC steps", gt=0)
+    allow_reverse: bool = _f(True, "allow v < 0 (down to -v_max)")
+    obstacles: int = _f(3, "[-] nearest obstacles taken as constraints (0: none)", ge=0)
+    obstacle_margin: float = _f(0.02, "[m] clearance kept beyond the robot radius", ge=0)
+    boxes: str = _f(
+        "skip",
+        "box obstacles: skipped (the plan's inflation keeps clear) or their bounding circle",
+        choices=("skip", "bounding_circle"),
+    )
+    max_iter: int = _f(50, "[-] solver iteration limit per step", ge=1)
+    max_cpu_time: float = _f(0.0, "[s] solver time limit per step (0: none)", ge=0)
+    violation_tol: float = _f(
+        1e-5, "[m, rad, m/s] a solution is applied only if no constraint is violated by more", gt=0
+    )
+    max_failures: int = _f(
+        3, "[steps] consecutive failures before a safe stop and a replan request", ge=1
+    )
+    warm_start: bool = _f(True, "start each solve from the shifted previous solution")
+
+
+@dataclass(frozen=True, kw_only=True)
+class LearningConfig:
+    """PD-type iterative learning of the disturbance (eqs. 26-33); see mjnav/control/ilc.py."""
+
+    enabled: bool = _f(True, "learn the disturbance and add the estimate to the NMPC model")
+    window: int = _f(10, "[steps] k, the length of the moving window (Fig. 4)", ge=2)
+    lambda_f: float = _f(1.0, "[-] forgetting factor of eq. 30 (Table 1: 0.9)", ge=0, le=1)
+    lambda_p: float = _f(0.002, "[-] proportional gain of eq. 30 (Table 1: 0.1)", ge=0)
+    lambda_d: float = _f(0.15, "[-] derivative gain of eq. 30 (Table 1: 3)", ge=0)
+    space: str = _f(
+        "velocity",
+        "the estimate: body velocity [m/s, rad/s] added to u, or a world-frame state rate "
+        "[m/s, m/s, rad/s] added to the state derivative",
+        choices=("velocity", "state"),
+    )
+    error: str = _f(
+        "prediction",
+        "e of eq. 31: sigma predicted by the model with the estimate minus sigma measured, or "
+        "sigma_d = 0 (e = x - z, the paper's literal reading)",
+        choices=("prediction", "tracking"),
+    )
+    gain_units: str = _f(
+        "step",
+        "eq. 30's gains act on sigma per NMPC step (dimensionless) or per second ([1/s])",
+        choices=("step", "second"),
+    )
+    estimate_limit: float = _f(
+        1.0, "[m/s, rad/s] an estimate larger than this is dropped (reset, logged)", gt=0
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
 class TrackerConfig:
     kind: str = _f("pid", "which tracker", choices=("pid", "nmpc"))
     pid: PIDConfig = _nested(PIDConfig, "PID options")
+    nmpc: NMPCConfig = _nested(NMPCConfig, "tube NMPC options")
+    learning: LearningConfig = _nested(LearningConfig, "iterative learning options")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -37,6 +37,8 @@ from mjnav.record import RunRecord
 from mjnav.sensing.base import Sensing
 from mjnav.types import Perception, Plan, wrap_angle
 
+STOPPED_SPEED = 1e-3  # [m/s, rad/s] "stopped": the brake holds until then; the success test
+
 
 def deviation(plan: Plan, seen: Perception, t: float, loop: LoopConfig) -> float:
     """Delta of eq. 18: quadratic form of planned minus measured y, Q_Delta switched by
@@ -151,6 +153,17 @@ def run_episode(
         if inner_done and seen.y[0] <= loop.beta:  # inside beta: brake (Alg. 1, sec. 5.1)
             log.event("brake", state.t, d_g=float(seen.y[0]))
             state = nav.plant.step(np.zeros(2), brake=True)
+            # a dynamic plant coasts: hold the brake until stopped, in simulated time
+            while (
+                not state.collided
+                and np.abs(state.velocity).max() > STOPPED_SPEED
+                and state.t < limit - 1e-9
+            ):
+                state = nav.plant.step(np.zeros(2), brake=True)
+            if state.collided:
+                log.event("collision", state.t, pose=state.pose)
+                ep.outcome = "collided"
+                break
             ep.outcome = "reached"
             break
         if state.t >= limit - 1e-9:

@@ -7,10 +7,8 @@ from typing import Any
 import numpy as np
 
 from mjnav.config import Config
-from mjnav.loop import Episode
+from mjnav.loop import STOPPED_SPEED, Episode
 from mjnav.world import World
-
-STOPPED_SPEED = 1e-3  # [m/s, rad/s] "stopped" for the success test
 
 
 def run_metrics(cfg: Config, ep: Episode, seed: int) -> dict[str, Any]:
@@ -52,7 +50,22 @@ def run_metrics(cfg: Config, ep: Episode, seed: int) -> dict[str, Any]:
         "plan_time_s_total": float(sum(p.wall_time_s for p in ep.plans)),
         "control_time_ms_p50": float(np.percentile(ms, 50)),
         "control_time_ms_p99": float(np.percentile(ms, 99)),
+        **_tracker_metrics(ep),
     }
+
+
+def _tracker_metrics(ep: Episode) -> dict[str, Any]:
+    """``tube_exits`` (steps with J_min above the tube level, eq. 24) and the solver's time,
+    for trackers that report them in ``Control.info`` (the NMPC)."""
+    out: dict[str, Any] = {}
+    flags = [i["in_tube"] for i in ep.tracker_info if "in_tube" in i]
+    if flags:
+        out["tube_exits"] = int(sum(not f for f in flags))
+    ms = [i["solve_ms"] for i in ep.tracker_info if i.get("solve_ms") is not None]
+    if ms:
+        out["solve_time_ms_p50"] = float(np.percentile(ms, 50))
+        out["solve_time_ms_p99"] = float(np.percentile(ms, 99))
+    return out
 
 
 def _tracking_errors(ep: Episode) -> np.ndarray:

@@ -83,3 +83,80 @@ def plot_trajectory(cfg: Config, ep: Episode, path: Path, title: str = "") -> Pa
     fig.savefig(path)
     plt.close(fig)
     return path
+
+
+def injected_mean(cfg: Config) -> np.ndarray:
+    """[m/s, rad/s] (or [m, m] with ``enters = "state"``) mean of the injected disturbance."""
+    from mjnav.disturbance import PRESETS
+
+    d = cfg.disturbance
+    return np.asarray(d.mean if d.model == "custom" else PRESETS[d.model][0], dtype=float)
+
+
+def plot_tracking(
+    cfg: Config, episodes: list[Episode], path: Path, title: str = "", seeds: list[int] | None = None
+) -> Path:
+    """Tube NMPC over several runs: the position error band (Fig. 8a), the learned disturbance
+    estimate against the injected mean (Fig. 11), and J_min against the tube level (eq. 24)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(3, 1, figsize=(7.0, 8.0), dpi=110, sharex=True)
+    ax_err, ax_est, ax_j = axes
+    bias = injected_mean(cfg)
+    space = cfg.tracker.learning.space
+    errs = []
+    for i, ep in enumerate(episodes):
+        if not ep.poses:
+            continue
+        t = np.array(ep.times)
+        p, r = np.array(ep.poses), np.array(ep.references)
+        e = np.hypot(p[:, 0] - r[:, 0], p[:, 1] - r[:, 1])
+        errs.append(e)
+        ax_err.plot(t, e, lw=0.6, alpha=0.6, color="tab:blue")
+        est = [x.get("estimate") for x in ep.tracker_info]
+        if est and est[0] is not None:
+            est = np.array(est, dtype=float)
+            labels = ("v", "omega") if space == "velocity" else ("x", "y", "theta")
+            for j in range(est.shape[1]):
+                ax_est.plot(
+                    t,
+                    est[:, j],
+                    lw=0.6,
+                    alpha=0.6,
+                    color=f"C{j}",
+                    label=f"estimate {labels[j]}" if i == 0 else None,
+                )
+        jmin = [x.get("J_min") for x in ep.tracker_info]
+        jmin = np.array([np.nan if v is None else v for v in jmin], dtype=float)
+        ax_j.semilogy(t, np.maximum(jmin, 1e-6), lw=0.6, alpha=0.6, color="tab:purple")
+        if i == 0 and ep.tracker_info and "tube_level" in ep.tracker_info[0]:
+            ax_j.axhline(ep.tracker_info[0]["tube_level"], color="k", ls="--", lw=1, label="d")
+    if errs:
+        n = min(len(e) for e in errs)
+        stack = np.array([e[:n] for e in errs])
+        t = np.array(next(ep.times for ep in episodes if ep.poses))[:n]
+        ax_err.fill_between(t, stack.min(axis=0), stack.max(axis=0), color="tab:blue", alpha=0.2)
+        ax_err.plot(t, stack.mean(axis=0), color="tab:red", lw=1.2, label="mean")
+    ax_err.axhline(cfg.tracker.nmpc.tube_radius, color="k", ls=":", lw=1, label="tube radius")
+    ax_err.set_ylabel("position error [m]")
+    ax_err.legend(loc="upper right", fontsize=8)
+    if space == "velocity" and cfg.disturbance.enters == "velocity":
+        ax_est.axhline(bias[0], color="C0", ls="--", lw=1.2, label="injected mean v")
+        ax_est.axhline(bias[1], color="C1", ls="--", lw=1.2, label="injected mean omega")
+    ax_est.set_ylabel("estimate [m/s, rad/s]" if space == "velocity" else "estimate [m/s, rad/s]")
+    ax_est.legend(loc="upper right", fontsize=8)
+    ax_j.set_ylabel("J_min")
+    ax_j.set_xlabel("t [s]")
+    ax_j.legend(loc="upper right", fontsize=8)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    runs = f" ({len(episodes)} runs)" if seeds is None else f" (seeds {seeds[0]}..{seeds[-1]})"
+    fig.suptitle((title or cfg.scenario.name) + runs, fontsize=10)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path)
+    plt.close(fig)
+    return path

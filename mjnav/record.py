@@ -11,6 +11,7 @@ Layout of ``<out>/seed-<S>/``:
 
 from __future__ import annotations
 
+import importlib.metadata
 import json
 import platform
 import sys
@@ -43,10 +44,11 @@ def to_jsonable(x: Any) -> Any:
 def versions() -> dict[str, str]:
     out = {"mjnav": mjnav.__version__, "python": platform.python_version(), "numpy": np.__version__}
     for name in ("mujoco", "casadi"):
+        # from the installed metadata: importing mujoco here would fix its GL backend before
+        # mjnav.sim sets MUJOCO_GL (and costs a second for nothing)
         try:
-            mod = __import__(name)
-            out[name] = getattr(mod, "__version__", "unknown")
-        except ImportError:  # pragma: no cover - both are dependencies
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:  # pragma: no cover - dependencies
             out[name] = "not installed"
     return out
 

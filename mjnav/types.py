@@ -16,8 +16,7 @@ from mjnav.world import Shape
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
     """Wrap to (-pi, pi]."""
-    w = np.mod(np.asarray(a, dtype=float) + np.pi, 2 * np.pi) - np.pi
-    w = np.where(w == -np.pi, np.pi, w)
+    w = np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2 * np.pi)
     return float(w) if np.ndim(w) == 0 else w
 
 

@@ -10,6 +10,12 @@ from mjnav.types import Perception, PlantState, Scene, wrap_angle
 from mjnav.world import World
 
 
+def scene_at(world: World, t: float) -> Scene:
+    """The world as it is at time ``t``: what truth sensing gives the navigator."""
+    return Scene(t, world.target_position(t), tuple(world.obstacles_at(t)), world.bounds,
+                 world.obstacle_velocities(t))
+
+
 class TruthSensing:
     """Ground-truth pose and scene; y of eq. 53 with Gaussian noise if configured."""
 
@@ -20,13 +26,7 @@ class TruthSensing:
 
     def sense(self, state: PlantState) -> Perception:
         t = state.t
-        scene = Scene(
-            t,
-            self.world.target_position(t),
-            tuple(self.world.obstacles_at(t)),
-            self.world.bounds,
-            self.world.obstacle_velocities(t),
-        )
+        scene = scene_at(self.world, t)
         y = measure(state.pose, scene.target, scene.obstacles, self.cfg.max_range)
         noise = self.rng.standard_normal(4) * np.array(
             [self.cfg.noise_distance, self.cfg.noise_bearing] * 2

@@ -1,107 +1,139 @@
-"""Batched geometry for the RFNN rollout: nearest obstacle surface, its gradient, walls.
+"""Batched geometry for the RFNN rollout: obstacle surfaces, their gradients, walls.
 
 For points ``p`` (S, 2) against the scene's obstacles (circles and rotated boxes), optionally
 moved along their velocities by a time offset ``tau`` (moving obstacles extrapolated in the
-rollout). Gives the surface distance ``d``, the unit normal ``n`` (surface -> point, so
-``d d / d p = n``) and the *anchor* of the bearing: the bearing to the nearest surface point
-is ``atan2(-n)``, whose gradient with respect to ``p`` is that of the bearing to a fixed
-point (the circle's centre, or the box's corner) or zero on a box face.
+rollout). `surfaces` gives, for every obstacle, the surface distance ``d``, the unit normal
+``n`` (surface -> point, so ``d d / d p = n``) and the *anchor* of the bearing: the bearing to
+the nearest surface point is ``atan2(-n)``, whose gradient with respect to ``p`` is that of
+the bearing to a fixed point (a circle's centre, a box's corner), or zero on a box's face.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
 from mjnav.types import Scene
 
 
+@dataclass(frozen=True)
+class Surface:
+    """One obstacle's surface seen from each point (arrays over the leading axes)."""
+
+    d: np.ndarray  # [m] signed surface distance
+    n: np.ndarray  # unit normal, surface -> point (..., 2)
+    anchor: np.ndarray  # point whose bearing has the same gradient (..., 2)
+    anchored: np.ndarray  # False where the bearing's gradient is zero (a box face)
+
+
 class SceneGeometry:
     def __init__(self, scene: Scene, predict_horizon: float) -> None:
-        circles = [(i, o) for i, o in enumerate(scene.obstacles) if o.kind == "circle"]
-        boxes = [(i, o) for i, o in enumerate(scene.obstacles) if o.kind == "box"]
-        vel = (
-            scene.velocities
-            if scene.velocities is not None
-            else np.zeros((len(scene.obstacles), 2))
-        )
+        obs = scene.obstacles
+        vel = scene.velocities if scene.velocities is not None else np.zeros((len(obs), 2))
+        self.n = len(obs)
         self.horizon = predict_horizon
-        self.cc = np.array([[o.cx, o.cy] for _, o in circles]).reshape(-1, 2)
-        self.cr = np.array([o.radius for _, o in circles])
-        self.cv = np.array([vel[i] for i, _ in circles]).reshape(-1, 2)
-        self.bc = np.array([[o.cx, o.cy] for _, o in boxes]).reshape(-1, 2)
-        self.bh = np.array([[o.hx, o.hy] for _, o in boxes]).reshape(-1, 2)
-        self.byaw = np.array([o.yaw for _, o in boxes])
-        self.bv = np.array([vel[i] for i, _ in boxes]).reshape(-1, 2)
+        self.c = np.array([[o.cx, o.cy] for o in obs]).reshape(-1, 2)
+        self.v = np.asarray(vel, dtype=float).reshape(-1, 2)
+        self.is_box = np.array([o.kind == "box" for o in obs], dtype=bool)
+        self.r = np.array([o.radius if o.kind == "circle" else 0.0 for o in obs])
+        self.h = np.array([[o.hx, o.hy] for o in obs]).reshape(-1, 2)
+        yaw = np.array([o.yaw if o.kind == "box" else 0.0 for o in obs])
+        self.cos, self.sin = np.cos(yaw), np.sin(yaw)
         self.bounds = scene.bounds
-        self.empty = len(scene.obstacles) == 0
 
-    def _shift(self, tau: float) -> float:
-        return min(max(tau, 0.0), self.horizon)
+    def centers(self, tau: float) -> np.ndarray:
+        return self.c + min(max(tau, 0.0), self.horizon) * self.v
 
-    def nearest(
-        self, p: np.ndarray, tau: float = 0.0
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(d (S,), n (S, 2), anchor (S, 2), anchored (S,) bool) of the nearest obstacle.
-
-        With no obstacle, ``d`` is +inf.
-        """
+    def surfaces(self, p: np.ndarray, tau: float = 0.0) -> Surface:
+        """Every obstacle seen from points ``p`` (S, 2): arrays (S, N[, 2])."""
         S = p.shape[0]
-        best = np.full(S, np.inf)
-        normal = np.zeros((S, 2))
-        normal[:, 0] = 1.0
-        anchor = np.zeros((S, 2))
-        anchored = np.zeros(S, dtype=bool)
-        s = self._shift(tau)
-        if len(self.cr):
-            c = self.cc + s * self.cv  # (Nc, 2)
-            diff = p[:, None, :] - c[None]  # (S, Nc, 2)
-            dist = np.hypot(diff[..., 0], diff[..., 1])
-            d = dist - self.cr[None]
-            j = np.argmin(d, axis=1)
-            rows = np.arange(S)
-            dj = d[rows, j]
-            take = dj < best
-            best = np.where(take, dj, best)
-            nj = diff[rows, j] / np.maximum(dist[rows, j], 1e-12)[:, None]
-            normal = np.where(take[:, None], nj, normal)
-            anchor = np.where(take[:, None], c[j], anchor)
-            anchored = np.where(take, True, anchored)
-        if len(self.byaw):
-            c = self.bc + s * self.bv
-            cos, sin = np.cos(self.byaw), np.sin(self.byaw)
-            dx = p[:, None, 0] - c[None, :, 0]
-            dy = p[:, None, 1] - c[None, :, 1]
-            lx, ly = cos * dx + sin * dy, -sin * dx + cos * dy  # (S, Nb)
-            qx, qy = np.abs(lx) - self.bh[:, 0], np.abs(ly) - self.bh[:, 1]
-            ox, oy = np.maximum(qx, 0.0), np.maximum(qy, 0.0)
-            outside = np.hypot(ox, oy)
-            d = outside + np.minimum(np.maximum(qx, qy), 0.0)
-            j = np.argmin(d, axis=1)
-            rows = np.arange(S)
-            dj = d[rows, j]
-            take = dj < best
-            best = np.where(take, dj, best)
-            # normal in the box frame, then rotated to the world
-            sx, sy = np.sign(lx[rows, j]), np.sign(ly[rows, j])
-            oxj, oyj, outj = ox[rows, j], oy[rows, j], outside[rows, j]
-            inside = outj <= 1e-12
-            face_x = qx[rows, j] >= qy[rows, j]
-            nlx = np.where(inside, np.where(face_x, sx, 0.0), sx * oxj / np.maximum(outj, 1e-12))
-            nly = np.where(inside, np.where(face_x, 0.0, sy), sy * oyj / np.maximum(outj, 1e-12))
-            cj, sj = cos[j], sin[j]
-            nj = np.stack([cj * nlx - sj * nly, sj * nlx + cj * nly], axis=1)
-            corner = (oxj > 0) & (oyj > 0)
-            hx, hy = self.bh[j, 0], self.bh[j, 1]
-            ax_l, ay_l = sx * hx, sy * hy
-            anc = np.stack([c[j, 0] + cj * ax_l - sj * ay_l, c[j, 1] + sj * ax_l + cj * ay_l], 1)
-            normal = np.where(take[:, None], nj, normal)
-            anchor = np.where(take[:, None], anc, anchor)
-            anchored = np.where(take, corner, anchored)
-        return best, normal, anchor, anchored
+        if self.n == 0:
+            z = np.zeros((S, 0))
+            return Surface(z, np.zeros((S, 0, 2)), np.zeros((S, 0, 2)), z.astype(bool))
+        c = self.centers(tau)
+        dx = p[:, None, 0] - c[None, :, 0]
+        dy = p[:, None, 1] - c[None, :, 1]
+        # circles
+        dist = np.hypot(dx, dy)
+        safe = np.maximum(dist, 1e-12)
+        d_c, nx_c, ny_c = dist - self.r, dx / safe, dy / safe
+        # boxes, in their own frame
+        lx, ly = self.cos * dx + self.sin * dy, -self.sin * dx + self.cos * dy
+        qx, qy = np.abs(lx) - self.h[:, 0], np.abs(ly) - self.h[:, 1]
+        ox, oy = np.maximum(qx, 0.0), np.maximum(qy, 0.0)
+        out = np.hypot(ox, oy)
+        d_b = out + np.minimum(np.maximum(qx, qy), 0.0)
+        sx, sy = np.where(lx >= 0, 1.0, -1.0), np.where(ly >= 0, 1.0, -1.0)
+        inside = out <= 1e-12
+        face_x = qx >= qy
+        so = np.maximum(out, 1e-12)
+        nlx = np.where(inside, np.where(face_x, sx, 0.0), sx * ox / so)
+        nly = np.where(inside, np.where(face_x, 0.0, sy), sy * oy / so)
+        nx_b, ny_b = self.cos * nlx - self.sin * nly, self.sin * nlx + self.cos * nly
+        ax_l, ay_l = sx * self.h[:, 0], sy * self.h[:, 1]
+        anc_bx = c[None, :, 0] + self.cos * ax_l - self.sin * ay_l
+        anc_by = c[None, :, 1] + self.sin * ax_l + self.cos * ay_l
+        box = self.is_box[None]
+        d = np.where(box, d_b, d_c)
+        n = np.stack([np.where(box, nx_b, nx_c), np.where(box, ny_b, ny_c)], axis=-1)
+        anchor = np.stack([np.where(box, anc_bx, c[None, :, 0]),
+                           np.where(box, anc_by, c[None, :, 1])], axis=-1)
+        anchored = np.where(box, (ox > 0) & (oy > 0), True)
+        return Surface(d, n, anchor, anchored)
+
+    @staticmethod
+    def pick(surf: Surface, index: np.ndarray) -> Surface:
+        """Obstacle ``index[s]`` for each point s; index -1 gives d = +inf."""
+        S = surf.d.shape[0]
+        if surf.d.shape[1] == 0:
+            return Surface(np.full(S, np.inf), np.tile([1.0, 0.0], (S, 1)), np.zeros((S, 2)),
+                           np.zeros(S, dtype=bool))
+        rows = np.arange(S)
+        j = np.maximum(index, 0)
+        none = index < 0
+        return Surface(np.where(none, np.inf, surf.d[rows, j]), surf.n[rows, j],
+                       surf.anchor[rows, j], surf.anchored[rows, j] & ~none)
+
+    def nearest(self, p: np.ndarray, tau: float = 0.0) -> tuple[Surface, np.ndarray]:
+        """The nearest obstacle's surface and its index (-1 with no obstacle)."""
+        surf = self.surfaces(p, tau)
+        if self.n == 0:
+            return self.pick(surf, np.full(p.shape[0], -1)), np.full(p.shape[0], -1)
+        index = np.argmin(surf.d, axis=1)
+        return self.pick(surf, index), index
 
     def clearance(self, p: np.ndarray, tau: float = 0.0) -> np.ndarray:
         """[m] distance from the points to the nearest obstacle surface or arena wall."""
-        d = self.nearest(p, tau)[0]
         xmin, xmax, ymin, ymax = self.bounds
         wall = np.minimum.reduce([p[:, 0] - xmin, xmax - p[:, 0], p[:, 1] - ymin, ymax - p[:, 1]])
-        return np.minimum(d, wall)
+        if self.n == 0:
+            return wall
+        return np.minimum(self.surfaces(p, tau).d.min(axis=1), wall)
+
+    def first_blocking(self, p: np.ndarray, goal: np.ndarray, reach: np.ndarray, R: float,
+                       tau: float = 0.0, samples: int = 16,
+                       exclude: np.ndarray | None = None) -> np.ndarray:
+        """Index of the first obstacle that the straight segment from ``p`` toward ``goal``
+        (up to ``reach`` [m]) passes closer than ``R`` to; -1 if none. (S,)
+        ``exclude[s]`` (an index or -1) is ignored for point s."""
+        S = p.shape[0]
+        if self.n == 0:
+            return np.full(S, -1)
+        goal = np.broadcast_to(goal, p.shape)
+        g = goal - p
+        L = np.maximum(np.hypot(g[:, 0], g[:, 1]), 1e-9)
+        u = g / L[:, None]
+        fr = np.linspace(0.0, 1.0, samples)[1:]
+        pts = p[None] + (fr[:, None, None] * np.minimum(reach, L)[None, :, None]) * u[None]
+        d = self.surfaces(pts.reshape(-1, 2), tau).d.reshape(len(fr), S, self.n)
+        hit = d < R  # (K, S, N)
+        if exclude is not None:
+            hit &= np.arange(self.n)[None, None, :] != exclude[None, :, None]
+        any_hit = hit.any(axis=2)  # (K, S)
+        first_k = np.argmax(any_hit, axis=0)  # first sample that hits
+        blocked = any_hit.any(axis=0)
+        rows = np.arange(S)
+        # among obstacles hit at the first hitting sample, the one deepest in
+        dk = np.where(hit[first_k, rows], d[first_k, rows], np.inf)
+        return np.where(blocked, np.argmin(dk, axis=1), -1)

@@ -15,6 +15,12 @@ Table 1's ``c`` is read by columns [d_g, d_o, theta_g, theta_o] (``column_order 
 inputs beyond the span of their centres are saturated to it: a far target or an empty
 neighbourhood would otherwise make every rule fire ~0 and the output vanish.
 
+The literal eq. 9 sum (``consequent = "sum"``) vanishes where the signed bearings cancel the
+distances (e.g. d_g 0.66 m, d_o 2.15 m, theta_o -2.82 rad: the sum is 0); there the output and
+its gradient vanish together and the EKF stalls, a plan stopping short of its target. The
+default ``"sum_abs"`` (ours) sums the inputs' magnitudes, which vanishes only when every input
+does; ``"constant"`` is the zero-order TSK rule (w = a).
+
 Everything is batched over a leading axis ``S`` (one row per random initial weight set of
 eq. 42), so several rollouts cost about as much as one.
 """
@@ -58,10 +64,18 @@ class RFNN:
             self.centers[:, inp] = [cfg.centers[0][col], cfg.centers[1][col]]
             self.sigma[inp] = cfg.sigma[col]
         self.gamma = float(cfg.gamma)
+        self.consequent = cfg.consequent
         self.eta = np.asarray(cfg.eta, dtype=float)
         # distances (inputs 0 and 2) saturate to the span of their centres
         self.lo = np.array([self.centers[:, 0].min(), -np.inf, self.centers[:, 2].min(), -np.inf])
         self.hi = np.array([self.centers[:, 0].max(), np.inf, self.centers[:, 2].max(), np.inf])
+
+    def _total(self, x: np.ndarray) -> np.ndarray:
+        if self.consequent == "sum":
+            return x.sum(axis=1)
+        if self.consequent == "sum_abs":
+            return np.abs(x).sum(axis=1)
+        return np.ones(x.shape[0])
 
     def forward(self, y: np.ndarray, a: np.ndarray, s3_prev: np.ndarray) -> Layers:
         """``y`` (S, 4), ``a`` (S, 16, 2), ``s3_prev`` (S, 16) -> all layers."""
@@ -70,7 +84,7 @@ class RFNN:
         picked = s1[:, np.arange(N_IN)[None, :], RULES]  # (S, 16, 4)
         s2 = picked.prod(axis=2)
         s3 = (1.0 - self.gamma) * s2 + self.gamma * s3_prev
-        total = x.sum(axis=1)
+        total = self._total(x)
         s4 = total[:, None] * np.einsum("sr,sro->so", s3, a)
         out = s4 / (1.0 + self.eta * np.abs(s4))
         return Layers(x, s1, s2, s3, total, s4, out)

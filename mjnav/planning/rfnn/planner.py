@@ -31,8 +31,9 @@ row 1, heading: free:      o_1 = theta_g(z_{k+1})
     Turn until the nearest obstacle point lies on the tangent of a circle of radius R around
     it: the shortest way past it (abeam, +-pi/2, when the robot is at R). ``side`` is the one
     whose tangent heading is closer to the target's direction, kept while the threat lasts.
-    An obstacle *threatens* when its surface is within ``threat_distance`` of the footprint and
-    the straight segment toward the target passes closer than R to it.
+    The nearest obstacle *threatens* when its surface is within ``threat_distance`` of the
+    footprint and the straight segment toward the target passes closer than R to it (a farther
+    obstacle on that segment threatens when it becomes the nearest).
 
 row 2, clearance (one-sided, active when the step would end closer than R):
                            o_2 = d_o(z_{k+1})
@@ -55,7 +56,7 @@ import numpy as np
 
 from mjnav.config import RFNNConfig, RobotConfig
 from mjnav.errors import NoValidPath, PlannerTimedOut
-from mjnav.planning.rfnn.ekf import ekf_update
+from mjnav.planning.rfnn.ekf import ekf_update_factored
 from mjnav.planning.rfnn.geometry import SceneGeometry
 from mjnav.planning.rfnn.network import N_OUT, N_RULES, RFNN
 from mjnav.types import Plan, Scene, wrap_angle
@@ -68,15 +69,26 @@ class RFNNPlanFailed(NoValidPath):
     """No rollout reached the target clear of obstacles."""
 
 
+@dataclass(frozen=True)
+class Rollout:
+    """Every start's rollout: arrays indexed [step, start, ...]."""
+
+    states: np.ndarray  # (K+1, S, 3)
+    commands: np.ndarray  # (K, S, 2)
+    ys: np.ndarray  # (K+1, S, 4)
+    weights: np.ndarray  # (K+1, S, 32)
+    reached: np.ndarray  # (S,) bool
+    collided: np.ndarray  # (S,) bool
+
+
 @dataclass
 class _Context:
     """What the observation of one step needs, fixed during the EKF updates of the step."""
 
     z: np.ndarray  # (S, 3) z_k
     y: np.ndarray  # (S, 4) y_k
-    threat: np.ndarray  # (S,) bool
+    avoid: np.ndarray  # (S,) index of the threatening obstacle, -1 if none
     desired: np.ndarray  # (S, 3) o_d
-    clear_target: np.ndarray  # (S,) R
     tau: float  # [s] time of z_{k+1} since the plan's start (moving obstacles)
 
 
@@ -89,6 +101,7 @@ def _bearing_grad(p: np.ndarray, q: np.ndarray) -> np.ndarray:
 
 class RFNNPlanner:
     name = "rfnn"
+    GROUP_PASSES = 3  # obstacles on a tangent merged into the avoided group, at most
 
     def __init__(
         self,
@@ -111,95 +124,116 @@ class RFNNPlanner:
             self.w_max = 0.5 * robot.wheel_speed_max / robot.half_track
             self.v_max = min(robot.v_max, 0.5 * robot.wheel_speed_max)
         self.speed = min(cfg.speed, self.v_max)
+        # eq. 11 bounds the output by 1/eta: that bound is the output constraint, so it is
+        # mapped onto the plan's command limits (ours; the paper gives no units)
+        self.out_scale = np.asarray(cfg.eta) * np.array([self.v_max, self.w_max])
         self.R = robot.radius + cfg.safe_clearance
 
     # ------------------------------------------------------------------ measurement
-    def measure(self, geo: SceneGeometry, target: np.ndarray, z: np.ndarray, tau: float):
-        """y (S, 4) of eq. 53 for states ``z`` and the nearest-obstacle geometry."""
-        d, n, anchor, anchored = geo.nearest(z[:, :2], tau)
+    def measure(self, geo: SceneGeometry, target: np.ndarray, z: np.ndarray, tau: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """y (S, 4) of eq. 53 for states ``z``, and the index of the nearest obstacle."""
+        near, index = geo.nearest(z[:, :2], tau)
         g = target[None] - z[:, :2]
         dg = np.hypot(g[:, 0], g[:, 1])
         thg = wrap_angle(np.arctan2(g[:, 1], g[:, 0]) - z[:, 2])
-        far = ~np.isfinite(d) | (d > self.max_range)
-        do = np.where(far, self.max_range, np.maximum(d, 0.0))
-        tho = np.where(far, 0.0, wrap_angle(np.arctan2(-n[:, 1], -n[:, 0]) - z[:, 2]))
-        y = np.stack([dg, np.atleast_1d(thg), do, np.atleast_1d(tho)], axis=1)
-        return y, (n, anchor, anchored & ~far, far)
+        far = ~(near.d <= self.max_range)
+        do = np.where(far, self.max_range, np.maximum(near.d, 0.0))
+        tho = np.where(far, 0.0, wrap_angle(np.arctan2(-near.n[:, 1], -near.n[:, 0]) - z[:, 2]))
+        return np.stack([dg, thg, do, tho], axis=1), np.where(far, -1, index)
 
     # ------------------------------------------------------------------ observation
-    def observe(
-        self, ctx: _Context, z1: np.ndarray, geo: SceneGeometry, target: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def observe(self, ctx: _Context, z1: np.ndarray, geo: SceneGeometry, target: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """o (S, 3), d o / d z_{k+1} (S, 3, 3), mask (S, 3) for next states ``z1``."""
         S = z1.shape[0]
-        y1, (n, anchor, anchored, far) = self.measure(geo, target, z1, ctx.tau)
+        p1 = z1[:, :2]
+        surf = geo.surfaces(p1, ctx.tau)
+        near = geo.pick(surf, np.argmin(surf.d, axis=1)) if geo.n else geo.pick(
+            surf, np.full(S, -1))
+        avoid = geo.pick(surf, ctx.avoid)
         p0, th0 = ctx.z[:, :2], ctx.z[:, 2]
         h0 = np.stack([np.cos(th0), np.sin(th0)], axis=1)
         o = np.zeros((S, N_OBS))
         J = np.zeros((S, N_OBS, 3))
         # row 0: forward progress
-        o[:, 0] = np.sum((z1[:, :2] - p0) * h0, axis=1)
+        o[:, 0] = np.sum((p1 - p0) * h0, axis=1)
         J[:, 0, :2] = h0
-        # row 1: bearing to the target (free) or to the obstacle (threatened)
-        gb = _bearing_grad(z1[:, :2], np.broadcast_to(target, (S, 2)))
-        ob = np.where(anchored[:, None], _bearing_grad(z1[:, :2], anchor), 0.0)
-        o[:, 1] = np.where(ctx.threat, y1[:, 3], y1[:, 1])
-        J[:, 1, :2] = np.where(ctx.threat[:, None], ob, gb)
+        # row 1: bearing to the target (free) or to the avoided obstacle (threatened)
+        g = target[None] - p1
+        th_g = np.arctan2(g[:, 1], g[:, 0]) - z1[:, 2]
+        th_a = np.arctan2(-avoid.n[:, 1], -avoid.n[:, 0]) - z1[:, 2]
+        threat = ctx.avoid >= 0
+        o[:, 1] = np.where(threat, th_a, th_g)
+        grad_g = _bearing_grad(p1, np.broadcast_to(target, (S, 2)))
+        grad_a = np.where(avoid.anchored[:, None], _bearing_grad(p1, avoid.anchor), 0.0)
+        J[:, 1, :2] = np.where(threat[:, None], grad_a, grad_g)
         J[:, 1, 2] = -1.0
-        # row 2: clearance, one-sided
-        o[:, 2] = y1[:, 2]
-        J[:, 2, :2] = n
-        mask = np.ones((S, N_OBS), dtype=bool)
-        mask[:, 2] = (y1[:, 2] < ctx.clear_target) & ~far
-        # the residual of a bearing is wrapped; make o_1 continuous around o_d1
+        # the residual of a bearing is wrapped: put o_1 next to o_d1
         o[:, 1] = ctx.desired[:, 1] + wrap_angle(o[:, 1] - ctx.desired[:, 1])
+        # row 2: clearance to the nearest obstacle, one-sided
+        o[:, 2] = near.d
+        J[:, 2, :2] = near.n
+        mask = np.ones((S, N_OBS), dtype=bool)
+        mask[:, 2] = near.d < self.R
         return o, J, mask
 
-    def context(
-        self,
-        z: np.ndarray,
-        y: np.ndarray,
-        geo: SceneGeometry,
-        target: np.ndarray,
-        side: np.ndarray,
-        tau: float,
-    ) -> _Context:
-        """Threat test and desired observations o_d for the step from ``z`` (see module doc)."""
+    def context(self, z: np.ndarray, y: np.ndarray, geo: SceneGeometry, target: np.ndarray,
+                side: np.ndarray, side_of: np.ndarray, tau: float) -> _Context:
+        """Threat test and desired observations o_d for the step from ``z`` (see module doc).
+
+        ``side``/``side_of`` (S,) hold each start's chosen side and the obstacle it is for;
+        updated in place.
+        """
         S = z.shape[0]
-        dt, V, W, R = self.dt, self.speed, self.w_max, self.R
-        dg, thg, do, tho = y.T
-        threat = (do - self.robot.radius < self.cfg.threat_distance) & (do < self.max_range)
-        if threat.any():
-            # does the straight way to the target pass closer than R to an obstacle?
-            look = np.minimum(dg, do + self.cfg.threat_distance + R)
-            fr = np.linspace(0.0, 1.0, 12)[1:]
-            u = (target[None] - z[:, :2]) / np.maximum(dg, 1e-9)[:, None]
-            pts = z[None, :, :2] + (fr[:, None, None] * look[None, :, None]) * u[None]
-            dd = geo.nearest(pts.reshape(-1, 2), tau)[0].reshape(len(fr), S)
-            threat &= (dd < R).any(axis=0)
+        dt, W, R = self.dt, self.w_max, self.R
+        dg, thg, do, _ = y.T
+        V = np.minimum(self.speed, 0.5 * W * dg)  # turning radius <= d_g / 2 near the goal
+        reach = self.cfg.threat_distance + self.robot.radius + R
+        avoid = geo.first_blocking(z[:, :2], target, np.minimum(dg, reach + R), R, tau)
+        surf = geo.pick(geo.surfaces(z[:, :2], tau), avoid)
+        avoid = np.where(surf.d - self.robot.radius < self.cfg.threat_distance, avoid, -1)
+        threat = avoid >= 0
+        tha = wrap_angle(np.arctan2(-surf.n[:, 1], -surf.n[:, 0]) - z[:, 2])
+        da = np.where(threat, surf.d, np.inf)
         # side: +1 keeps the obstacle on the left (turn right), -1 on the right
-        new = threat & (side == 0)
-        side[new] = np.where(wrap_angle(thg[new] - tho[new]) > 0, -1.0, 1.0)
+        new = threat & (side_of != avoid)
+        if new.any():
+            greedy = np.where(wrap_angle(thg - tha) > 0, -1.0, 1.0)
+            explore = np.arange(S) >= (S + 1) // 2  # these starts pick a side at random
+            coin = np.where(self.rng.random(S) < 0.5, -1.0, 1.0)
+            side[new] = np.where(explore, coin, greedy)[new]
+        side_of[:] = avoid
         side[~threat] = 0.0
-        t_star = side * np.arcsin(np.clip(R / np.maximum(do, 1e-9), 0.0, 1.0))
-        err_obs = wrap_angle(tho - t_star)  # heading error of the avoidance heading
-        err = np.where(threat, err_obs, thg)
+        t_star = side * np.arcsin(np.clip(R / np.maximum(da, 1e-9), 0.0, 1.0))
+        # an obstacle on the chosen tangent joins the one avoided: go round both on that side
+        for _ in range(self.GROUP_PASSES):
+            heading = z[:, 2] + tha - t_star
+            ahead = z[:, :2] + reach * np.stack([np.cos(heading), np.sin(heading)], axis=1)
+            other = geo.first_blocking(z[:, :2], ahead, np.full(S, reach), R, tau,
+                                       exclude=avoid)
+            join = threat & (other >= 0)
+            if not join.any():
+                break
+            surf_o = geo.pick(geo.surfaces(z[:, :2], tau), other)
+            tha = np.where(join, wrap_angle(np.arctan2(-surf_o.n[:, 1], -surf_o.n[:, 0])
+                                            - z[:, 2]), tha)
+            da = np.where(join, surf_o.d, da)
+            avoid = np.where(join, other, avoid)
+            t_star = side * np.arcsin(np.clip(R / np.maximum(da, 1e-9), 0.0, 1.0))
+        err = np.where(threat, wrap_angle(tha - t_star), thg)
         desired = np.zeros((S, N_OBS))
         desired[:, 0] = np.minimum(V * dt, dg) * np.maximum(np.cos(err), 0.0)
         desired[:, 1] = np.where(
-            threat,
-            tho + np.clip(wrap_angle(t_star - tho), -W * dt, W * dt),
-            thg - np.clip(thg, -W * dt, W * dt),
-        )
-        desired[:, 2] = np.minimum(R, do + V * dt)
-        return _Context(z, y, threat, desired, np.full(S, R), tau + dt)
+            threat, tha + np.clip(wrap_angle(t_star - tha), -W * dt, W * dt),
+            thg - np.clip(thg, -W * dt, W * dt))
+        desired[:, 2] = np.minimum(R, do + self.speed * dt)
+        return _Context(z, y, avoid, desired, tau + dt)
 
     # ------------------------------------------------------------------ dynamics
-    def command(self, out: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Network output -> command in the plan's box; the box's derivative mask."""
-        v = np.clip(out, [0.0, -self.w_max], [self.v_max, self.w_max])
-        inside = (out > [0.0, -self.w_max]) & (out < [self.v_max, self.w_max])
-        return v, inside.astype(float)
+    def command(self, out: np.ndarray) -> np.ndarray:
+        """Network output -> the command taken: clipped to the plan's box."""
+        return np.clip(out, [0.0, -self.w_max], [self.v_max, self.w_max])
 
     def step_model(self, z: np.ndarray, v: np.ndarray) -> np.ndarray:
         """eq. 52 (eq. 4 with C' = 0)."""
@@ -222,27 +256,33 @@ class RFNNPlanner:
         B[:, 2, 1] = self.dt
         return B
 
-    def observation_jacobian(
-        self,
-        ctx: _Context,
-        a: np.ndarray,
-        s3_prev: np.ndarray,
-        geo: SceneGeometry,
-        target: np.ndarray,
-    ):
-        """o, O = (d o / d a)^T as (S, 32, 3), mask, layers, command, next state."""
+    def linearise(self, ctx: _Context, a: np.ndarray, s3_prev: np.ndarray,
+                  geo: SceneGeometry, target: np.ndarray):
+        """o (S, 3), d o / d v (S, 3, 2), d v / d a (S, 2, 32), mask (S, 3) at weights ``a``.
+
+        Trained on the network's own output: a clipped command has no gradient, and a network
+        stuck beyond a limit would never come back; every o_d is reachable inside the limits,
+        so the trained output ends inside them.
+        """
         layers = self.net.forward(ctx.y, a.reshape(-1, N_RULES, N_OUT), s3_prev)
-        v, inside = self.command(layers.out)
-        z1 = self.step_model(ctx.z, v)
+        z1 = self.step_model(ctx.z, self.out_scale * layers.out)
         o, Jz, mask = self.observe(ctx, z1, geo, target)
-        dv_da = self.net.output_jacobian(layers) * inside[:, :, None]  # (S, 2, 32)
-        O = np.einsum("smz,szv,svw->swm", Jz, self.model_jacobian(ctx.z), dv_da)  # eq. 38
-        return o, O, mask, layers, v, z1
+        Jv = Jz @ self.model_jacobian(ctx.z)  # (d o / d z_{k+1}) (d z_{k+1} / d v_k)
+        G = self.out_scale[None, :, None] * self.net.output_jacobian(layers)
+        return o, Jv, G, mask
+
+    def observation_jacobian(self, ctx: _Context, a: np.ndarray, s3_prev: np.ndarray,
+                             geo: SceneGeometry, target: np.ndarray
+                             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """o (S, 3), O = d o^T / d a (S, 32, 3) of eqs. 16 and 38, mask (S, 3)."""
+        o, Jv, G, mask = self.linearise(ctx, a, s3_prev, geo, target)
+        return o, np.einsum("smv,svw->swm", Jv, G), mask
 
     # ------------------------------------------------------------------ the plan
-    def plan(self, pose: np.ndarray, t: float, scene: Scene) -> Plan:
+    def rollout(self, pose: np.ndarray, scene: Scene, tic: float | None = None) -> Rollout:
+        """Roll out the ``starts`` weight sets together from ``pose`` (training as it goes)."""
         cfg = self.cfg
-        tic = time.perf_counter()
+        tic = time.perf_counter() if tic is None else tic
         S = cfg.starts
         geo = SceneGeometry(scene, cfg.predict_moving)
         target = np.asarray(scene.target, dtype=float)
@@ -252,10 +292,13 @@ class RFNNPlanner:
         y, _ = self.measure(geo, target, z, 0.0)
         s3 = self.net.forward(y, a.reshape(S, N_RULES, N_OUT), np.zeros((S, N_RULES))).s2
         side = np.zeros(S)
+        side_of = np.full(S, -1)
         active = np.ones(S, dtype=bool)
         reached = np.zeros(S, dtype=bool)
         collided = np.zeros(S, dtype=bool)
-        states, commands, ys, weights = [z.copy()], [], [y.copy()], [a.copy()]
+        states: list[np.ndarray] = [z.copy()]
+        commands: list[np.ndarray] = []
+        ys, weights = [y.copy()], [a.copy()]
         tau = 0.0
         for _ in range(cfg.max_steps):
             reached |= active & (y[:, 0] <= cfg.terminal_radius)
@@ -267,15 +310,16 @@ class RFNNPlanner:
                     f"RFNN plan took more than planner.rfnn.time_budget = {cfg.time_budget} s "
                     f"(eq. 17) after {len(commands)} steps"
                 )
-            ctx = self.context(z, y, geo, target, side, tau)
+            ctx = self.context(z, y, geo, target, side, side_of, tau)
             for _ in range(cfg.updates_per_step):
-                o, O, mask, *_ = self.observation_jacobian(ctx, a, s3, geo, target)
+                o, Jv, G, mask = self.linearise(ctx, a, s3, geo, target)
                 mask &= active[:, None]
-                a_new, P_new, _ = ekf_update(a, P, O, o - ctx.desired, mask, cfg.q_ekf)
+                a_new, P_new, _ = ekf_update_factored(a, P, G, Jv, o - ctx.desired, mask,
+                                                      cfg.q_ekf)
                 a = np.where(active[:, None], a_new, a)
                 P = np.where(active[:, None, None], P_new, P)
             layers = self.net.forward(y, a.reshape(S, N_RULES, N_OUT), s3)
-            v, _ = self.command(layers.out)
+            v = self.command(self.out_scale * layers.out)
             z1 = self.step_model(z, v)
             v = np.where(active[:, None], v, 0.0)
             z = np.where(active[:, None], z1, z)
@@ -290,42 +334,38 @@ class RFNNPlanner:
             ys.append(y.copy())
             weights.append(a.copy())
         reached |= active & (y[:, 0] <= cfg.terminal_radius)
-        states_a, commands_a = np.array(states), np.array(commands)
-        ys_a, weights_a = np.array(ys), np.array(weights)
-        ok = reached & ~collided
+        return Rollout(np.array(states), np.array(commands), np.array(ys), np.array(weights),
+                       reached, collided)
+
+    def plan(self, pose: np.ndarray, t: float, scene: Scene) -> Plan:
+        cfg = self.cfg
+        tic = time.perf_counter()
+        ro = self.rollout(pose, scene, tic)
+        S = cfg.starts
+        target = np.asarray(scene.target, dtype=float)
+        ok = ro.reached & ~ro.collided
         if not ok.any():
-            why = (
-                f"{int(collided.sum())} collided, {int((~reached & ~collided).sum())} ran out"
-                f" of steps ({cfg.max_steps})"
-            )
+            why = (f"{int(ro.collided.sum())} collided, "
+                   f"{int((~ro.reached & ~ro.collided).sum())} ran out of steps "
+                   f"({cfg.max_steps})")
             raise RFNNPlanFailed(f"no RFNN rollout of {S} reached the target clear: {why}")
         lengths = np.full(S, np.inf)
         ends = np.zeros(S, dtype=int)
         for s in np.flatnonzero(ok):
-            # steps of rollout s: until it reached the terminal radius
-            n = int(np.argmax(ys_a[:, s, 0] <= cfg.terminal_radius))
+            n = int(np.argmax(ro.ys[:, s, 0] <= cfg.terminal_radius))  # steps until it reached
             ends[s] = n
-            seg = np.diff(states_a[: n + 1, s, :2], axis=0)
+            seg = np.diff(ro.states[: n + 1, s, :2], axis=0)
             lengths[s] = float(np.hypot(seg[:, 0], seg[:, 1]).sum())  # eq. 5
         best = int(np.argmin(lengths))
         n = ends[best]
-        zs = states_a[: n + 1, best]
+        zs = ro.states[: n + 1, best]
         wall = time.perf_counter() - tic
         terminal = float(np.hypot(*(zs[-1, :2] - target)))
         return Plan(
-            times=t + self.dt * np.arange(n + 1),
-            states=zs,
-            commands=commands_a[:n, best],
-            measurements=ys_a[: n + 1, best],
-            planner=self.name,
-            wall_time_s=wall,
-            info={
-                "predicted_distance_m": float(lengths[best]),
-                "predicted_terminal_error_m": terminal,
-                "starts": S,
-                "starts_ok": int(ok.sum()),
-                "starts_collided": int(collided.sum()),
-                "best_start": best,
-                "weights": weights_a[: n + 1, best],
-            },
+            times=t + self.dt * np.arange(n + 1), states=zs, commands=ro.commands[:n, best],
+            measurements=ro.ys[: n + 1, best], planner=self.name, wall_time_s=wall,
+            info={"predicted_distance_m": float(lengths[best]),
+                  "predicted_terminal_error_m": terminal, "starts": S,
+                  "starts_ok": int(ok.sum()), "starts_collided": int(ro.collided.sum()),
+                  "best_start": best, "weights": ro.weights[: n + 1, best]},
         )

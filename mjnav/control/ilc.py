@@ -1,0 +1,234 @@
+"""PD-type iterative online learning of the persistent disturbance (section 3.2.2, eqs. 26-33).
+
+Each iteration K is the latest window of k transitions along the path ("dynamic iterative
+route", Fig. 4): start and end move one control step per iteration, and position i of the
+window plays the role of the trial time of classical ILC. With sigma = z - x (eq. 27) the
+window is lifted as (eq. 28-29)
+
+    sigma_K = sigma_0 - B Delta_K,        B_ij = d x_{i+1} / d Delta_j  (j <= i, else 0),
+
+where sigma_0 collects the known terms (sigma_1, the plan's increments A_bar v and the applied
+inputs A u) and Delta_K = [Delta_1 .. Delta_k] is the disturbance over the window. The learner
+(eq. 30) is
+
+    Delta_{K+1} = lambda_f Delta_K + G [lambda_p R_LL + lambda_d (I - R_LL)] e_K,
+
+R_LL the block shift (lower triangular Toeplitz of [0, I, 0, ...], I of size n2 = 3).
+
+How the estimate is expressed (``space``). The injected disturbance of section 5.2-5.3 is
+added to the applied body velocities, so by default Delta_j = w_j in [m/s, rad/s] and
+``B_ij = dt A(theta_j)`` (A of eq. 52, theta_j measured: exact for the kinematic plant). With
+``space = "state"`` Delta_j is a world-frame state rate [m/s, m/s, rad/s], ``B_ij = dt I``
+(a body-frame bias then turns with the robot, so this estimate lags in turns). The estimate
+fed to the NMPC model is the mean of Delta_{K+1} over the window (its persistent part).
+
+Sigma lives in state space, Delta in velocity space: G = blockdiag(s * pinv(B_ii)) maps the
+first to the second, so ``G_i B_ii = s I``. ``gain_units = "step"``: s = 1, the gains are
+dimensionless; ``"second"``: s = dt, the gains are per second (the reading under which
+Table 1's lambda_d = 3 is stable at dt = 0.1 s).
+
+The error e_K (eq. 31, ``error``): ``"prediction"`` (default) takes sigma_d as the sigma the
+model predicts with the current estimate, sigma_d = sigma_0 - B Delta_K, so
+e_K = sigma_d - sigma_K = B (Delta_true - Delta_K): the plan cancels and e is the window's
+prediction residual. Then (eq. 32, with our sign)
+
+    Delta_{K+1} = (lambda_f I - G L B) Delta_K + G L B Delta_true,   L = lambda_p R_LL + lambda_d (I - R_LL),
+
+and the iteration converges iff rho(lambda_f I - G L B) < 1 (eq. 33). Since (I - R_LL) B is
+block diagonal (B_ii) and R_LL B strictly block lower triangular, the eigenvalues are all
+lambda_f - s lambda_d. The fixed point for a constant bias is
+(I (1 - lambda_f) + G L B)^-1 G L B Delta_true: forgetting (lambda_f < 1) makes it fall short of
+the bias; `bias_capture` reports the fraction (mean over the window). ``"tracking"`` is the
+paper's literal sigma_d = 0, e = x - z (integral action on the tracking error; it converges
+only through the closed loop and eq. 33 then describes nothing).
+
+Table 1's gains (lambda_f 0.9, lambda_p 0.1, lambda_d 3): eq. 33 taken literally (B of eq. 28
+with identity blocks, so (I - R_LL) B = I, and I in place of lambda_f I) gives
+rho = 1 + lambda_d = 4, and with lambda_f I, 3.9: the literal law diverges. In our convention
+with ``gain_units = "step"`` rho = |0.9 - 3| = 2.1 (diverges); with ``"second"`` at dt = 0.1 s
+rho = |0.9 - 0.3| = 0.6, but the fixed point keeps only about 0.8 of a constant bias
+(`bias_capture`, forgetting). The defaults (lambda_f = 1, small gains, "step") converge to the
+bias itself: rho = 1 - lambda_d. Noise sets the gains: under disturbance 2 the per-step
+velocity noise (std 0.17) is larger than the bias (0.1), so the estimate must average over
+tens of steps.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from mjnav.config import LearningConfig
+from mjnav.types import wrap_angle
+
+N2 = 3  # state dimension [x, y, theta]
+
+
+def shift_matrix(k: int, n: int = N2) -> np.ndarray:
+    """R_LL: the (k n x k n) lower triangular block Toeplitz matrix of [0, I, 0, ..., 0]."""
+    return np.kron(np.eye(k, k, -1), np.eye(n))
+
+
+def body_jacobian(theta: float, dt: float) -> np.ndarray:
+    """dt A(theta) of eq. 52: d x_next / d [v, omega] (3 x 2)."""
+    return dt * np.array([[np.cos(theta), 0.0], [np.sin(theta), 0.0], [0.0, 1.0]])
+
+
+def lifted_b(headings: np.ndarray, dt: float, space: str) -> np.ndarray:
+    """B of eq. 28 for a window whose transitions start at ``headings`` (k,): (3k x m k)."""
+    k = len(headings)
+    m = 2 if space == "velocity" else N2
+    out = np.zeros((N2 * k, m * k))
+    for j, th in enumerate(headings):
+        blk = body_jacobian(th, dt) if space == "velocity" else dt * np.eye(N2)
+        for i in range(j, k):
+            out[N2 * i : N2 * i + N2, m * j : m * j + m] = blk
+    return out
+
+
+def projection(b: np.ndarray, k: int, m: int, scale: float, dt: float) -> np.ndarray:
+    """G = blockdiag(scale * pinv(B_ii)): state-space errors -> the estimate's space.
+
+    Every diagonal block has orthogonal columns of length dt (B_ii' B_ii = dt^2 I), so
+    pinv(B_ii) = B_ii' / dt^2.
+    """
+    out = np.zeros((m * k, N2 * k))
+    for i in range(k):
+        bii = b[N2 * i : N2 * i + N2, m * i : m * i + m]
+        out[m * i : m * i + m, N2 * i : N2 * i + N2] = (scale / dt**2) * bii.T
+    return out
+
+
+def learning_operator(k: int, lambda_p: float, lambda_d: float) -> np.ndarray:
+    """L = lambda_p R_LL + lambda_d (I - R_LL) of eq. 30 (3k x 3k)."""
+    r = shift_matrix(k)
+    return lambda_p * r + lambda_d * (np.eye(N2 * k) - r)
+
+
+def ilc_update(
+    delta: np.ndarray, e: np.ndarray, g: np.ndarray, lambda_f: float, lam: np.ndarray
+) -> np.ndarray:
+    """Eq. 30: Delta_{K+1} = lambda_f Delta_K + G L e_K (``lam`` = L, ``g`` = G)."""
+    return lambda_f * delta + g @ (lam @ e)
+
+
+def iteration_matrix(b: np.ndarray, g: np.ndarray, lam: np.ndarray, lambda_f: float) -> np.ndarray:
+    """The closed-loop iteration matrix of eqs. 32-33 (our sign): lambda_f I - G L B."""
+    return lambda_f * np.eye(b.shape[1]) - g @ lam @ b
+
+
+def spectral_radius(a: np.ndarray) -> float:
+    return float(np.max(np.abs(np.linalg.eigvals(a))))
+
+
+class IterativeLearner:
+    """The moving-window learner; `observe` once per control step, `estimate` for the model."""
+
+    def __init__(self, cfg: LearningConfig, dt: float) -> None:
+        self.cfg, self.dt = cfg, dt
+        self.k = cfg.window
+        self.m = 2 if cfg.space == "velocity" else N2
+        self.scale = 1.0 if cfg.gain_units == "step" else dt
+        self.lam = learning_operator(self.k, cfg.lambda_p, cfg.lambda_d)
+        # eq. 33 on a straight window (its eigenvalues do not depend on the headings)
+        b0 = lifted_b(np.zeros(self.k), dt, cfg.space)
+        g0 = projection(b0, self.k, self.m, self.scale, dt)
+        m_iter = iteration_matrix(b0, g0, self.lam, cfg.lambda_f)
+        self.rho = spectral_radius(m_iter)
+        glb = g0 @ self.lam @ b0
+        bias = np.tile(np.ones(self.m), self.k)
+        fixed = np.linalg.solve((1.0 - cfg.lambda_f) * np.eye(len(bias)) + glb, glb @ bias)
+        self.bias_capture = float(np.mean(fixed))
+        self.delta = np.zeros(self.m * self.k)  # Delta_K, position-major
+        self.updates = 0
+        self._poses: list[np.ndarray] = []
+        self._inputs: list[np.ndarray] = []
+        self._refs: list[np.ndarray] = []
+
+    # ------------------------------------------------------------------ data
+    def interrupt(self) -> None:
+        """The window must be contiguous: drop it (a brake or a gap in time); keep Delta."""
+        self._poses.clear()
+        self._inputs.clear()
+        self._refs.clear()
+
+    def observe(
+        self,
+        pose_prev: np.ndarray,
+        u_applied: np.ndarray,
+        pose: np.ndarray,
+        z_now: np.ndarray,
+    ) -> list[dict[str, Any]]:
+        """Add the transition ``pose_prev --u_applied--> pose`` of one period ``dt``
+        (reference ``z_now`` at the new pose); once the window holds k transitions, run one
+        iteration of eq. 30. Returns the events to log."""
+        if not self._poses:
+            self._poses.append(np.asarray(pose_prev, dtype=float).copy())
+        self._poses.append(np.asarray(pose, dtype=float).copy())
+        self._inputs.append(np.asarray(u_applied, dtype=float).copy())
+        self._refs.append(np.asarray(z_now, dtype=float).copy())
+        if len(self._inputs) > self.k:
+            del self._poses[0], self._inputs[0], self._refs[0]
+        if len(self._inputs) < self.k:
+            return []
+        return self._iterate()
+
+    def window_error(self) -> tuple[np.ndarray, np.ndarray]:
+        """(e_K (3k,), B (3k x m k)) of the current window (eq. 31)."""
+        poses = np.array(self._poses)
+        headings = poses[:-1, 2]
+        b = lifted_b(headings, self.dt, self.cfg.space)
+        if self.cfg.error == "tracking":  # sigma_d = 0: e = x - z
+            refs = np.array(self._refs)
+            e = poses[1:] - refs
+            e[:, 2] = wrap_angle(e[:, 2])
+            return e.ravel(), b
+        # "prediction": e = (sigma_0 - B Delta_K) - sigma_K = measured - modelled displacement
+        steps = np.diff(poses, axis=0)
+        steps[:, 2] = wrap_angle(steps[:, 2])
+        moved = np.cumsum(steps, axis=0)
+        inputs = np.array(self._inputs)
+        nominal = np.array([body_jacobian(th, self.dt) @ u for th, u in zip(headings, inputs, strict=True)])
+        e = moved - np.cumsum(nominal, axis=0) - (b @ self.delta).reshape(-1, N2)
+        return e.ravel(), b
+
+    def _iterate(self) -> list[dict[str, Any]]:
+        e, b = self.window_error()
+        g = projection(b, self.k, self.m, self.scale, self.dt)
+        self.delta = ilc_update(self.delta, e, g, self.cfg.lambda_f, self.lam)  # eq. 30
+        self.updates += 1
+        est = self.estimate
+        if not np.all(np.isfinite(est)) or np.max(np.abs(est)) > self.cfg.estimate_limit:
+            self.delta = np.zeros_like(self.delta)
+            return [
+                {
+                    "event": "ilc_reset",
+                    "estimate": [float(x) if np.isfinite(x) else None for x in est],
+                    "limit": self.cfg.estimate_limit,
+                    "rho": self.rho,
+                }
+            ]
+        return []
+
+    # ------------------------------------------------------------------ outputs
+    @property
+    def estimate(self) -> np.ndarray:
+        """The persistent disturbance: mean of Delta_{K+1} over the window (m,)."""
+        return self.delta.reshape(self.k, self.m).mean(axis=0)
+
+    def model_disturbance(self) -> np.ndarray:
+        """[w_v, w_omega, w_x, w_y, w_theta] for the NMPC model (the unused space is zero)."""
+        out = np.zeros(5)
+        if self.m == 2:
+            out[:2] = self.estimate
+        else:
+            out[2:] = self.estimate
+        return out
+
+    def info(self) -> dict[str, Any]:
+        return {
+            "ilc_rho": self.rho,
+            "ilc_bias_capture": self.bias_capture,
+            "ilc_updates": self.updates,
+        }

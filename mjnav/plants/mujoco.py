@@ -1,0 +1,291 @@
+"""The MuJoCo vehicle: the diffbot of models/diffbot driven through its own firmware loop.
+
+One control period of `MujocoPlant.step`:
+
+1. the command ``u = [v, omega]`` gets the body and wheel limits (`wheel_limited`) and, with
+   ``disturbance.enters = "velocity"``, the disturbance draw of this period added to it, the
+   same draw and the same place as the kinematic plant (there it is the applied velocity, here
+   the set-point the vehicle then tries to follow);
+2. eqs. 49-50 inverted give the wheel rim speeds ``v_r, v_l = v +- b omega`` and the wheel
+   set-points ``v_r / r, v_l / r`` [rad/s] (``brake=True``: both zero);
+3. every ``wheel_loop_period`` (50 Hz) the firmware reads the wheel encoders (``jointpos``
+   sensors), differences them into wheel speeds and runs a PI loop per wheel that sets the
+   motor torque, limited to the motors' ``ctrlrange`` (conditional integration: anti-windup);
+4. physics runs at the model's 2 ms timestep; moving obstacles and the target (mocap bodies)
+   follow `mjnav.world.World` every physics step;
+5. ``disturbance.enters = "state"``: the draw times the control period is added to the
+   position at the end of the period (the free joint is moved), as in the kinematic plant.
+
+Ground truth comes from the simulation by name (``robot/base``, ``robot/root``, ...), and a
+collision is a contact between the robot's collision geoms and an obstacle or wall geom,
+checked every wheel-loop period; ``info`` also carries the geometric footprint check of the
+kinematic plant (``footprint_collided``) for comparison.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjnav.config import Config
+from mjnav.disturbance import Disturbance
+from mjnav.errors import ConfigError
+from mjnav.plants.kinematic import wheel_limited
+from mjnav.sim import mujoco
+from mjnav.sim.world_model import WorldModel, build_world, robot_name
+from mjnav.types import PlantState
+
+SOURCE = "plant.kind = mujoco"
+_TOL = 1e-9
+
+
+def _whole_multiple(value: float, period: float) -> int:
+    n = round(value / period)
+    return n if n >= 1 and abs(n * period - value) <= _TOL * max(1.0, value) else 0
+
+
+def check_config(cfg: Config, wm: WorldModel | None = None) -> WorldModel:
+    """Reject a configuration the MuJoCo vehicle cannot run, with the key that is wrong.
+
+    Returns the compiled world (built here when not given).
+    """
+    mj = cfg.plant.mujoco
+    wm = wm or build_world(cfg)
+    ts = float(wm.model.opt.timestep)
+    if not _whole_multiple(mj.wheel_loop_period, ts):
+        raise ConfigError(
+            SOURCE,
+            "plant.mujoco.wheel_loop_period",
+            mj.wheel_loop_period,
+            f"must be a whole multiple of the physics timestep {ts} s",
+        )
+    if not _whole_multiple(cfg.loop.control_period, mj.wheel_loop_period):
+        raise ConfigError(
+            SOURCE,
+            "loop.control_period",
+            cfg.loop.control_period,
+            "the MuJoCo vehicle needs a whole multiple of its wheel-loop period "
+            f"plant.mujoco.wheel_loop_period = {mj.wheel_loop_period} s",
+        )
+    for key, ours, model_value, what in (
+        ("robot.half_track", cfg.robot.half_track, wm.half_track, "wheel centres at +-b"),
+        ("robot.radius", cfg.robot.radius, wm.footprint_radius, "footprint geom radius"),
+    ):
+        if abs(ours - model_value) > 1e-6:
+            raise ConfigError(
+                SOURCE,
+                key,
+                ours,
+                f"the MuJoCo diffbot has {model_value:g} m ({what}, models/diffbot); allowed: "
+                f"{model_value:g}",
+            )
+    return wm
+
+
+@dataclass
+class FrameLog:
+    """Snapshots of the simulation at video frame times, for rendering after the run."""
+
+    fps: float
+    times: list[float]
+    qpos: list[np.ndarray]
+    mocap_pos: list[np.ndarray]
+    next_t: float = 0.0
+
+    def capture(self, t: float, data: mujoco.MjData) -> None:
+        while t >= self.next_t - 1e-9:
+            self.times.append(self.next_t)
+            self.qpos.append(data.qpos.copy())
+            self.mocap_pos.append(data.mocap_pos.copy())
+            self.next_t = len(self.times) / self.fps
+
+
+class MujocoPlant:
+    """The diffbot in the scenario's MuJoCo world, behind the `Plant` interface."""
+
+    def __init__(
+        self, cfg: Config, disturbance: Disturbance, *, world_model: WorldModel | None = None
+    ) -> None:
+        self.cfg = cfg
+        self.robot = cfg.robot
+        self.disturbance = disturbance
+        self.wm = check_config(cfg, world_model)
+        self.world = self.wm.world
+        self.model = self.wm.model
+        self.data = mujoco.MjData(self.model)
+        self.dt = cfg.loop.control_period
+        m, mj = self.model, cfg.plant.mujoco
+        self.timestep = float(m.opt.timestep)
+        self.substeps = _whole_multiple(mj.wheel_loop_period, self.timestep)
+        self.ticks = _whole_multiple(self.dt, mj.wheel_loop_period)
+        self.period = self.substeps * self.timestep  # [s] wheel loop
+        self.kp, self.ki = mj.kp, mj.ki
+        self.i_band = mj.integral_band / self.wm.wheel_radius  # [rad/s]
+        self.b, self.r = self.wm.half_track, self.wm.wheel_radius
+        # named look-ups, resolved once
+        self._base = m.body(robot_name("base")).id
+        root = m.joint(robot_name("root"))
+        self._root_q, self._root_v = int(root.qposadr[0]), int(root.dofadr[0])
+        wheels = ("left_wheel", "right_wheel")
+        self._wheel_v = np.array([int(m.joint(robot_name(w)).dofadr[0]) for w in wheels])
+        self._enc = np.array(
+            [int(m.sensor(robot_name(s)).adr[0]) for s in ("left_encoder", "right_encoder")]
+        )
+        self._gyro = int(m.sensor(robot_name("gyro")).adr[0])
+        acts = [m.actuator(robot_name(a)) for a in ("left_motor", "right_motor")]
+        self._act = np.array([a.id for a in acts])
+        self.torque_max = np.array([float(a.ctrlrange[1]) for a in acts])
+        self._home = m.key(robot_name("home")).id
+        self._obstacle_geoms = self.wm.obstacle_geoms
+        self._robot_geoms = self.wm.robot_collision_geoms
+        self._moving = self.world.has_moving
+        self.frames: FrameLog | None = None
+        self._n = 0  # physics steps since reset
+        self._enc_prev = np.zeros(2)
+        self._integral = np.zeros(2)
+        self._wheel_meas = np.zeros(2)
+
+    # ------------------------------------------------------------------ interface
+
+    def record_frames(self, fps: float) -> None:
+        """Keep a snapshot at every 1/fps [s] of simulated time (for `mjnav.sim.video`)."""
+        self.frames = FrameLog(fps, [], [], [])
+
+    @property
+    def t(self) -> float:
+        return round(self._n * self.timestep, 9)
+
+    def reset(self, pose: np.ndarray) -> PlantState:
+        m, d = self.model, self.data
+        mujoco.mj_resetDataKeyframe(m, d, self._home)
+        x, y, th = (float(p) for p in pose)
+        q = self._root_q
+        d.qpos[q : q + 2] = (x, y)
+        d.qpos[q + 3 : q + 7] = (np.cos(th / 2), 0.0, 0.0, np.sin(th / 2))
+        self.wm.set_mocap(d, 0.0)
+        mujoco.mj_forward(m, d)
+        self._n = 0
+        self._integral[:] = 0.0
+        self._enc_prev = d.sensordata[self._enc].copy()
+        self._wheel_meas[:] = 0.0
+        if self.frames is not None:
+            self.record_frames(self.frames.fps)
+            self.frames.capture(0.0, d)
+        return self._state(np.zeros(2), np.zeros(2), False, [])
+
+    def step(self, u: np.ndarray, brake: bool = False) -> PlantState:
+        noise = self.disturbance.sample()  # drawn every step: same stream as the kinematic
+        if brake:
+            body = np.zeros(2)
+        else:
+            body = wheel_limited(np.asarray(u, dtype=float), self.robot)
+            if self.disturbance.enters == "velocity":
+                body = body + noise
+        v, w = body
+        setpoint = np.array([v - self.b * w, v + self.b * w]) / self.r  # (left, right) rad/s
+        touched: set[int] = set()
+        for _ in range(self.ticks):
+            self._wheel_tick(setpoint)
+            touched |= self._obstacle_contacts()
+        if self.disturbance.enters == "state" and not brake:
+            q = self._root_q
+            self.data.qpos[q : q + 2] += noise * self.dt
+            mujoco.mj_forward(self.model, self.data)
+            touched |= self._obstacle_contacts()
+        info = {"disturbance": noise.tolist()}
+        return self._state(setpoint, body, bool(touched), sorted(touched), info)
+
+    def close(self) -> None:
+        pass
+
+    # ------------------------------------------------------------------ internals
+
+    def _wheel_tick(self, setpoint: np.ndarray) -> None:
+        """One period of the firmware: encoders -> speeds -> PI -> torque, then physics."""
+        m, d = self.model, self.data
+        enc = d.sensordata[self._enc].copy()
+        self._wheel_meas = (enc - self._enc_prev) / self.period
+        self._enc_prev = enc
+        err = setpoint - self._wheel_meas
+        raw = self.kp * err + self.ki * self._integral
+        tau = np.clip(raw, -self.torque_max, self.torque_max)
+        # conditional integration: not while saturated, unless the error unwinds the integral,
+        # and only near the set-point (integral separation: the wheel is an integrating plant,
+        # an integral wound up while the speed rises would have to be paid back by overshoot)
+        grow = ((raw == tau) | (np.sign(err) != np.sign(self._integral))) & (
+            np.abs(err) <= self.i_band
+        )
+        self._integral = np.where(grow, self._integral + err * self.period, self._integral)
+        if self.ki > 0:
+            lim = self.torque_max / self.ki
+            self._integral = np.clip(self._integral, -lim, lim)
+        d.ctrl[self._act] = tau
+        if not self._moving and self.frames is None:
+            mujoco.mj_step(m, d, self.substeps)
+            self._n += self.substeps
+            return
+        if self._moving:  # paths are straight at constant speed within one wheel period
+            xy0 = d.mocap_pos[:, :2].copy()
+            xy1 = self.wm.mocap_xy((self._n + self.substeps) * self.timestep)
+        for s in range(self.substeps):
+            if self._moving:
+                d.mocap_pos[:, :2] = xy0 + (s + 1) / self.substeps * (xy1 - xy0)
+            mujoco.mj_step(m, d)
+            self._n += 1
+            if self.frames is not None:
+                self.frames.capture(self._n * self.timestep, d)
+
+    def _obstacle_contacts(self) -> set[int]:
+        d = self.data
+        if d.ncon == 0:
+            return set()
+        pairs = d.contact.geom[: d.ncon]
+        rob = np.isin(pairs, self._robot_geoms)
+        obs = np.isin(pairs, self._obstacle_geoms)
+        hit = (rob[:, 0] & obs[:, 1]) | (rob[:, 1] & obs[:, 0])
+        return {int(g) for g in pairs[hit][obs[hit]]}
+
+    def body_velocity(self) -> tuple[float, float, float]:
+        """[m/s, m/s, rad/s] forward, lateral and yaw rate of the base frame (ground truth)."""
+        d = self.data
+        rot = d.xmat[self._base].reshape(3, 3)
+        lin = d.qvel[self._root_v : self._root_v + 3]  # world frame
+        ang = rot @ d.qvel[self._root_v + 3 : self._root_v + 6]  # body frame -> world
+        return float(lin @ rot[:, 0]), float(lin @ rot[:, 1]), float(ang[2])
+
+    def pose(self) -> np.ndarray:
+        """[m, m, rad] ground-truth pose of the base frame."""
+        d = self.data
+        x, y = d.xpos[self._base, :2]
+        qw, qx, qy, qz = d.xquat[self._base]
+        th = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+        return np.array([x, y, th])
+
+    def _state(
+        self,
+        setpoint: np.ndarray,
+        body_setpoint: np.ndarray,
+        collided: bool,
+        contacts: list[int],
+        info: dict | None = None,
+    ) -> PlantState:
+        d = self.data
+        pose = self.pose()
+        v, lateral, w = self.body_velocity()
+        wheel = d.qvel[self._wheel_v]
+        ground = np.array([v - self.b * w, v + self.b * w])  # rim speed the floor sees
+        clearance, _ = self.world.clearance(pose[:2], self.t)
+        out = {
+            **(info or {}),
+            "setpoint": body_setpoint.tolist(),  # [m/s, rad/s] incl. velocity disturbance
+            "wheel_setpoint": setpoint.tolist(),  # [rad/s] (left, right)
+            "wheel_speed": self._wheel_meas.tolist(),  # [rad/s] encoder-measured
+            "wheel_torque": d.ctrl[self._act].tolist(),  # [N m]
+            "slip": (wheel * self.r - ground).tolist(),  # [m/s] rim minus ground, per wheel
+            "lateral_speed": lateral,  # [m/s] sideways skid of the base
+            "gyro_z": float(d.sensordata[self._gyro + 2]),  # [rad/s]
+            "contacts": [self.wm.geom_label(g) for g in contacts],
+            "footprint_collided": bool(clearance < self.robot.radius),
+        }
+        return PlantState(self.t, pose, np.array([v, w]), collided, out)
