@@ -15,13 +15,14 @@ from mjnav.disturbance import Disturbance
 from mjnav.errors import NotAvailableError
 from mjnav.loop import Navigator
 from mjnav.planning import AStarPlanner
+from mjnav.planning.rfnn import RFNNPlanner
 from mjnav.plants import KinematicPlant
 from mjnav.sensing import TruthSensing
 from mjnav.world import World
 
 AVAILABLE = {
     "plant": ("kinematic", "mujoco"),
-    "planner": ("astar",),
+    "planner": ("astar", "rfnn"),
     "tracker": ("pid", "nmpc"),
     "sensing": ("truth",),
 }
@@ -73,7 +74,13 @@ def build_navigator(cfg: Config, seed: int) -> Navigator:
     else:
         plant = KinematicPlant(cfg.robot, world, disturbance, dt)
     sensing = TruthSensing(cfg.sensing, world, rngs["sensing"])
-    planner = AStarPlanner(cfg.planner.astar, cfg.robot, cfg.planner.dt, cfg.sensing.max_range)
+    astar = AStarPlanner(cfg.planner.astar, cfg.robot, cfg.planner.dt, cfg.sensing.max_range)
+    planner, fallback = astar, None
+    if cfg.planner.kind == "rfnn":  # a failed RFNN plan falls back to A* (issue M2)
+        planner = RFNNPlanner(
+            cfg.planner.rfnn, cfg.robot, cfg.planner.dt, cfg.sensing.max_range, rngs["planner"]
+        )
+        fallback = astar
     if cfg.tracker.kind == "nmpc":
         # the constraints' obstacles: with truth sensing the world is what the robot senses
         tracker = NMPCTracker(
@@ -81,4 +88,6 @@ def build_navigator(cfg: Config, seed: int) -> Navigator:
         )
     else:
         tracker = PIDTracker(cfg.tracker.pid, cfg.robot, dt)
-    return Navigator(plant=plant, sensing=sensing, planner=planner, tracker=tracker, fallback=None)
+    return Navigator(
+        plant=plant, sensing=sensing, planner=planner, tracker=tracker, fallback=fallback
+    )

@@ -15,13 +15,27 @@ from mjnav.config import Config, ObstacleConfig, TargetConfig, config_from_dict
 from mjnav.errors import PlanningFailure
 
 
-def random_field(rng: np.random.Generator, *, size: float = 10.0, n_range: tuple[int, int] = (5, 12),
-                 r_range: tuple[float, float] = (0.2, 0.6), min_separation: float = 8.0,
-                 margin: float = 0.3, base: Config | None = None, name: str = "clutter") -> Config:
+def random_field(
+    rng: np.random.Generator,
+    *,
+    size: float = 10.0,
+    n_range: tuple[int, int] = (5, 12),
+    r_range: tuple[float, float] = (0.2, 0.6),
+    min_separation: float = 8.0,
+    margin: float = 0.3,
+    base: Config | None = None,
+    name: str = "clutter",
+) -> Config:
     """One random field as a `Config` (``base`` gives every other component's settings)."""
     base = base or config_from_dict(
-        {"world": {"bounds": [0.0, size, 0.0, size], "start": [1.0, 1.0, 0.0],
-                   "target": {"position": [size - 1.0, size - 1.0]}}})
+        {
+            "world": {
+                "bounds": [0.0, size, 0.0, size],
+                "start": [1.0, 1.0, 0.0],
+                "target": {"position": [size - 1.0, size - 1.0]},
+            }
+        }
+    )
     robot_r = base.robot.radius
     while True:
         n = int(rng.integers(n_range[0], n_range[1] + 1))
@@ -37,16 +51,20 @@ def random_field(rng: np.random.Generator, *, size: float = 10.0, n_range: tuple
         if gaps_s.min() < clear or gaps_t.min() < clear:
             continue
         heading = float(rng.uniform(-np.pi, np.pi))
-        obstacles = tuple(ObstacleConfig(shape="circle", center=(float(c[0]), float(c[1])),
-                                         radius=float(r)) for c, r in zip(centers, radii,
-                                                                          strict=True))
+        obstacles = tuple(
+            ObstacleConfig(shape="circle", center=(float(c[0]), float(c[1])), radius=float(r))
+            for c, r in zip(centers, radii, strict=True)
+        )
         world = dataclasses.replace(
-            base.world, bounds=(0.0, size, 0.0, size),
+            base.world,
+            bounds=(0.0, size, 0.0, size),
             start=(float(start[0]), float(start[1]), heading),
             target=TargetConfig(position=(float(target[0]), float(target[1]))),
-            obstacles=obstacles)
-        scenario = dataclasses.replace(base.scenario, name=name,
-                                       description="seeded random clutter field")
+            obstacles=obstacles,
+        )
+        scenario = dataclasses.replace(
+            base.scenario, name=name, description="seeded random clutter field"
+        )
         return dataclasses.replace(base, world=world, scenario=scenario)
 
 

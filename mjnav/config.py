@@ -225,6 +225,12 @@ class RFNNConfig:
         "rollout (0: the snapshot)",
         ge=0,
     )
+    sweep_lead: float = _f(
+        1.0, "[s] in the rollout a moving obstacle occupies the capsule it sweeps until this "
+        "long after the rollout's time (see planning/rfnn/geometry.py)", ge=0
+    )
+    backend: str = _f("numba", "the compiled rollout, or the NumPy reference it is tested on",
+                      choices=("numba", "numpy"))
     updates_per_step: int = _f(
         3, "EKF updates of the weights before each rollout step is taken", ge=1, le=10
     )
@@ -259,9 +265,13 @@ class NMPCConfig:
     horizon: int = _f(20, "[steps] N, the prediction horizon", ge=1)
     dt: float = _f(0.0, "[s] NMPC step; 0: the control period", ge=0)
     solver: str = _f(
-        "auto", "NLP solver; auto: fatrop if CasADi has it, else ipopt", choices=("auto", "fatrop", "ipopt")
+        "auto",
+        "NLP solver; auto: fatrop if CasADi has it, else ipopt",
+        choices=("auto", "fatrop", "ipopt"),
     )
-    q_position: float = _f(25.0, "[1/m^2] Q on the position error (eq. 22; 25:15:1, sec. 5.2)", gt=0)
+    q_position: float = _f(
+        25.0, "[1/m^2] Q on the position error (eq. 22; 25:15:1, sec. 5.2)", gt=0
+    )
     r_linear: float = _f(15.0, "[s^2/m^2] R on the linear-velocity deviation (eq. 22)", gt=0)
     r_angular: float = _f(1.0, "[s^2/rad^2] R on the angular-velocity deviation (eq. 22)", gt=0)
     q_heading: float = _f(
@@ -290,7 +300,10 @@ class NMPCConfig:
         choices=("skip", "bounding_circle"),
     )
     max_iter: int = _f(50, "[-] solver iteration limit per step", ge=1)
-    max_cpu_time: float = _f(0.0, "[s] solver time limit per step (0: none)", ge=0)
+    tolerance: float = _f(1e-5, "[-] solver convergence tolerance (fatrop and ipopt ``tol``)", gt=0)
+    max_cpu_time: float = _f(
+        0.0, "[s] ipopt's time limit per step (0: none; fatrop has none, max_iter caps it)", ge=0
+    )
     violation_tol: float = _f(
         1e-5, "[m, rad, m/s] a solution is applied only if no constraint is violated by more", gt=0
     )
@@ -328,6 +341,9 @@ class LearningConfig:
     )
     estimate_limit: float = _f(
         1.0, "[m/s, rad/s] an estimate larger than this is dropped (reset, logged)", gt=0
+    )
+    grow: bool = _f(
+        True, "learn from the first step on a window growing to k (false: wait for k steps)"
     )
 
 

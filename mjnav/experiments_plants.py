@@ -92,19 +92,20 @@ def run_plants(
     for cfg in configs.values():
         check_available(cfg)
     for sc in scenarios:
+        name = configs[(sc, PLANTS[0])].scenario.name  # a file's stem, or the built-in name
         episodes: dict[str, list[Episode]] = {}
         for plant in PLANTS:
             cfg = configs[(sc, plant)]
             runs, episodes[plant] = [], []
             for seed in seeds:
-                metrics, ep = _one_run(cfg, seed, out / sc / plant / f"seed-{seed}")
+                metrics, ep = _one_run(cfg, seed, out / name / plant / f"seed-{seed}")
                 runs.append(metrics)
                 episodes[plant].append(ep)
             agg = aggregate(runs)
-            rows.append({"scenario": sc, "plant": plant, **agg})
-            all_runs += [{"scenario": sc, "plant": plant, **r} for r in runs]
+            rows.append({"scenario": name, "plant": plant, **agg})
+            all_runs += [{"scenario": name, "plant": plant, **r} for r in runs]
         if plot:
-            plot_overlay(configs[(sc, PLANTS[0])], episodes, seeds, out / f"overlay-{sc}.png")
+            plot_overlay(configs[(sc, PLANTS[0])], episodes, seeds, out / f"overlay-{name}.png")
         result = {"seeds": seeds, "overrides": overrides or [], "rows": rows, "runs": all_runs}
         write_json(out / "plants.json", result)  # after each scenario: partial results stay
     (out / "plants.md").write_text(format_table(rows) + "\n")

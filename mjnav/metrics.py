@@ -55,12 +55,13 @@ def run_metrics(cfg: Config, ep: Episode, seed: int) -> dict[str, Any]:
 
 
 def _tracker_metrics(ep: Episode) -> dict[str, Any]:
-    """``tube_exits`` (steps with J_min above the tube level, eq. 24) and the solver's time,
-    for trackers that report them in ``Control.info`` (the NMPC)."""
+    """``tube_exits`` (steps with J_min above the tube level, eq. 24; a step without an
+    accepted solution reports None and is not counted) and the solver's time, for trackers
+    that report them in ``Control.info`` (the NMPC)."""
     out: dict[str, Any] = {}
     flags = [i["in_tube"] for i in ep.tracker_info if "in_tube" in i]
     if flags:
-        out["tube_exits"] = int(sum(not f for f in flags))
+        out["tube_exits"] = int(sum(f is False for f in flags))
     ms = [i["solve_ms"] for i in ep.tracker_info if i.get("solve_ms") is not None]
     if ms:
         out["solve_time_ms_p50"] = float(np.percentile(ms, 50))

@@ -94,7 +94,11 @@ def injected_mean(cfg: Config) -> np.ndarray:
 
 
 def plot_tracking(
-    cfg: Config, episodes: list[Episode], path: Path, title: str = "", seeds: list[int] | None = None
+    cfg: Config,
+    episodes: list[Episode],
+    path: Path,
+    title: str = "",
+    seeds: list[int] | None = None,
 ) -> Path:
     """Tube NMPC over several runs: the position error band (Fig. 8a), the learned disturbance
     estimate against the injected mean (Fig. 11), and J_min against the tube level (eq. 24)."""
@@ -146,7 +150,9 @@ def plot_tracking(
     if space == "velocity" and cfg.disturbance.enters == "velocity":
         ax_est.axhline(bias[0], color="C0", ls="--", lw=1.2, label="injected mean v")
         ax_est.axhline(bias[1], color="C1", ls="--", lw=1.2, label="injected mean omega")
-    ax_est.set_ylabel("estimate [m/s, rad/s]" if space == "velocity" else "estimate [m/s, rad/s]")
+    ax_est.set_ylabel(
+        "estimate [m/s, rad/s]" if space == "velocity" else "estimate [m/s, m/s, rad/s]"
+    )
     ax_est.legend(loc="upper right", fontsize=8)
     ax_j.set_ylabel("J_min")
     ax_j.set_xlabel("t [s]")

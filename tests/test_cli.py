@@ -86,13 +86,11 @@ def test_set_override_is_validated(capsys):
     ("argv", "message"),
     [
         (
-            ["--planner", "rfnn"],
-            "--planner rfnn: not available yet (arrives with M2); available: astar",
+            ["--planner", "opti"],
+            "--planner opti: not available yet (arrives with M6); available: astar, rfnn",
         ),
-        (["--tracker", "nmpc"], "--tracker nmpc: not available yet (arrives with M3)"),
-        (["--plant", "mujoco"], "--plant mujoco: not available yet (arrives with M4)"),
+        (["--plant", "serial"], "--plant serial: not available yet (arrives with M7)"),
         (["--sensing", "lidar"], "--sensing lidar: not available yet (arrives with M5)"),
-        (["--video"], "--video: not available yet (arrives with M4"),
         (["--disturbance", "d9"], "disturbance.model = 'd9': allowed: none, d1, d2, custom"),
     ],
 )

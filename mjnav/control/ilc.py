@@ -14,6 +14,8 @@ inputs A u) and Delta_K = [Delta_1 .. Delta_k] is the disturbance over the windo
     Delta_{K+1} = lambda_f Delta_K + G [lambda_p R_LL + lambda_d (I - R_LL)] e_K,
 
 R_LL the block shift (lower triangular Toeplitz of [0, I, 0, ...], I of size n2 = 3).
+With ``grow = true`` (default) learning starts at the first step on a window that grows to k
+(the law restricted to its leading positions); ``false`` waits for k transitions.
 
 How the estimate is expressed (``space``). The injected disturbance of section 5.2-5.3 is
 added to the applied body velocities, so by default Delta_j = w_j in [m/s, rad/s] and
@@ -32,7 +34,8 @@ model predicts with the current estimate, sigma_d = sigma_0 - B Delta_K, so
 e_K = sigma_d - sigma_K = B (Delta_true - Delta_K): the plan cancels and e is the window's
 prediction residual. Then (eq. 32, with our sign)
 
-    Delta_{K+1} = (lambda_f I - G L B) Delta_K + G L B Delta_true,   L = lambda_p R_LL + lambda_d (I - R_LL),
+    Delta_{K+1} = (lambda_f I - G L B) Delta_K + G L B Delta_true,
+    L = lambda_p R_LL + lambda_d (I - R_LL),
 
 and the iteration converges iff rho(lambda_f I - G L B) < 1 (eq. 33). Since (I - R_LL) B is
 block diagonal (B_ii) and R_LL B strictly block lower triangular, the eigenvalues are all
@@ -47,10 +50,15 @@ with identity blocks, so (I - R_LL) B = I, and I in place of lambda_f I) gives
 rho = 1 + lambda_d = 4, and with lambda_f I, 3.9: the literal law diverges. In our convention
 with ``gain_units = "step"`` rho = |0.9 - 3| = 2.1 (diverges); with ``"second"`` at dt = 0.1 s
 rho = |0.9 - 0.3| = 0.6, but the fixed point keeps only about 0.8 of a constant bias
-(`bias_capture`, forgetting). The defaults (lambda_f = 1, small gains, "step") converge to the
-bias itself: rho = 1 - lambda_d. Noise sets the gains: under disturbance 2 the per-step
-velocity noise (std 0.17) is larger than the bias (0.1), so the estimate must average over
-tens of steps.
+(`bias_capture` 0.78 for k = 10, 0.80 for k = 20: more than 20% short, or just at it).
+The defaults (lambda_f = 1, lambda_p = 0.002, lambda_d = 0.15, "step", k = 10) converge to the
+bias itself: rho = 1 - lambda_d = 0.85, bias_capture 1. Noise sets the gains: under
+disturbance 2 the per-step velocity noise (std 0.17) is larger than the bias (0.1), so no
+estimator is within 20% of the bias at every step after 20 samples (its std would be at least
+0.17 / sqrt(20) = 0.04); the estimate averages over tens of steps (std about 0.03 per step).
+The learner is linear and the NMPC cost acts on u + w_hat, so with the same noise draws the
+d2 run's estimate is the d1 run's plus a response to the bias alone: that response is
+seed-independent and 92% of the bias after two windows (tests/test_ilc.py).
 """
 
 from __future__ import annotations
@@ -142,6 +150,7 @@ class IterativeLearner:
         self.bias_capture = float(np.mean(fixed))
         self.delta = np.zeros(self.m * self.k)  # Delta_K, position-major
         self.updates = 0
+        self._filled = 0  # window positions updated so far
         self._poses: list[np.ndarray] = []
         self._inputs: list[np.ndarray] = []
         self._refs: list[np.ndarray] = []
@@ -161,8 +170,9 @@ class IterativeLearner:
         z_now: np.ndarray,
     ) -> list[dict[str, Any]]:
         """Add the transition ``pose_prev --u_applied--> pose`` of one period ``dt``
-        (reference ``z_now`` at the new pose); once the window holds k transitions, run one
-        iteration of eq. 30. Returns the events to log."""
+        (reference ``z_now`` at the new pose) and run one iteration of eq. 30 on the window
+        (from the first transition with ``grow``, else once it holds k). Returns the events
+        to log."""
         if not self._poses:
             self._poses.append(np.asarray(pose_prev, dtype=float).copy())
         self._poses.append(np.asarray(pose, dtype=float).copy())
@@ -170,12 +180,12 @@ class IterativeLearner:
         self._refs.append(np.asarray(z_now, dtype=float).copy())
         if len(self._inputs) > self.k:
             del self._poses[0], self._inputs[0], self._refs[0]
-        if len(self._inputs) < self.k:
+        if len(self._inputs) < self.k and not self.cfg.grow:
             return []
         return self._iterate()
 
     def window_error(self) -> tuple[np.ndarray, np.ndarray]:
-        """(e_K (3k,), B (3k x m k)) of the current window (eq. 31)."""
+        """(e_K (3n,), B (3n x m n)) of the current window of n <= k transitions (eq. 31)."""
         poses = np.array(self._poses)
         headings = poses[:-1, 2]
         b = lifted_b(headings, self.dt, self.cfg.space)
@@ -189,18 +199,25 @@ class IterativeLearner:
         steps[:, 2] = wrap_angle(steps[:, 2])
         moved = np.cumsum(steps, axis=0)
         inputs = np.array(self._inputs)
-        nominal = np.array([body_jacobian(th, self.dt) @ u for th, u in zip(headings, inputs, strict=True)])
-        e = moved - np.cumsum(nominal, axis=0) - (b @ self.delta).reshape(-1, N2)
+        nominal = np.array(
+            [body_jacobian(th, self.dt) @ u for th, u in zip(headings, inputs, strict=True)]
+        )
+        e = moved - np.cumsum(nominal, axis=0) - (b @ self.delta[: b.shape[1]]).reshape(-1, N2)
         return e.ravel(), b
 
     def _iterate(self) -> list[dict[str, Any]]:
         e, b = self.window_error()
-        g = projection(b, self.k, self.m, self.scale, self.dt)
-        self.delta = ilc_update(self.delta, e, g, self.cfg.lambda_f, self.lam)  # eq. 30
+        n = len(self._inputs)
+        g = projection(b, n, self.m, self.scale, self.dt)
+        lam = self.lam if n == self.k else self.lam[: N2 * n, : N2 * n]  # leading positions
+        head = self.delta[: self.m * n]
+        self.delta[: self.m * n] = ilc_update(head, e, g, self.cfg.lambda_f, lam)  # eq. 30
+        self._filled = max(self._filled, n)
         self.updates += 1
         est = self.estimate
         if not np.all(np.isfinite(est)) or np.max(np.abs(est)) > self.cfg.estimate_limit:
             self.delta = np.zeros_like(self.delta)
+            self._filled = 0
             return [
                 {
                     "event": "ilc_reset",
@@ -215,7 +232,9 @@ class IterativeLearner:
     @property
     def estimate(self) -> np.ndarray:
         """The persistent disturbance: mean of Delta_{K+1} over the window (m,)."""
-        return self.delta.reshape(self.k, self.m).mean(axis=0)
+        if self._filled == 0:
+            return np.zeros(self.m)
+        return self.delta.reshape(self.k, self.m)[: self._filled].mean(axis=0)
 
     def model_disturbance(self) -> np.ndarray:
         """[w_v, w_omega, w_x, w_y, w_theta] for the NMPC model (the unused space is zero)."""

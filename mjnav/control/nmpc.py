@@ -97,7 +97,9 @@ def resolve_solver(name: str) -> str:
     return name
 
 
-def terminal_matrix(cfg: NMPCConfig, dt: float, iters: int = 10000) -> tuple[np.ndarray, np.ndarray]:
+def terminal_matrix(
+    cfg: NMPCConfig, dt: float, iters: int = 10000
+) -> tuple[np.ndarray, np.ndarray]:
     """(P, K): the discrete Riccati solution of the linearised error dynamics (eq. 25).
 
     Error ``e = [along, lateral, heading]`` about a straight reference at ``design_speed``;
@@ -259,12 +261,18 @@ class NMPCProblem:
                 "structure_detection": "auto",
                 "equality": equality,
                 "print_time": False,
-                "fatrop": {"print_level": 0, "max_iter": c.max_iter, "mu_init": 1e-1},
+                "fatrop": {
+                    "print_level": 0,
+                    "max_iter": c.max_iter,
+                    "tol": c.tolerance,
+                    "mu_init": 1e-1,
+                },
             }
         ipopt: dict[str, Any] = {
             "print_level": 0,
             "sb": "yes",
             "max_iter": c.max_iter,
+            "tol": c.tolerance,
             "warm_start_init_point": "yes" if c.warm_start else "no",
         }
         if c.max_cpu_time > 0:
@@ -297,6 +305,18 @@ class NMPCProblem:
         ]
         out = np.concatenate(parts)
         assert out.size == sum(self._p_sizes)  # internal consistency, not user input
+        return out
+
+    def unpack(self, p: np.ndarray) -> dict[str, np.ndarray]:
+        """The inverse of `params`: x0, u_prev, z (N+1, 3), v (N, 2), dist (5,), obs (M, 3)."""
+        names = ("x0", "u_prev", "z", "v", "dist", "obs")
+        out, i = {}, 0
+        for name, size in zip(names, self._p_sizes, strict=True):
+            out[name] = np.asarray(p[i : i + size], dtype=float)
+            i += size
+        out["z"] = out["z"].reshape(self.n + 1, 3)
+        out["v"] = out["v"].reshape(self.n, NU)
+        out["obs"] = out["obs"].reshape(-1, 3)
         return out
 
     def initial_guess(
@@ -423,6 +443,7 @@ class NMPCTracker:
         self._u_prev = np.zeros(2)  # [m/s, rad/s] last command the plant applied
         self._t_prev: float | None = None
         self._pose_prev: np.ndarray | None = None
+        self._braked = False  # the last period was a brake: no disturbance acted, skip it
 
     def reset(self, plan: Plan) -> None:
         self._failures = 0
@@ -443,9 +464,7 @@ class NMPCTracker:
         idx = np.clip(np.floor(s[:-1] + 1e-9).astype(int), 0, n - 1)
         return states, sol.inputs[idx]
 
-    def _guess_vector(
-        self, pose: np.ndarray, t: float, z: np.ndarray, v: np.ndarray
-    ) -> np.ndarray:
+    def _guess_vector(self, pose: np.ndarray, t: float, z: np.ndarray, v: np.ndarray) -> np.ndarray:
         if self.cfg.warm_start and self._guess is not None:
             states, inputs = self._shifted(self._guess, self._last_t, t)
             # the measured heading is wrapped; keep the guess on the same branch
@@ -462,6 +481,7 @@ class NMPCTracker:
         contiguous = (
             self._t_prev is not None
             and self._pose_prev is not None
+            and not self._braked
             and abs(t - self._t_prev - self.period) <= 1e-6
         )
         if not contiguous or self._pose_prev is None:
@@ -475,7 +495,8 @@ class NMPCTracker:
             return self._track(np.asarray(pose, dtype=float), float(t), plan)
         except Exception as exc:  # the loop must never see a tracker exception
             self._failures += 1
-            self._remember(pose, t, np.zeros(2))
+            self._last = None
+            self._remember(pose, t, np.zeros(2), braked=True)
             return Control(
                 np.zeros(2),
                 {"status": "exception", "rung": "safe_stop", "error": str(exc)[:200]},
@@ -486,10 +507,13 @@ class NMPCTracker:
                 ),
             )
 
-    def _remember(self, pose: np.ndarray, t: float, u_applied: np.ndarray) -> None:
+    def _remember(
+        self, pose: np.ndarray, t: float, u_applied: np.ndarray, braked: bool = False
+    ) -> None:
         self._pose_prev = np.asarray(pose, dtype=float).copy()
         self._t_prev = float(t)
         self._u_prev = np.asarray(u_applied, dtype=float).copy()
+        self._braked = braked
 
     def _track(self, pose: np.ndarray, t: float, plan: Plan) -> Control:
         if self._t_prev is not None and abs(t - self._t_prev - self.period) > 1e-6:
@@ -512,7 +536,8 @@ class NMPCTracker:
             "violation": sol.violation if math.isfinite(sol.violation) else None,
             "J_min": sol.cost if math.isfinite(sol.cost) else None,
             "tube_level": self.problem.tube_level,
-            "in_tube": bool(sol.ok and sol.cost <= self.problem.tube_level),
+            # eq. 24; unknown (None) when no solution was accepted
+            "in_tube": bool(sol.cost <= self.problem.tube_level) if sol.ok else None,
             "estimate": dist[:2].tolist() if self._space() == "velocity" else dist[2:].tolist(),
         }
         if self.learner is not None:
@@ -534,13 +559,14 @@ class NMPCTracker:
             }
             if fallback is None or self._failures >= self.cfg.max_failures:
                 u, brake, replan = np.zeros(2), True, True
+                self._last = None  # it assumed motion: no fallback once the robot stopped
                 info["rung"] = "safe_stop"
                 events.append({"event": "nmpc_safe_stop", **ev})
             else:
                 u = fallback
                 info["rung"] = "fallback"
                 events.append({"event": "nmpc_fallback", **ev})
-        self._remember(pose, t, np.zeros(2) if brake else u)
+        self._remember(pose, t, np.zeros(2) if brake else u, braked=brake)
         return Control(u, info, brake=brake, replan=replan, events=tuple(events))
 
     def _space(self) -> str:
@@ -550,7 +576,7 @@ class NMPCTracker:
         """The last feasible solution's input for time ``t``, None once it has run out."""
         if self._last is None:
             return None
-        j = int(math.floor((t - self._last_t) / self.dt + 1e-9))
+        j = math.floor((t - self._last_t) / self.dt + 1e-9)
         if j >= self.cfg.horizon:
             return None
         return self._last.inputs[j].copy()

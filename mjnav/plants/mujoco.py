@@ -16,10 +16,13 @@ One control period of `MujocoPlant.step`:
 5. ``disturbance.enters = "state"``: the draw times the control period is added to the
    position at the end of the period (the free joint is moved), as in the kinematic plant.
 
-Ground truth comes from the simulation by name (``robot/base``, ``robot/root``, ...), and a
+Ground truth comes from the simulation by name (``robot/base``, ``robot/root``, ...):
+``PlantState.velocity`` is the body's true (v, omega) at the end of the period (the kinematic
+plant's is the applied one; the set-point with the disturbance is ``info["setpoint"]``). A
 collision is a contact between the robot's collision geoms and an obstacle or wall geom,
 checked every wheel-loop period; ``info`` also carries the geometric footprint check of the
-kinematic plant (``footprint_collided``) for comparison.
+kinematic plant (``footprint_collided``) for comparison, wheel set-points and encoder speeds
+[rad/s], torques [N m], per-wheel slip (rim minus ground speed) [m/s] and the gyro.
 """
 
 from __future__ import annotations

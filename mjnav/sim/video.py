@@ -211,13 +211,14 @@ def frames_from_episode(wm: WorldModel, cfg: Config, ep, fps: float) -> FrameLog
     return log
 
 
-def episode_overlays(ep, *, trail: bool = True):
-    """``overlays(t, pose)`` for `render_frames`: the plan active at ``t``, its tube when the
-    tracker logged ``tube_radius``, and the trail of poses up to ``t``."""
+def episode_overlays(ep, *, trail: bool = True, tube_radius: float | None = None):
+    """``overlays(t, pose)`` for `render_frames`: the plan active at ``t``, the tube around it
+    (the ``tube_radius`` [m] the tracker logged at that step, else ``tube_radius``), and the
+    trail of poses up to ``t``."""
     starts = np.array([p.times[0] for p in ep.plans]) if ep.plans else np.zeros(0)
     times = np.asarray(ep.times, dtype=float)
     poses = np.array(ep.poses)[:, :2] if ep.poses else np.zeros((0, 2))
-    tubes = [info.get("tube_radius") for info in ep.tracker_info]
+    tubes = [info.get("tube_radius", tube_radius) for info in ep.tracker_info]
 
     def overlays(t: float, pose: np.ndarray) -> Sequence[Polyline]:
         out: list[Polyline] = []
@@ -248,6 +249,6 @@ def write_episode_video(cfg: Config, ep, plant, path: Path) -> tuple[Path, int]:
     else:
         wm = build_world(cfg, offscreen=size)
         frames = frames_from_episode(wm, cfg, ep, mj.video_fps)
-    return render_frames(
-        wm, frames, path, camera=mj.video_camera, size=size, overlays=episode_overlays(ep)
-    )
+    tube = cfg.tracker.nmpc.tube_radius if cfg.tracker.kind == "nmpc" else None
+    overlays = episode_overlays(ep, tube_radius=tube)
+    return render_frames(wm, frames, path, camera=mj.video_camera, size=size, overlays=overlays)

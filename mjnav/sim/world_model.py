@@ -38,7 +38,7 @@ BIT_FLOOR, BIT_OBSTACLE = 1, 2
 
 RGBA_STATIC = (0.55, 0.55, 0.58, 1.0)
 RGBA_MOVING = (0.95, 0.55, 0.15, 1.0)
-RGBA_WALL = (0.75, 0.75, 0.7, 1.0)
+RGBA_WALL = (0.35, 0.35, 0.4, 1.0)
 RGBA_TARGET = (0.2, 0.8, 0.3, 0.8)
 
 
@@ -92,6 +92,7 @@ def build_world_spec(cfg: Config, *, offscreen: tuple[int, int] = (640, 480)) ->
         setattr(spec.option, key, getattr(robot.option, key))
     spec.visual.global_.offwidth = max(offscreen[0], 640)
     spec.visual.global_.offheight = max(offscreen[1], 480)
+    spec.visual.quality.offsamples = 0  # no multisampling: software rendering 2x faster
     spec.visual.headlight.ambient = [0.3, 0.3, 0.3]
     spec.visual.headlight.diffuse = [0.25, 0.25, 0.25]
     spec.visual.headlight.specular = [0.0, 0.0, 0.0]

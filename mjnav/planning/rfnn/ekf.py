@@ -54,9 +54,15 @@ def ekf_update(
     return a_new, P_new, r
 
 
-def ekf_update_factored(a: np.ndarray, P: np.ndarray, G: np.ndarray, Jv: np.ndarray,
-                        e: np.ndarray, mask: np.ndarray, q: float
-                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def ekf_update_factored(
+    a: np.ndarray,
+    P: np.ndarray,
+    G: np.ndarray,
+    Jv: np.ndarray,
+    e: np.ndarray,
+    mask: np.ndarray,
+    q: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """`ekf_update` for ``O = G^T Jv^T``, the chain rule of eq. 38 with ``G = d v / d a``
     (S, 2, n) and ``Jv = d o / d v`` (S, M, 2): the same eqs. 12-15, computed through the
     2-dimensional command space (``O^T P O = Jv (G P G^T) Jv^T``), which is several times

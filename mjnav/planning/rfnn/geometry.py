@@ -28,11 +28,12 @@ class Surface:
 
 
 class SceneGeometry:
-    def __init__(self, scene: Scene, predict_horizon: float) -> None:
+    def __init__(self, scene: Scene, predict_horizon: float, lead: float = 1.0) -> None:
         obs = scene.obstacles
         vel = scene.velocities if scene.velocities is not None else np.zeros((len(obs), 2))
         self.n = len(obs)
         self.horizon = predict_horizon
+        self.lead = lead
         self.c = np.array([[o.cx, o.cy] for o in obs]).reshape(-1, 2)
         self.v = np.asarray(vel, dtype=float).reshape(-1, 2)
         self.is_box = np.array([o.kind == "box" for o in obs], dtype=bool)
@@ -45,15 +46,34 @@ class SceneGeometry:
     def centers(self, tau: float) -> np.ndarray:
         return self.c + min(max(tau, 0.0), self.horizon) * self.v
 
-    def surfaces(self, p: np.ndarray, tau: float = 0.0) -> Surface:
-        """Every obstacle seen from points ``p`` (S, 2): arrays (S, N[, 2])."""
+    def surfaces(self, p: np.ndarray, tau: float = 0.0, swept: bool = True) -> Surface:
+        """Every obstacle seen from points ``p`` (S, 2): arrays (S, N[, 2]).
+
+        ``swept``: a moving circle at rollout time ``tau`` is the capsule it sweeps along its
+        velocity from where it is now until ``tau + lead`` (at most the prediction horizon): it
+        may be anywhere on it, and come back along it (a path that turns round), so the planner
+        keeps clear of all of it, while a robot just ahead of it at ``tau = 0`` can still get
+        out of its way. Otherwise it is the circle at its position extrapolated to ``tau``
+        (the predicted measurement). A moving box is extrapolated either way.
+        """
         S = p.shape[0]
         if self.n == 0:
             z = np.zeros((S, 0))
             return Surface(z, np.zeros((S, 0, 2)), np.zeros((S, 0, 2)), z.astype(bool))
-        c = self.centers(tau)
-        dx = p[:, None, 0] - c[None, :, 0]
-        dy = p[:, None, 1] - c[None, :, 1]
+        c = np.broadcast_to(self.centers(tau), (S, self.n, 2)).copy()
+        capsule = np.zeros((S, self.n), dtype=bool)
+        if swept:
+            seg = self.v * min(max(tau, 0.0) + self.lead, self.horizon)  # (N, 2)
+            L2 = np.sum(seg * seg, axis=1)
+            moving = (L2 > 1e-12) & ~self.is_box
+            if moving.any():
+                rel = p[:, None, :] - self.c[None]
+                t = np.clip(np.sum(rel * seg[None], axis=2) / np.maximum(L2, 1e-12), 0.0, 1.0)
+                q = self.c[None] + t[..., None] * seg[None]
+                c = np.where(moving[None, :, None], q, c)
+                capsule = moving[None] & (t > 0.0) & (t < 1.0)
+        dx = p[:, None, 0] - c[..., 0]
+        dy = p[:, None, 1] - c[..., 1]
         # circles
         dist = np.hypot(dx, dy)
         safe = np.maximum(dist, 1e-12)
@@ -72,14 +92,16 @@ class SceneGeometry:
         nly = np.where(inside, np.where(face_x, 0.0, sy), sy * oy / so)
         nx_b, ny_b = self.cos * nlx - self.sin * nly, self.sin * nlx + self.cos * nly
         ax_l, ay_l = sx * self.h[:, 0], sy * self.h[:, 1]
-        anc_bx = c[None, :, 0] + self.cos * ax_l - self.sin * ay_l
-        anc_by = c[None, :, 1] + self.sin * ax_l + self.cos * ay_l
+        anc_bx = c[..., 0] + self.cos * ax_l - self.sin * ay_l
+        anc_by = c[..., 1] + self.sin * ax_l + self.cos * ay_l
         box = self.is_box[None]
         d = np.where(box, d_b, d_c)
         n = np.stack([np.where(box, nx_b, nx_c), np.where(box, ny_b, ny_c)], axis=-1)
-        anchor = np.stack([np.where(box, anc_bx, c[None, :, 0]),
-                           np.where(box, anc_by, c[None, :, 1])], axis=-1)
-        anchored = np.where(box, (ox > 0) & (oy > 0), True)
+        anchor = np.stack(
+            [np.where(box, anc_bx, c[..., 0]), np.where(box, anc_by, c[..., 1])], axis=-1
+        )
+        # a capsule's side is like a box face: the bearing to it does not turn as p slides
+        anchored = np.where(box, (ox > 0) & (oy > 0), ~capsule)
         return Surface(d, n, anchor, anchored)
 
     @staticmethod
@@ -87,17 +109,27 @@ class SceneGeometry:
         """Obstacle ``index[s]`` for each point s; index -1 gives d = +inf."""
         S = surf.d.shape[0]
         if surf.d.shape[1] == 0:
-            return Surface(np.full(S, np.inf), np.tile([1.0, 0.0], (S, 1)), np.zeros((S, 2)),
-                           np.zeros(S, dtype=bool))
+            return Surface(
+                np.full(S, np.inf),
+                np.tile([1.0, 0.0], (S, 1)),
+                np.zeros((S, 2)),
+                np.zeros(S, dtype=bool),
+            )
         rows = np.arange(S)
         j = np.maximum(index, 0)
         none = index < 0
-        return Surface(np.where(none, np.inf, surf.d[rows, j]), surf.n[rows, j],
-                       surf.anchor[rows, j], surf.anchored[rows, j] & ~none)
+        return Surface(
+            np.where(none, np.inf, surf.d[rows, j]),
+            surf.n[rows, j],
+            surf.anchor[rows, j],
+            surf.anchored[rows, j] & ~none,
+        )
 
-    def nearest(self, p: np.ndarray, tau: float = 0.0) -> tuple[Surface, np.ndarray]:
+    def nearest(
+        self, p: np.ndarray, tau: float = 0.0, swept: bool = True
+    ) -> tuple[Surface, np.ndarray]:
         """The nearest obstacle's surface and its index (-1 with no obstacle)."""
-        surf = self.surfaces(p, tau)
+        surf = self.surfaces(p, tau, swept)
         if self.n == 0:
             return self.pick(surf, np.full(p.shape[0], -1)), np.full(p.shape[0], -1)
         index = np.argmin(surf.d, axis=1)
@@ -111,9 +143,16 @@ class SceneGeometry:
             return wall
         return np.minimum(self.surfaces(p, tau).d.min(axis=1), wall)
 
-    def first_blocking(self, p: np.ndarray, goal: np.ndarray, reach: np.ndarray, R: float,
-                       tau: float = 0.0, samples: int = 16,
-                       exclude: np.ndarray | None = None) -> np.ndarray:
+    def first_blocking(
+        self,
+        p: np.ndarray,
+        goal: np.ndarray,
+        reach: np.ndarray,
+        R: float,
+        tau: float = 0.0,
+        samples: int = 16,
+        exclude: np.ndarray | None = None,
+    ) -> np.ndarray:
         """Index of the first obstacle that the straight segment from ``p`` toward ``goal``
         (up to ``reach`` [m]) passes closer than ``R`` to; -1 if none. (S,)
         ``exclude[s]`` (an index or -1) is ignored for point s."""

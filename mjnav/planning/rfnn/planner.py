@@ -58,7 +58,7 @@ from mjnav.config import RFNNConfig, RobotConfig
 from mjnav.errors import NoValidPath, PlannerTimedOut
 from mjnav.planning.rfnn.ekf import ekf_update_factored
 from mjnav.planning.rfnn.geometry import SceneGeometry
-from mjnav.planning.rfnn.network import N_OUT, N_RULES, RFNN
+from mjnav.planning.rfnn.network import N_OUT, N_RULES, RFNN, RULES
 from mjnav.types import Plan, Scene, wrap_angle
 
 N_W = N_RULES * N_OUT  # 32 weights
@@ -79,6 +79,7 @@ class Rollout:
     weights: np.ndarray  # (K+1, S, 32)
     reached: np.ndarray  # (S,) bool
     collided: np.ndarray  # (S,) bool
+    steps: np.ndarray  # (S,) steps each start took
 
 
 @dataclass
@@ -102,6 +103,7 @@ def _bearing_grad(p: np.ndarray, q: np.ndarray) -> np.ndarray:
 class RFNNPlanner:
     name = "rfnn"
     GROUP_PASSES = 3  # obstacles on a tangent merged into the avoided group, at most
+    CAP = 1.5  # a start still running at CAP x the quickest start's steps is stopped
 
     def __init__(
         self,
@@ -128,12 +130,17 @@ class RFNNPlanner:
         # mapped onto the plan's command limits (ours; the paper gives no units)
         self.out_scale = np.asarray(cfg.eta) * np.array([self.v_max, self.w_max])
         self.R = robot.radius + cfg.safe_clearance
+        if cfg.backend == "numba":
+            from mjnav.planning.rfnn import fast
+
+            fast.warm_up()  # compile (or load from numba's cache) before the first plan
 
     # ------------------------------------------------------------------ measurement
-    def measure(self, geo: SceneGeometry, target: np.ndarray, z: np.ndarray, tau: float
-                ) -> tuple[np.ndarray, np.ndarray]:
+    def measure(
+        self, geo: SceneGeometry, target: np.ndarray, z: np.ndarray, tau: float
+    ) -> tuple[np.ndarray, np.ndarray]:
         """y (S, 4) of eq. 53 for states ``z``, and the index of the nearest obstacle."""
-        near, index = geo.nearest(z[:, :2], tau)
+        near, index = geo.nearest(z[:, :2], tau, swept=False)
         g = target[None] - z[:, :2]
         dg = np.hypot(g[:, 0], g[:, 1])
         thg = wrap_angle(np.arctan2(g[:, 1], g[:, 0]) - z[:, 2])
@@ -143,14 +150,16 @@ class RFNNPlanner:
         return np.stack([dg, thg, do, tho], axis=1), np.where(far, -1, index)
 
     # ------------------------------------------------------------------ observation
-    def observe(self, ctx: _Context, z1: np.ndarray, geo: SceneGeometry, target: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def observe(
+        self, ctx: _Context, z1: np.ndarray, geo: SceneGeometry, target: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """o (S, 3), d o / d z_{k+1} (S, 3, 3), mask (S, 3) for next states ``z1``."""
         S = z1.shape[0]
         p1 = z1[:, :2]
         surf = geo.surfaces(p1, ctx.tau)
-        near = geo.pick(surf, np.argmin(surf.d, axis=1)) if geo.n else geo.pick(
-            surf, np.full(S, -1))
+        near = (
+            geo.pick(surf, np.argmin(surf.d, axis=1)) if geo.n else geo.pick(surf, np.full(S, -1))
+        )
         avoid = geo.pick(surf, ctx.avoid)
         p0, th0 = ctx.z[:, :2], ctx.z[:, 2]
         h0 = np.stack([np.cos(th0), np.sin(th0)], axis=1)
@@ -178,8 +187,17 @@ class RFNNPlanner:
         mask[:, 2] = near.d < self.R
         return o, J, mask
 
-    def context(self, z: np.ndarray, y: np.ndarray, geo: SceneGeometry, target: np.ndarray,
-                side: np.ndarray, side_of: np.ndarray, tau: float) -> _Context:
+    def context(
+        self,
+        z: np.ndarray,
+        y: np.ndarray,
+        geo: SceneGeometry,
+        target: np.ndarray,
+        side: np.ndarray,
+        side_of: np.ndarray,
+        tau: float,
+        coins: np.ndarray,
+    ) -> _Context:
         """Threat test and desired observations o_d for the step from ``z`` (see module doc).
 
         ``side``/``side_of`` (S,) hold each start's chosen side and the obstacle it is for;
@@ -201,7 +219,7 @@ class RFNNPlanner:
         if new.any():
             greedy = np.where(wrap_angle(thg - tha) > 0, -1.0, 1.0)
             explore = np.arange(S) >= (S + 1) // 2  # these starts pick a side at random
-            coin = np.where(self.rng.random(S) < 0.5, -1.0, 1.0)
+            coin = np.where(coins < 0.5, -1.0, 1.0)
             side[new] = np.where(explore, coin, greedy)[new]
         side_of[:] = avoid
         side[~threat] = 0.0
@@ -210,14 +228,14 @@ class RFNNPlanner:
         for _ in range(self.GROUP_PASSES):
             heading = z[:, 2] + tha - t_star
             ahead = z[:, :2] + reach * np.stack([np.cos(heading), np.sin(heading)], axis=1)
-            other = geo.first_blocking(z[:, :2], ahead, np.full(S, reach), R, tau,
-                                       exclude=avoid)
+            other = geo.first_blocking(z[:, :2], ahead, np.full(S, reach), R, tau, exclude=avoid)
             join = threat & (other >= 0)
             if not join.any():
                 break
             surf_o = geo.pick(geo.surfaces(z[:, :2], tau), other)
-            tha = np.where(join, wrap_angle(np.arctan2(-surf_o.n[:, 1], -surf_o.n[:, 0])
-                                            - z[:, 2]), tha)
+            tha = np.where(
+                join, wrap_angle(np.arctan2(-surf_o.n[:, 1], -surf_o.n[:, 0]) - z[:, 2]), tha
+            )
             da = np.where(join, surf_o.d, da)
             avoid = np.where(join, other, avoid)
             t_star = side * np.arcsin(np.clip(R / np.maximum(da, 1e-9), 0.0, 1.0))
@@ -225,8 +243,10 @@ class RFNNPlanner:
         desired = np.zeros((S, N_OBS))
         desired[:, 0] = np.minimum(V * dt, dg) * np.maximum(np.cos(err), 0.0)
         desired[:, 1] = np.where(
-            threat, tha + np.clip(wrap_angle(t_star - tha), -W * dt, W * dt),
-            thg - np.clip(thg, -W * dt, W * dt))
+            threat,
+            tha + np.clip(wrap_angle(t_star - tha), -W * dt, W * dt),
+            thg - np.clip(thg, -W * dt, W * dt),
+        )
         desired[:, 2] = np.minimum(R, do + self.speed * dt)
         return _Context(z, y, avoid, desired, tau + dt)
 
@@ -256,8 +276,14 @@ class RFNNPlanner:
         B[:, 2, 1] = self.dt
         return B
 
-    def linearise(self, ctx: _Context, a: np.ndarray, s3_prev: np.ndarray,
-                  geo: SceneGeometry, target: np.ndarray):
+    def linearise(
+        self,
+        ctx: _Context,
+        a: np.ndarray,
+        s3_prev: np.ndarray,
+        geo: SceneGeometry,
+        target: np.ndarray,
+    ):
         """o (S, 3), d o / d v (S, 3, 2), d v / d a (S, 2, 32), mask (S, 3) at weights ``a``.
 
         Trained on the network's own output: a clipped command has no gradient, and a network
@@ -271,24 +297,127 @@ class RFNNPlanner:
         G = self.out_scale[None, :, None] * self.net.output_jacobian(layers)
         return o, Jv, G, mask
 
-    def observation_jacobian(self, ctx: _Context, a: np.ndarray, s3_prev: np.ndarray,
-                             geo: SceneGeometry, target: np.ndarray
-                             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def observation_jacobian(
+        self,
+        ctx: _Context,
+        a: np.ndarray,
+        s3_prev: np.ndarray,
+        geo: SceneGeometry,
+        target: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """o (S, 3), O = d o^T / d a (S, 32, 3) of eqs. 16 and 38, mask (S, 3)."""
         o, Jv, G, mask = self.linearise(ctx, a, s3_prev, geo, target)
         return o, np.einsum("smv,svw->swm", Jv, G), mask
 
     # ------------------------------------------------------------------ the plan
-    def rollout(self, pose: np.ndarray, scene: Scene, tic: float | None = None) -> Rollout:
-        """Roll out the ``starts`` weight sets together from ``pose`` (training as it goes)."""
+    def step_limit(self, pose: np.ndarray, target: np.ndarray) -> int:
+        """Longest rollout: ``max_steps``, and at most 4 times the straight line's steps."""
+        straight = float(np.hypot(*(np.asarray(target) - pose[:2])))
+        return int(min(self.cfg.max_steps, np.ceil(4.0 * straight / (self.speed * self.dt)) + 20))
+
+    def rollout(self, pose: np.ndarray, scene: Scene) -> Rollout:
+        """Roll out the ``starts`` weight sets (eq. 42) from ``pose``, training as they go."""
         cfg = self.cfg
-        tic = time.perf_counter() if tic is None else tic
         S = cfg.starts
-        geo = SceneGeometry(scene, cfg.predict_moving)
         target = np.asarray(scene.target, dtype=float)
-        a = self.rng.normal(0.0, cfg.init_scale, size=(S, N_W))  # eq. 42
+        pose = np.asarray(pose, dtype=float)
+        K = self.step_limit(pose, target)
+        a0 = self.rng.normal(0.0, cfg.init_scale, size=(S, N_W))  # eq. 42
+        coins = self.rng.random((K, S))  # side choices of the exploring starts
+        if cfg.backend == "numba":
+            return self._rollout_numba(pose, scene, target, a0, coins, K)
+        return self._rollout_numpy(pose, scene, target, a0, coins, K)
+
+    def _rollout_numba(self, pose, scene, target, a0, coins, K) -> Rollout:
+        from mjnav.planning.rfnn import fast
+
+        cfg, S = self.cfg, self.cfg.starts
+        geo = SceneGeometry(scene, cfg.predict_moving, cfg.sweep_lead)
+        G = (
+            geo.c.astype(float),
+            geo.v.astype(float),
+            geo.is_box,
+            geo.r.astype(float),
+            geo.h.astype(float),
+            geo.cos,
+            geo.sin,
+            float(cfg.predict_moving),
+            geo.lead,
+        )
+        params = (
+            self.dt,
+            self.speed,
+            self.w_max,
+            self.R,
+            self.robot.radius,
+            cfg.threat_distance,
+            cfg.terminal_radius,
+            self.max_range,
+            self.net.gamma,
+            cfg.p0,
+            cfg.q_ekf,
+            self.v_max,
+            self.w_max,
+            float(self.out_scale[0]),
+            float(self.out_scale[1]),
+            int(cfg.updates_per_step),
+        )
+        consequent = {"sum": 0, "sum_abs": 1, "constant": 2}[self.net.consequent]
+        bounds = np.asarray(scene.bounds, dtype=float)
+        runs = []
+        limit = K
+        for s in range(S):  # a start past CAP x the quickest so far cannot be the shortest
+            out = fast.rollout_one(
+                pose,
+                target,
+                a0[s],
+                coins[:, s],
+                s >= (S + 1) // 2,
+                G,
+                bounds,
+                params,
+                self.net.centers,
+                self.net.sigma,
+                self.net.lo,
+                self.net.hi,
+                self.net.eta,
+                RULES,
+                consequent,
+                limit,
+            )
+            runs.append(out)
+            if out[5] and not out[6]:
+                limit = min(limit, int(np.ceil(self.CAP * out[4])))
+        n = max(r[4] for r in runs)
+
+        def pad(arr, length):  # hold the last row, as the batched rollout does
+            extra = length - len(arr)
+            return np.concatenate([arr, np.repeat(arr[-1:], extra, axis=0)]) if extra else arr
+
+        states = np.stack([pad(r[0], n + 1) for r in runs], axis=1)
+        ys = np.stack([pad(r[2], n + 1) for r in runs], axis=1)
+        weights = np.stack([pad(r[3], n + 1) for r in runs], axis=1)
+        commands = np.stack(
+            [np.concatenate([r[1], np.zeros((n - len(r[1]), 2))]) for r in runs], axis=1
+        )
+        return Rollout(
+            states,
+            commands,
+            ys,
+            weights,
+            np.array([r[5] for r in runs]),
+            np.array([r[6] for r in runs]),
+            np.array([r[4] for r in runs]),
+        )
+
+    def _rollout_numpy(self, pose, scene, target, a0, coins, K) -> Rollout:
+        """The batched NumPy reference of the rollout (`fast.rollout_one` is tested on it)."""
+        cfg = self.cfg
+        S = cfg.starts
+        geo = SceneGeometry(scene, cfg.predict_moving, cfg.sweep_lead)
+        a = a0.copy()
         P = np.broadcast_to(cfg.p0 * np.eye(N_W), (S, N_W, N_W)).copy()
-        z = np.broadcast_to(np.asarray(pose, float), (S, 3)).copy()
+        z = np.broadcast_to(pose, (S, 3)).copy()
         y, _ = self.measure(geo, target, z, 0.0)
         s3 = self.net.forward(y, a.reshape(S, N_RULES, N_OUT), np.zeros((S, N_RULES))).s2
         side = np.zeros(S)
@@ -296,26 +425,21 @@ class RFNNPlanner:
         active = np.ones(S, dtype=bool)
         reached = np.zeros(S, dtype=bool)
         collided = np.zeros(S, dtype=bool)
+        steps = np.zeros(S, dtype=int)
         states: list[np.ndarray] = [z.copy()]
         commands: list[np.ndarray] = []
         ys, weights = [y.copy()], [a.copy()]
         tau = 0.0
-        for _ in range(cfg.max_steps):
+        for k in range(K):
             reached |= active & (y[:, 0] <= cfg.terminal_radius)
             active &= ~reached
             if not active.any():
                 break
-            if time.perf_counter() - tic > cfg.time_budget:
-                raise PlannerTimedOut(
-                    f"RFNN plan took more than planner.rfnn.time_budget = {cfg.time_budget} s "
-                    f"(eq. 17) after {len(commands)} steps"
-                )
-            ctx = self.context(z, y, geo, target, side, side_of, tau)
+            ctx = self.context(z, y, geo, target, side, side_of, tau, coins[k])
             for _ in range(cfg.updates_per_step):
                 o, Jv, G, mask = self.linearise(ctx, a, s3, geo, target)
                 mask &= active[:, None]
-                a_new, P_new, _ = ekf_update_factored(a, P, G, Jv, o - ctx.desired, mask,
-                                                      cfg.q_ekf)
+                a_new, P_new, _ = ekf_update_factored(a, P, G, Jv, o - ctx.desired, mask, cfg.q_ekf)
                 a = np.where(active[:, None], a_new, a)
                 P = np.where(active[:, None, None], P_new, P)
             layers = self.net.forward(y, a.reshape(S, N_RULES, N_OUT), s3)
@@ -324,6 +448,7 @@ class RFNNPlanner:
             v = np.where(active[:, None], v, 0.0)
             z = np.where(active[:, None], z1, z)
             s3 = np.where(active[:, None], layers.s3, s3)
+            steps[active] = k + 1
             tau += self.dt
             hit = active & (geo.clearance(z[:, :2], tau) < self.robot.radius)
             collided |= hit
@@ -334,25 +459,40 @@ class RFNNPlanner:
             ys.append(y.copy())
             weights.append(a.copy())
         reached |= active & (y[:, 0] <= cfg.terminal_radius)
-        return Rollout(np.array(states), np.array(commands), np.array(ys), np.array(weights),
-                       reached, collided)
+        return Rollout(
+            np.array(states),
+            np.array(commands).reshape(-1, S, 2),
+            np.array(ys),
+            np.array(weights),
+            reached,
+            collided,
+            steps,
+        )
 
     def plan(self, pose: np.ndarray, t: float, scene: Scene) -> Plan:
         cfg = self.cfg
         tic = time.perf_counter()
-        ro = self.rollout(pose, scene, tic)
+        ro = self.rollout(pose, scene)
+        elapsed = time.perf_counter() - tic
+        if elapsed > cfg.time_budget:
+            raise PlannerTimedOut(
+                f"RFNN plan took {elapsed:.3f} s, more than planner.rfnn.time_budget = "
+                f"{cfg.time_budget} s (eq. 17)"
+            )
         S = cfg.starts
         target = np.asarray(scene.target, dtype=float)
         ok = ro.reached & ~ro.collided
         if not ok.any():
-            why = (f"{int(ro.collided.sum())} collided, "
-                   f"{int((~ro.reached & ~ro.collided).sum())} ran out of steps "
-                   f"({cfg.max_steps})")
+            why = (
+                f"{int(ro.collided.sum())} collided, "
+                f"{int((~ro.reached & ~ro.collided).sum())} ran out of steps "
+                f"({cfg.max_steps})"
+            )
             raise RFNNPlanFailed(f"no RFNN rollout of {S} reached the target clear: {why}")
         lengths = np.full(S, np.inf)
         ends = np.zeros(S, dtype=int)
         for s in np.flatnonzero(ok):
-            n = int(np.argmax(ro.ys[:, s, 0] <= cfg.terminal_radius))  # steps until it reached
+            n = int(ro.steps[s])
             ends[s] = n
             seg = np.diff(ro.states[: n + 1, s, :2], axis=0)
             lengths[s] = float(np.hypot(seg[:, 0], seg[:, 1]).sum())  # eq. 5
@@ -362,10 +502,19 @@ class RFNNPlanner:
         wall = time.perf_counter() - tic
         terminal = float(np.hypot(*(zs[-1, :2] - target)))
         return Plan(
-            times=t + self.dt * np.arange(n + 1), states=zs, commands=ro.commands[:n, best],
-            measurements=ro.ys[: n + 1, best], planner=self.name, wall_time_s=wall,
-            info={"predicted_distance_m": float(lengths[best]),
-                  "predicted_terminal_error_m": terminal, "starts": S,
-                  "starts_ok": int(ok.sum()), "starts_collided": int(ro.collided.sum()),
-                  "best_start": best, "weights": ro.weights[: n + 1, best]},
+            times=t + self.dt * np.arange(n + 1),
+            states=zs,
+            commands=ro.commands[:n, best],
+            measurements=ro.ys[: n + 1, best],
+            planner=self.name,
+            wall_time_s=wall,
+            info={
+                "predicted_distance_m": float(lengths[best]),
+                "predicted_terminal_error_m": terminal,
+                "starts": S,
+                "starts_ok": int(ok.sum()),
+                "starts_collided": int(ro.collided.sum()),
+                "best_start": best,
+                "weights": ro.weights[: n + 1, best],
+            },
         )
