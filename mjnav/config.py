@@ -220,17 +220,28 @@ class RFNNConfig:
     max_steps: int = _f(600, "longest plan [steps]", ge=1)
     time_budget: float = _f(0.5, "[s] t of eq. 17: a plan taking longer is a failure", gt=0)
     predict_moving: float = _f(
-        3.0,
-        "[s] moving obstacles are extrapolated along their velocity this long in the "
-        "rollout (0: the snapshot)",
+        0.0,
+        "[s] moving obstacles are extrapolated (and swept, see sweep_lead) along their velocity"
+        " this long in the rollout; 0 plans on the snapshot and leaves moving obstacles to the"
+        " moving horizon (on paper-dynamic and paper-indoor the snapshot did better)",
         ge=0,
     )
     sweep_lead: float = _f(
-        1.0, "[s] in the rollout a moving obstacle occupies the capsule it sweeps until this "
-        "long after the rollout's time (see planning/rfnn/geometry.py)", ge=0
+        1.0,
+        "[s] in the rollout a moving obstacle occupies the capsule it sweeps until this "
+        "long after the rollout's time (see planning/rfnn/geometry.py)",
+        ge=0,
     )
-    backend: str = _f("numba", "the compiled rollout, or the NumPy reference it is tested on",
-                      choices=("numba", "numpy"))
+    sweep: bool = _f(
+        True,
+        "with predict_moving > 0: keep clear of the capsule a moving obstacle sweeps "
+        "(true) or only of its extrapolated position (false)",
+    )
+    backend: str = _f(
+        "numba",
+        "the compiled rollout, or the NumPy reference it is tested on",
+        choices=("numba", "numpy"),
+    )
     updates_per_step: int = _f(
         3, "EKF updates of the weights before each rollout step is taken", ge=1, le=10
     )
@@ -238,7 +249,7 @@ class RFNNConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class PlannerConfig:
-    kind: str = _f("astar", "which planner", choices=("astar", "rfnn", "opti"))
+    kind: str = _f("rfnn", "which planner", choices=("astar", "rfnn", "opti"))
     dt: float = _f(0.2, "[s] time step of a plan", gt=0)
     astar: AStarConfig = _nested(AStarConfig, "A* options")
     rfnn: RFNNConfig = _nested(RFNNConfig, "RFNN options")

@@ -71,6 +71,7 @@ class Episode:
     references: list[np.ndarray] = field(default_factory=list)
     velocities: list[np.ndarray] = field(default_factory=list)
     control_ms: list[float] = field(default_factory=list)
+    deltas: list[float] = field(default_factory=list)  # Delta of eq. 18 after each step
     tracker_info: list[dict[str, Any]] = field(default_factory=list)  # Control.info per step
     plans: list[Plan] = field(default_factory=list)
     events: list[dict[str, Any]] = field(default_factory=list)
@@ -126,7 +127,7 @@ def _plan(nav: Navigator, seen: Perception, t: float, log: _Log, reason: str) ->
             reason=reason,
             wall_time_s=plan.wall_time_s,
             steps=plan.steps,
-            **plan.info,
+            **{k: v for k, v in plan.info.items() if np.ndim(v) == 0},  # arrays stay in memory
         )
         return plan
     return None
@@ -204,6 +205,7 @@ def run_episode(
         ep.references.append(ref)
         ep.velocities.append(state.velocity)
         ep.control_ms.append(control_ms)
+        ep.deltas.append(delta)
         ep.tracker_info.append(control.info)
         log.step(
             {

@@ -166,3 +166,42 @@ def plot_tracking(
     fig.savefig(path)
     plt.close(fig)
     return path
+
+
+def plot_planner(cfg: Config, ep: Episode, path: Path) -> Path:
+    """The RFNN weights along each plan (Figs. 6 and 16) and Delta over time (Figs. 15, 20)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax_w, ax_d) = plt.subplots(2, 1, figsize=(7.5, 6.4), dpi=110)
+    cmap = plt.get_cmap("tab20")
+    for plan in ep.plans:
+        w = plan.info.get("weights")
+        if w is None:
+            continue
+        w = np.asarray(w)
+        for j in range(w.shape[1]):
+            ax_w.plot(plan.times[: len(w)], w[:, j], color=cmap(j % 20), lw=0.8)
+        ax_w.axvline(plan.times[0], color="k", lw=0.5, ls=":")
+    ax_w.set_ylabel("RFNN weights a")
+    ax_w.set_title("weights along each plan (eq. 12; dotted: a new plan)", fontsize=9)
+    ax_w.grid(alpha=0.3)
+    if ep.deltas:
+        ax_d.plot(ep.times, ep.deltas, "-", color="tab:blue", lw=1, label="Delta (eq. 18)")
+    ax_d.axhline(cfg.loop.delta_bound, color="tab:red", ls="--", lw=1, label="Delta_bound")
+    for e in ep.events:
+        if e["event"] == "replan":
+            ax_d.axvline(e["t"], color="0.6", lw=0.6, ls=":")
+    ax_d.set_xlabel("t [s]")
+    ax_d.set_ylabel("Delta")
+    ax_d.set_yscale("symlog", linthresh=1e-3)
+    ax_d.set_ylim(bottom=0.0)
+    ax_d.legend(fontsize=8, loc="upper right")
+    ax_d.grid(alpha=0.3)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path)
+    plt.close(fig)
+    return path

@@ -12,8 +12,13 @@ from mjnav.world import World
 
 def scene_at(world: World, t: float) -> Scene:
     """The world as it is at time ``t``: what truth sensing gives the navigator."""
-    return Scene(t, world.target_position(t), tuple(world.obstacles_at(t)), world.bounds,
-                 world.obstacle_velocities(t))
+    return Scene(
+        t,
+        world.target_position(t),
+        tuple(world.obstacles_at(t)),
+        world.bounds,
+        world.obstacle_velocities(t),
+    )
 
 
 class TruthSensing:

@@ -71,7 +71,7 @@ def _surface(
 
 @njit(cache=True)
 def _nearest(px, py, tau, G, swept=True):
-    geo_c, geo_v, geo_box, geo_r, geo_h, geo_cos, geo_sin, horizon, lead = G
+    geo_c, geo_v, geo_box, geo_r, geo_h, geo_cos, geo_sin, horizon, lead, sweep = G
     best, bj = np.inf, -1
     for j in range(geo_c.shape[0]):
         d = _surface(
@@ -97,7 +97,7 @@ def _nearest(px, py, tau, G, swept=True):
 
 @njit(cache=True)
 def _surf(px, py, j, tau, G, swept=True):
-    geo_c, geo_v, geo_box, geo_r, geo_h, geo_cos, geo_sin, horizon, lead = G
+    geo_c, geo_v, geo_box, geo_r, geo_h, geo_cos, geo_sin, horizon, lead, sweep = G
     return _surface(
         px, py, j, tau, geo_c, geo_v, geo_box, geo_r, geo_h, geo_cos, geo_sin, horizon, lead, swept
     )

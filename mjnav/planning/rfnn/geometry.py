@@ -28,12 +28,15 @@ class Surface:
 
 
 class SceneGeometry:
-    def __init__(self, scene: Scene, predict_horizon: float, lead: float = 1.0) -> None:
+    def __init__(
+        self, scene: Scene, predict_horizon: float, lead: float = 1.0, sweep: bool = True
+    ) -> None:
         obs = scene.obstacles
         vel = scene.velocities if scene.velocities is not None else np.zeros((len(obs), 2))
         self.n = len(obs)
         self.horizon = predict_horizon
         self.lead = lead
+        self.sweep = sweep  # False: moving obstacles are only extrapolated, never swept
         self.c = np.array([[o.cx, o.cy] for o in obs]).reshape(-1, 2)
         self.v = np.asarray(vel, dtype=float).reshape(-1, 2)
         self.is_box = np.array([o.kind == "box" for o in obs], dtype=bool)
@@ -62,7 +65,7 @@ class SceneGeometry:
             return Surface(z, np.zeros((S, 0, 2)), np.zeros((S, 0, 2)), z.astype(bool))
         c = np.broadcast_to(self.centers(tau), (S, self.n, 2)).copy()
         capsule = np.zeros((S, self.n), dtype=bool)
-        if swept:
+        if swept and self.sweep:
             seg = self.v * min(max(tau, 0.0) + self.lead, self.horizon)  # (N, 2)
             L2 = np.sum(seg * seg, axis=1)
             moving = (L2 > 1e-12) & ~self.is_box

@@ -332,7 +332,7 @@ class RFNNPlanner:
         from mjnav.planning.rfnn import fast
 
         cfg, S = self.cfg, self.cfg.starts
-        geo = SceneGeometry(scene, cfg.predict_moving, cfg.sweep_lead)
+        geo = SceneGeometry(scene, cfg.predict_moving, cfg.sweep_lead, cfg.sweep)
         G = (
             geo.c.astype(float),
             geo.v.astype(float),
@@ -342,7 +342,8 @@ class RFNNPlanner:
             geo.cos,
             geo.sin,
             float(cfg.predict_moving),
-            geo.lead,
+            float(geo.lead),
+            bool(geo.sweep),
         )
         params = (
             self.dt,
@@ -414,7 +415,7 @@ class RFNNPlanner:
         """The batched NumPy reference of the rollout (`fast.rollout_one` is tested on it)."""
         cfg = self.cfg
         S = cfg.starts
-        geo = SceneGeometry(scene, cfg.predict_moving, cfg.sweep_lead)
+        geo = SceneGeometry(scene, cfg.predict_moving, cfg.sweep_lead, cfg.sweep)
         a = a0.copy()
         P = np.broadcast_to(cfg.p0 * np.eye(N_W), (S, N_W, N_W)).copy()
         z = np.broadcast_to(pose, (S, 3)).copy()
