@@ -220,10 +220,9 @@ class RFNNConfig:
     max_steps: int = _f(600, "longest plan [steps]", ge=1)
     time_budget: float = _f(0.5, "[s] t of eq. 17: a plan taking longer is a failure", gt=0)
     predict_moving: float = _f(
-        0.0,
-        "[s] moving obstacles are extrapolated (and swept, see sweep_lead) along their velocity"
-        " this long in the rollout; 0 plans on the snapshot and leaves moving obstacles to the"
-        " moving horizon (on paper-dynamic and paper-indoor the snapshot did better)",
+        3.0,
+        "[s] moving obstacles are extrapolated along their velocity this long in the rollout "
+        "(0: plan on the snapshot)",
         ge=0,
     )
     sweep_lead: float = _f(
@@ -233,7 +232,7 @@ class RFNNConfig:
         ge=0,
     )
     sweep: bool = _f(
-        True,
+        False,
         "with predict_moving > 0: keep clear of the capsule a moving obstacle sweeps "
         "(true) or only of its extrapolated position (false)",
     )

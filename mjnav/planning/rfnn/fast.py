@@ -88,7 +88,7 @@ def _nearest(px, py, tau, G, swept=True):
             geo_sin,
             horizon,
             lead,
-            swept,
+            swept and sweep,
         )[0]
         if d < best:
             best, bj = d, j
@@ -99,7 +99,20 @@ def _nearest(px, py, tau, G, swept=True):
 def _surf(px, py, j, tau, G, swept=True):
     geo_c, geo_v, geo_box, geo_r, geo_h, geo_cos, geo_sin, horizon, lead, sweep = G
     return _surface(
-        px, py, j, tau, geo_c, geo_v, geo_box, geo_r, geo_h, geo_cos, geo_sin, horizon, lead, swept
+        px,
+        py,
+        j,
+        tau,
+        geo_c,
+        geo_v,
+        geo_box,
+        geo_r,
+        geo_h,
+        geo_cos,
+        geo_sin,
+        horizon,
+        lead,
+        swept and sweep,
     )
 
 
