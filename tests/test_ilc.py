@@ -187,7 +187,12 @@ def test_interrupt_keeps_the_estimate_and_drops_the_window():
 
 # ------------------------------------------------------------------ closed loop (Fig. 10)
 
-SHORT = ['tracker.kind="nmpc"', "world.obstacles=[]", "world.target.position=[4.0, 2.0]"]
+SHORT = [
+    'tracker.kind="nmpc"',
+    'planner.kind="astar"',
+    "world.obstacles=[]",
+    "world.target.position=[4.0, 2.0]",
+]
 
 
 def _runs(extra, seeds):

@@ -315,7 +315,7 @@ def test_paper_static_d1_closed_loop_and_metrics():
     for r in runs:
         assert 0 <= r["tube_exits"] < 0.2 * r["steps"]
         assert 0 < r["solve_time_ms_p50"] <= r["solve_time_ms_p99"]
-    pid = load_config("paper-static", ['disturbance.model="d1"'])
+    pid = load_config("paper-static", ['disturbance.model="d1"', 'planner.kind="astar"'])
     m = run_metrics(pid, run_episode(pid, build_navigator(pid, 0)), 0)
     assert "tube_exits" not in m and "solve_time_ms_p50" not in m
 
@@ -324,7 +324,12 @@ def test_paper_static_d1_closed_loop_and_metrics():
 def test_fifty_hertz_succeeds():
     cfg = load_config(
         "paper-static",
-        ['tracker.kind="nmpc"', 'disturbance.model="d1"', "loop.control_period=0.02"],
+        [
+            'tracker.kind="nmpc"',
+            'planner.kind="astar"',
+            'disturbance.model="d1"',
+            "loop.control_period=0.02",
+        ],
     )
     m = run_metrics(cfg, run_episode(cfg, build_navigator(cfg, 0)), 0)
     assert m["success"]
@@ -335,7 +340,13 @@ def test_loop_takes_the_ladder_and_replans_when_the_reference_is_blocked():
     # an obstacle only the tracker knows of sits on the plan ahead of the robot from t = 1 s:
     # the loop sees fallbacks, safe stops with the wheels stopped, and the tracker's replans
     cfg = load_config(
-        "paper-static", ['tracker.kind="nmpc"', "world.obstacles=[]", "scenario.time_limit=4.0"]
+        "paper-static",
+        [
+            'tracker.kind="nmpc"',
+            'planner.kind="astar"',
+            "world.obstacles=[]",
+            "scenario.time_limit=4.0",
+        ],
     )
     nav = build_navigator(cfg, 0)
 
