@@ -149,7 +149,7 @@ class MujocoConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class PlantConfig:
-    kind: str = _f("kinematic", "which plant", choices=("kinematic", "mujoco", "serial"))
+    kind: str = _f("mujoco", "which plant", choices=("kinematic", "mujoco", "serial"))
     mujoco: MujocoConfig = _nested(MujocoConfig, "the MuJoCo vehicle (plant.kind = mujoco)")
 
 
@@ -359,7 +359,7 @@ class LearningConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class TrackerConfig:
-    kind: str = _f("pid", "which tracker", choices=("pid", "nmpc"))
+    kind: str = _f("nmpc", "which tracker", choices=("pid", "nmpc"))
     pid: PIDConfig = _nested(PIDConfig, "PID options")
     nmpc: NMPCConfig = _nested(NMPCConfig, "tube NMPC options")
     learning: LearningConfig = _nested(LearningConfig, "iterative learning options")

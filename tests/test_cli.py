@@ -122,6 +122,12 @@ def test_run_writes_summary_with_schema(capsys, write_toml, tmp_path):
         "d1",
         "--out",
         str(out_dir),
+        "--plant",
+        "kinematic",
+        "--planner",
+        "astar",
+        "--tracker",
+        "pid",
     )
     assert code == 0
     summary = json.loads((out_dir / "summary.json").read_text())

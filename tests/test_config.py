@@ -28,7 +28,9 @@ def test_defaults_load():
     assert cfg.robot.half_track == 0.2
     assert cfg.loop.beta == 0.5
     assert cfg.loop.control_period == 0.1
-    assert cfg.planner.kind == "astar"
+    assert cfg.planner.kind == "rfnn"
+    assert cfg.tracker.kind == "nmpc"
+    assert cfg.plant.kind == "mujoco"
     assert cfg.planner.dt == 0.2
     assert cfg.planner.astar.resolution == 0.05
     assert cfg.tracker.pid.integral_limit == 0.5

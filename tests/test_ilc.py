@@ -190,6 +190,7 @@ def test_interrupt_keeps_the_estimate_and_drops_the_window():
 SHORT = [
     'tracker.kind="nmpc"',
     'planner.kind="astar"',
+    'plant.kind="kinematic"',
     "world.obstacles=[]",
     "world.target.position=[4.0, 2.0]",
 ]

@@ -10,9 +10,14 @@ from mjnav.loop import run_episode
 from mjnav.metrics import run_metrics
 from mjnav.record import read_jsonl
 
+# the paper's baseline on the kinematic plant: what these loop tests are about
+BASELINE = ['plant.kind="kinematic"', 'planner.kind="astar"', 'tracker.kind="pid"']
+
 
 def test_same_seed_gives_identical_step_records(tmp_path):
-    cfg = load_config("paper-dynamic", ['disturbance.model="d1"', "sensing.noise_distance=0.02"])
+    cfg = load_config(
+        "paper-dynamic", [*BASELINE, 'disturbance.model="d1"', "sensing.noise_distance=0.02"]
+    )
     a = run_seeds(cfg, [3], tmp_path / "a", plot=False)
     b = run_seeds(cfg, [3], tmp_path / "b", plot=False)
     c = run_seeds(cfg, [4], tmp_path / "c", plot=False)
@@ -31,7 +36,7 @@ def test_same_seed_gives_identical_step_records(tmp_path):
 
 
 def _batch(scenario, disturbance, seeds):
-    cfg = load_config(scenario, [f'disturbance.model="{disturbance}"'])
+    cfg = load_config(scenario, [*BASELINE, f'disturbance.model="{disturbance}"'])
     out = []
     for seed in seeds:
         ep = run_episode(cfg, build_navigator(cfg, seed))
@@ -56,7 +61,7 @@ def test_astar_pid_paper_static_d1_success_at_least_90_percent():
 
 
 def test_episode_stops_at_time_limit():
-    cfg = load_config("paper-static", ["scenario.time_limit=3.0"])
+    cfg = load_config("paper-static", [*BASELINE, "scenario.time_limit=3.0"])
     ep = run_episode(cfg, build_navigator(cfg, 0))
     assert ep.outcome == "timeout"
     assert ep.final_t == pytest.approx(3.0)
@@ -68,6 +73,7 @@ def test_collision_ends_the_run():
     cfg = load_config(
         "paper-static",
         [
+            *BASELINE,
             "world.start=[0.0, 2.2, 0.0]",
             "tracker.pid.kp_heading=0.0",
             "tracker.pid.kd_heading=0.0",

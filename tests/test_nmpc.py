@@ -15,6 +15,8 @@ from mjnav.plants.kinematic import KinematicPlant
 from mjnav.types import Plan
 from mjnav.world import Shape, World
 
+KIN = 'plant.kind="kinematic"'  # these closed-loop tests are about the tracker
+
 DT = 0.1
 ROBOT = RobotConfig()
 NO_LEARNING = LearningConfig(enabled=False)
@@ -303,7 +305,8 @@ def test_solver_exception_never_leaves_track(monkeypatch):
 @pytest.mark.slow
 def test_paper_static_d1_closed_loop_and_metrics():
     cfg = load_config(
-        "paper-static", ['tracker.kind="nmpc"', 'disturbance.model="d1"', 'planner.kind="astar"']
+        "paper-static",
+        ['tracker.kind="nmpc"', 'disturbance.model="d1"', 'planner.kind="astar"', KIN],
     )
     runs = []
     for seed in range(3):
@@ -315,7 +318,10 @@ def test_paper_static_d1_closed_loop_and_metrics():
     for r in runs:
         assert 0 <= r["tube_exits"] < 0.2 * r["steps"]
         assert 0 < r["solve_time_ms_p50"] <= r["solve_time_ms_p99"]
-    pid = load_config("paper-static", ['disturbance.model="d1"', 'planner.kind="astar"'])
+    pid = load_config(
+        "paper-static",
+        ['disturbance.model="d1"', 'planner.kind="astar"', 'tracker.kind="pid"', KIN],
+    )
     m = run_metrics(pid, run_episode(pid, build_navigator(pid, 0)), 0)
     assert "tube_exits" not in m and "solve_time_ms_p50" not in m
 
@@ -327,6 +333,7 @@ def test_fifty_hertz_succeeds():
         [
             'tracker.kind="nmpc"',
             'planner.kind="astar"',
+            KIN,
             'disturbance.model="d1"',
             "loop.control_period=0.02",
         ],
@@ -344,6 +351,7 @@ def test_loop_takes_the_ladder_and_replans_when_the_reference_is_blocked():
         [
             'tracker.kind="nmpc"',
             'planner.kind="astar"',
+            KIN,
             "world.obstacles=[]",
             "scenario.time_limit=4.0",
         ],

@@ -25,6 +25,7 @@ def test_sigkill_midway_keeps_every_finished_step(tmp_path):
             "--disturbance",
             "d1",
             "--no-plot",
+            "--no-video",
             "--out",
             str(out),
         ],
