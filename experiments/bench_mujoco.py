@@ -2,7 +2,8 @@
 
     python experiments/bench_mujoco.py [--scenario paper-static] [--seeds 3] [--cpu 0]
 
-Runs the whole loop (truth sensing, A* + PID: the default navigator) on one core (the process
+Runs the whole loop (truth sensing, the default navigator: RFNN + tube NMPC; ``--planner``
+and ``--tracker`` pick others) on one core (the process
 is pinned with ``sched_setaffinity``; ``OMP_NUM_THREADS=1``), no run records, no video, and
 prints simulated time / wall time for each plant, in the same process and the same run, and
 how much of the wall time the plant's ``step`` took. The machine may be shared: the load
@@ -41,8 +42,18 @@ class TimedPlant:
         self.plant.close()
 
 
-def bench(scenario: str, plant: str, seeds: list[int], disturbance: str) -> dict[str, float]:
-    cfg = load_config(scenario, [f'plant.kind="{plant}"', f'disturbance.model="{disturbance}"'])
+def bench(
+    scenario: str, plant: str, seeds: list[int], disturbance: str, planner: str, tracker: str
+) -> dict[str, float]:
+    cfg = load_config(
+        scenario,
+        [
+            f'plant.kind="{plant}"',
+            f'disturbance.model="{disturbance}"',
+            f'planner.kind="{planner}"',
+            f'tracker.kind="{tracker}"',
+        ],
+    )
     sim = wall = in_plant = 0.0
     outcomes = []
     for seed in seeds:
@@ -71,14 +82,18 @@ def main() -> None:
     p.add_argument("--seeds", type=int, default=3)
     p.add_argument("--disturbance", default="d1")
     p.add_argument("--cpu", type=int, default=0, help="core to pin to (-1: no pinning)")
+    p.add_argument("--planner", default="rfnn")
+    p.add_argument("--tracker", default="nmpc")
     args = p.parse_args()
     if args.cpu >= 0 and hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {args.cpu})
     seeds = list(range(args.seeds))
-    bench(args.scenario, "mujoco", seeds[:1], args.disturbance)  # warm-up: imports, caches
+    nav = (args.planner, args.tracker)
+    bench(args.scenario, "mujoco", seeds[:1], args.disturbance, *nav)  # warm-up: imports, caches
     load = os.getloadavg()
     print(
-        f"{args.scenario}, A* + PID, truth sensing, {args.disturbance}, seeds 0..{seeds[-1]}, "
+        f"{args.scenario}, {args.planner} + {args.tracker}, truth sensing, {args.disturbance}, "
+        f"seeds 0..{seeds[-1]}, "
         f"one core (affinity {sorted(os.sched_getaffinity(0))}), "
         f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}"
     )
@@ -88,7 +103,7 @@ def main() -> None:
     )
     results = {}
     for plant in ("mujoco", "kinematic"):
-        r = results[plant] = bench(args.scenario, plant, seeds, args.disturbance)
+        r = results[plant] = bench(args.scenario, plant, seeds, args.disturbance, *nav)
         print(
             f"{plant:10s} {r['sim_s']:8.1f} {r['wall_s']:8.2f} {r['rtf']:7.1f} "
             f"{r['plant_rtf']:10.1f} {100 * r['plant_share']:11.0f}% {r['reached']:8.2f}"
