@@ -208,8 +208,12 @@ def test_observation_jacobian_matches_finite_differences(case):
     assert mask[:, 2].tolist() == active and mask[:, :2].all()
     layers = planner.net.forward(y, a.reshape(S, 16, 2), s3_prev)
     z1 = planner.step_model(z, planner.out_scale * layers.out)
-    if case == "circle":  # row 2 of start 0 sees circle 1, not the avoided circle 0
-        assert geo.nearest(z1[:, :2], ctx.tau)[1].tolist() == [1, 0]
+    progress = np.sum(
+        (z1[:, :2] - z[:, :2]) * np.column_stack([np.cos(z[:, 2]), np.sin(z[:, 2])]), 1
+    )
+    np.testing.assert_allclose(o[:, 0], progress, rtol=1e-12)  # row 0: distance driven forward
+    if case == "circle":  # row 2 sees circle 1, not the avoided circle 0
+        assert geo.nearest(z1[:, :2], ctx.tau)[1].tolist() == [1, 1]
     if case == "box":  # the nearest point of z_{k+1}: face for start 0, corner for start 1
         assert geo.surfaces(z1[:, :2], ctx.tau).anchored[:, 0].tolist() == [False, True]
     h = 1e-6 * np.abs(a).max()
@@ -393,11 +397,7 @@ def test_numba_matches_numpy_with_a_moving_obstacle(sweep):
     assert max(_gap(nb, ref, s).max() for s in range(4)) < 1e-8
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="ekf.py:40/72 `e = e * mask` turns the inactive clearance row's o_2 = inf "
-    "(planner.py:184, no obstacle in the scene) into NaN; the NumPy reference diverges",
-)
+@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
 def test_numpy_reference_on_a_scene_without_obstacles():
     scene = _scene([4.0, 3.0], [], bounds=(-1.0, 6.0, -1.0, 6.0))
     nb_planner, np_planner = _pair(RFNNConfig(starts=2), RobotConfig(), 0.2, 10.0, 0)
@@ -484,14 +484,9 @@ def test_unreachable_target_raises_typed_failure():
     assert isinstance(info.value, PlanningFailure)
     msg = str(info.value)
     assert msg.startswith("no RFNN rollout of 8 reached the target clear: ")
-    assert msg.endswith(" ran out of steps (600)")
+    assert msg.endswith(" ran out of steps (256)")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="planner.py plan(): the failure message reports cfg.max_steps (600), not the "
-    "step limit the rollout ran to (step_limit(pose, target) = 256 here)",
-)
 def test_unreachable_target_message_gives_the_step_limit_used():
     planner = _planner(RFNNConfig())
     pose = np.array([1.0, 1.0, 0.0])

@@ -37,7 +37,7 @@ def ekf_update(
     Returns the new ``a``, ``P`` and ``r`` (S,).
     """
     O = O * mask[:, None, :]
-    e = e * mask
+    e = np.where(mask, e, 0.0)  # an inactive row's o may be inf (no obstacle): never inf*0
     m = mask.sum(axis=1)
     r = adapt_r(e, O, P, m)
     M = O.shape[2]
@@ -69,7 +69,7 @@ def ekf_update_factored(
     cheaper than forming ``O``. Tested against `ekf_update`.
     """
     Jv = Jv * mask[:, :, None]
-    e = e * mask
+    e = np.where(mask, e, 0.0)  # an inactive row's o may be inf (no obstacle): never inf*0
     m = np.maximum(mask.sum(axis=1), 1)
     PG = P @ np.transpose(G, (0, 2, 1))  # (S, n, 2)
     A = G @ PG  # (S, 2, 2) = G P G^T

@@ -487,7 +487,7 @@ class RFNNPlanner:
             why = (
                 f"{int(ro.collided.sum())} collided, "
                 f"{int((~ro.reached & ~ro.collided).sum())} ran out of steps "
-                f"({cfg.max_steps})"
+                f"({self.step_limit(np.asarray(pose, float), np.asarray(scene.target, float))})"
             )
             raise RFNNPlanFailed(f"no RFNN rollout of {S} reached the target clear: {why}")
         lengths = np.full(S, np.inf)
