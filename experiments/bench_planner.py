@@ -21,6 +21,7 @@ from mjnav.config import load_config
 from mjnav.errors import PlanningFailure
 from mjnav.planning.astar import AStarPlanner
 from mjnav.planning.rfnn import RFNNPlanner
+from mjnav.planning.rfnn.geometry import SceneGeometry
 from mjnav.sensing.truth import scene_at
 from mjnav.world import World
 
@@ -40,13 +41,27 @@ def plan_stats(planner, cfg, repeat: int) -> dict:
         times.append(time.perf_counter() - tic)
     if plan is None:
         return {"ok": False, "time": float(np.median(times)), "error": error}
-    clear = min(world.clearance(s[:2], 0.0)[0] for s in plan.states) - cfg.robot.radius
+    # clearance against the planner's own model of the scene (the snapshot, moving obstacles
+    # extrapolated: a plan's success), and against the obstacles' true motion at each state's
+    # own time (they move on while the plan runs: the moving horizon replans for that)
+    rf = cfg.planner.rfnn
+    model = SceneGeometry(scene, rf.predict_moving, rf.sweep_lead, rf.sweep)
+    tau = plan.times - plan.times[0]
+    clear = min(
+        float(model.clearance(s[None, :2], t)[0]) for s, t in zip(plan.states, tau, strict=True)
+    )
+    clear -= cfg.robot.radius
+    clear_true = (
+        min(world.clearance(s[:2], t)[0] for s, t in zip(plan.states, plan.times, strict=True))
+        - cfg.robot.radius
+    )
     end = float(np.hypot(*(plan.states[-1, :2] - scene.target)))
     ok = clear > 0 and end <= max(cfg.planner.rfnn.terminal_radius, 1e-6) + 1e-9
     return {
         "ok": bool(ok),
         "time": float(np.median(times)),
         "clear": float(clear),
+        "clear_true": float(clear_true),
         "length": plan.length_m,
         "steps": plan.steps,
     }
@@ -72,10 +87,13 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=5, help="plans per case (median time)")
     args = ap.parse_args()
 
-    print("built-in scenarios (plan from the start, median of --repeat plans)")
+    print(
+        "built-in scenarios (plan from the start, median of --repeat plans; 'clear' against the "
+        "planner's model, 'moving' against the obstacles' true motion)"
+    )
     print(
         f"{'scenario':14s} {'rfnn ms':>8s} {'astar ms':>9s} {'ratio':>6s} {'rfnn ok':>7s} "
-        f"{'clear m':>8s} {'rfnn m':>7s} {'astar m':>8s}"
+        f"{'clear m':>8s} {'moving m':>9s} {'rfnn m':>7s} {'astar m':>8s}"
     )
     for name in ("paper-static", "paper-dynamic", "paper-indoor"):
         cfg = load_config(name)
@@ -84,6 +102,7 @@ def main() -> None:
         print(
             f"{name:14s} {1e3 * r['time']:8.2f} {1e3 * a['time']:9.2f} "
             f"{a['time'] / r['time']:6.1f} {r['ok']!s:>7s} {r.get('clear', np.nan):8.3f} "
+            f"{r.get('clear_true', np.nan):9.3f} "
             f"{r.get('length', np.nan):7.3f} {a.get('length', np.nan):8.3f}"
         )
 
