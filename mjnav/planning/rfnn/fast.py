@@ -498,9 +498,9 @@ def warm_up() -> None:
     from mjnav.types import Scene
     from mjnav.world import Shape
 
-    cfg = RFNNConfig(starts=1, max_steps=3, backend="numpy")
+    cfg = RFNNConfig(starts=2, max_steps=3, backend="numpy")
     planner = RFNNPlanner(cfg, RobotConfig(), 0.2, 10.0, np.random.default_rng(0))
-    planner.cfg = RFNNConfig(starts=1, max_steps=3, backend="numba")
+    planner.cfg = RFNNConfig(starts=2, max_steps=3, backend="numba")
     scene = Scene(
         0.0,
         np.array([3.0, 0.0]),

@@ -372,7 +372,7 @@ class RFNNPlanner:
                 pose,
                 target,
                 a0[s],
-                coins[:, s],
+                np.ascontiguousarray(coins[:, s]),
                 s >= (S + 1) // 2,
                 G,
                 bounds,
