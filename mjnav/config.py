@@ -304,6 +304,9 @@ class NMPCConfig:
     allow_reverse: bool = _f(True, "allow v < 0 (down to -v_max)")
     obstacles: int = _f(3, "[-] nearest obstacles taken as constraints (0: none)", ge=0)
     obstacle_margin: float = _f(0.02, "[m] clearance kept beyond the robot radius", ge=0)
+    predict_obstacles: bool = _f(
+        True, "extrapolate moving obstacles along their velocity over the horizon"
+    )
     boxes: str = _f(
         "skip",
         "box obstacles: skipped (the plan's inflation keeps clear) or their bounding circle",

@@ -55,7 +55,9 @@ tube_radius offset". Steps with J_min > d count as tube exits (``tube_exits``).
 Obstacles: the ``obstacles`` nearest circles (centre and radius plus the robot radius and
 ``obstacle_margin``) constrain x_1..x_N; unused slots sit 100 m away. Boxes are skipped by
 default (the plan's inflation keeps the robot clear of them) or replaced by their bounding
-circle (``boxes = "bounding_circle"``). Moving obstacles are taken where they are now.
+circle (``boxes = "bounding_circle"``). Moving obstacles are extrapolated along their
+velocity (measured from the last two looks) over the horizon (``predict_obstacles``), or
+taken where they are now.
 
 Failure ladder (never raises out of `track`): a solution is applied only if the solver
 reports success AND the largest violation of g and of the input bounds, computed here from the
@@ -84,6 +86,7 @@ NX = 5  # [x, y, theta, v_prev, omega_prev]
 NU = 2  # [v, omega]
 N_DIST = 5  # [w_v, w_omega, w_x, w_y, w_theta]
 FAR = 100.0  # [m] where unused obstacle slots are put, relative to the robot
+OBS_ROW = 5  # obstacle parameter row: cx, cy, keep-out radius, vx, vy
 
 
 def resolve_solver(name: str) -> str:
@@ -180,7 +183,7 @@ class NMPCProblem:
         z = ca.SX.sym("z", 3, n + 1)
         v = ca.SX.sym("v", NU, n)
         dist = ca.SX.sym("dist", N_DIST)
-        obs = ca.SX.sym("obs", 3, max(m, 1))  # cx, cy, keep-out radius
+        obs = ca.SX.sym("obs", OBS_ROW, max(m, 1))  # cx, cy, keep-out radius, vx, vy
         params = [x_init, u_prev, ca.vec(z), ca.vec(v), dist, ca.vec(obs)]
         self._p_sizes = [p.numel() for p in params]
         p = ca.vertcat(*params)
@@ -204,9 +207,11 @@ class NMPCProblem:
             ubg.extend(hi)
             eq.extend([equality] * len(lo))
 
-        def keep_out(x: Any) -> None:
-            for j in range(m):
-                d2 = (x[0] - obs[0, j]) ** 2 + (x[1] - obs[1, j]) ** 2 - obs[2, j] ** 2
+        def keep_out(x: Any, k: int) -> None:
+            for j in range(m):  # a moving obstacle extrapolated along its velocity (stage k)
+                cx = obs[0, j] + k * dt * obs[3, j]
+                cy = obs[1, j] + k * dt * obs[4, j]
+                d2 = (x[0] - cx) ** 2 + (x[1] - cy) ** 2 - obs[2, j] ** 2
                 add(d2, [0.0], [math.inf], False)
 
         c = self.cfg
@@ -219,7 +224,7 @@ class NMPCProblem:
             if k == 0:
                 add(xk - ca.vertcat(x_init, u_prev), [0.0] * NX, [0.0] * NX, True)
             else:
-                keep_out(xk)
+                keep_out(xk, k)
             # wheel limits |v +- b omega| <= wheel_speed_max (eqs. 49-50), linear
             add(ca.vertcat(uk[0] + b * uk[1], uk[0] - b * uk[1]), [-wmax] * 2, [wmax] * 2, False)
             add(uk - xk[3:5], [-da, -dw], [da, dw], False)  # acceleration bounds
@@ -230,7 +235,7 @@ class NMPCProblem:
             # learned bias, tracking the plan exactly costs nothing, as without one
             du = uk + dist[0:2] - v[:, k]
             f += c.r_linear * du[0] ** 2 + c.r_angular * du[1] ** 2
-        keep_out(xs[n])
+        keep_out(xs[n], n)
         th_f = z[2, n]
         dx, dy = xs[n][0] - z[0, n], xs[n][1] - z[1, n]
         e_f = ca.vertcat(
@@ -289,12 +294,15 @@ class NMPCProblem:
         dist: np.ndarray,
         obstacles: np.ndarray,
     ) -> np.ndarray:
-        """Stack one step's parameters; ``obstacles`` (M, 3) rows (cx, cy, keep-out radius),
-        M <= cfg.obstacles (missing rows are put far away)."""
-        obs = np.zeros((max(self.n_obs, 1), 3))
+        """Stack one step's parameters; ``obstacles`` (M, 3) rows (cx, cy, keep-out radius) or
+        (M, 5) rows with the velocity (vx, vy) too, M <= cfg.obstacles (missing rows are put
+        far away, still)."""
+        obs = np.zeros((max(self.n_obs, 1), OBS_ROW))
         obs[:, 0], obs[:, 1] = x0[0] + FAR, x0[1]
-        obstacles = np.asarray(obstacles, dtype=float).reshape(-1, 3)[: self.n_obs]
-        obs[: len(obstacles)] = obstacles
+        obstacles = np.asarray(obstacles, dtype=float)
+        width = obstacles.shape[1] if obstacles.ndim == 2 and obstacles.size else 3
+        obstacles = obstacles.reshape(-1, width)[: self.n_obs]
+        obs[: len(obstacles), :width] = obstacles
         parts = [
             np.asarray(x0, float)[:3],
             np.asarray(u_prev, float),
@@ -316,7 +324,7 @@ class NMPCProblem:
             i += size
         out["z"] = out["z"].reshape(self.n + 1, 3)
         out["v"] = out["v"].reshape(self.n, NU)
-        out["obs"] = out["obs"].reshape(-1, 3)
+        out["obs"] = out["obs"].reshape(-1, OBS_ROW)
         return out
 
     def initial_guess(
@@ -394,11 +402,18 @@ class NMPCProblem:
 
 
 def obstacle_rows(
-    shapes: Sequence[Shape], pose: np.ndarray, count: int, keep_out: float, boxes: str
+    shapes: Sequence[Shape],
+    pose: np.ndarray,
+    count: int,
+    keep_out: float,
+    boxes: str,
+    velocities: np.ndarray | None = None,
 ) -> np.ndarray:
-    """(M, 3) rows (cx, cy, radius + keep_out) of the ``count`` obstacles nearest ``pose``."""
+    """(M, 5) rows (cx, cy, radius + keep_out, vx, vy) of the ``count`` obstacles nearest
+    ``pose``; the velocity is zero unless ``velocities`` (one row per shape) is given."""
+    vel = np.zeros((len(shapes), 2)) if velocities is None else np.asarray(velocities, float)
     rows = []
-    for sh in shapes:
+    for sh, (vx, vy) in zip(shapes, vel, strict=True):
         if sh.kind == "circle":
             r = sh.radius
         elif boxes == "bounding_circle":
@@ -406,9 +421,9 @@ def obstacle_rows(
         else:
             continue
         gap = math.hypot(pose[0] - sh.cx, pose[1] - sh.cy) - r
-        rows.append((gap, sh.cx, sh.cy, r + keep_out))
+        rows.append((gap, sh.cx, sh.cy, r + keep_out, vx, vy))
     rows.sort()
-    return np.array([r[1:] for r in rows[:count]], dtype=float).reshape(-1, 3)
+    return np.array([r[1:] for r in rows[:count]], dtype=float).reshape(-1, OBS_ROW)
 
 
 class NMPCTracker:
@@ -521,10 +536,22 @@ class NMPCTracker:
         z, v = self._reference(t, plan)
         events = self._observe(pose, t, z[0])
         dist = self.learner.model_disturbance() if self.learner else np.zeros(N_DIST)
-        obs = np.zeros((0, 3))
+        obs = np.zeros((0, OBS_ROW))
         if self.obstacles is not None:
+            shapes = self.obstacles(t)
+            vel = None
+            if self.cfg.predict_obstacles and t > 0:  # velocity from the last two looks
+                before = self.obstacles(max(t - self.period, 0.0))
+                span = t - max(t - self.period, 0.0)
+                if len(before) == len(shapes):  # else the scene changed: no velocity yet
+                    vel = np.array(
+                        [
+                            [(a.cx - b.cx) / span, (a.cy - b.cy) / span]
+                            for a, b in zip(shapes, before, strict=True)
+                        ]
+                    ).reshape(-1, 2)
             obs = obstacle_rows(
-                self.obstacles(t), pose, self.cfg.obstacles, self._keep_out, self.cfg.boxes
+                shapes, pose, self.cfg.obstacles, self._keep_out, self.cfg.boxes, vel
             )
         p = self.problem.params(pose, self._u_prev, z, v, dist, obs)
         sol = self.problem.solve(p, self._guess_vector(pose, t, z, v))

@@ -107,6 +107,8 @@ class FrameLog:
 class MujocoPlant:
     """The diffbot in the scenario's MuJoCo world, behind the `Plant` interface."""
 
+    HELD_TICKS = 25  # wheel periods (0.5 s at 50 Hz) out of the integral band clear it
+
     def __init__(
         self, cfg: Config, disturbance: Disturbance, *, world_model: WorldModel | None = None
     ) -> None:
@@ -147,6 +149,7 @@ class MujocoPlant:
         self._n = 0  # physics steps since reset
         self._enc_prev = np.zeros(2)
         self._integral = np.zeros(2)
+        self._out_of_band = np.zeros(2, dtype=int)  # wheel periods spent outside the band
         self._wheel_meas = np.zeros(2)
 
     # ------------------------------------------------------------------ interface
@@ -211,6 +214,13 @@ class MujocoPlant:
         self._wheel_meas = (enc - self._enc_prev) / self.period
         self._enc_prev = enc
         err = setpoint - self._wheel_meas
+        # an integral held outside the band (integral separation) can balance the P term and
+        # keep the wheel off its set-point for good (seen: wheels turning at 0.3 rad/s for a
+        # minute under a zero set-point): a wheel held out of the band for HELD_TICKS, or a
+        # zero set-point (a stop), clears its integral
+        self._out_of_band = np.where(np.abs(err) > self.i_band, self._out_of_band + 1, 0)
+        clear = (self._out_of_band > self.HELD_TICKS) | (setpoint == 0.0)
+        self._integral = np.where(clear, 0.0, self._integral)
         raw = self.kp * err + self.ki * self._integral
         tau = np.clip(raw, -self.torque_max, self.torque_max)
         # conditional integration: not while saturated, unless the error unwinds the integral,
@@ -284,6 +294,7 @@ class MujocoPlant:
             "setpoint": body_setpoint.tolist(),  # [m/s, rad/s] incl. velocity disturbance
             "wheel_setpoint": setpoint.tolist(),  # [rad/s] (left, right)
             "wheel_speed": self._wheel_meas.tolist(),  # [rad/s] encoder-measured
+            "wheel_angle": d.sensordata[self._enc].tolist(),  # [rad] encoders (odometry)
             "wheel_torque": d.ctrl[self._act].tolist(),  # [N m]
             "slip": (wheel * self.r - ground).tolist(),  # [m/s] rim minus ground, per wheel
             "lateral_speed": lateral,  # [m/s] sideways skid of the base
