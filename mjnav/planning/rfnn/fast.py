@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 PI = math.pi
 TWO_PI = 2.0 * math.pi
@@ -485,6 +485,68 @@ def rollout_one(
     return states[: k + 1], commands[:k], ys[: k + 1], weights[: k + 1], k, reached, collided
 
 
+@njit(cache=True, parallel=True)
+def rollout_all(
+    pose,
+    target,
+    a0,
+    coins,
+    n_explore_from,
+    G,
+    bounds,
+    params,
+    centers,
+    sigma,
+    lo,
+    hi,
+    eta,
+    rules,
+    consequent,
+    max_steps,
+):
+    """Every start's rollout, the starts spread over the cores (``prange``); no start is cut
+    short, so this is exactly the batched NumPy reference. Arrays are padded to max_steps:
+    (S, K+1, 3) states, (S, K, 2) commands, (S, K+1, 4) ys, (S, K+1, 32) weights, then
+    steps (S,), reached (S,), collided (S,)."""
+    S = a0.shape[0]
+    states = np.zeros((S, max_steps + 1, 3))
+    commands = np.zeros((S, max_steps, 2))
+    ys = np.zeros((S, max_steps + 1, 4))
+    weights = np.zeros((S, max_steps + 1, N_W))
+    steps = np.zeros(S, dtype=np.int64)
+    reached = np.zeros(S, dtype=np.bool_)
+    collided = np.zeros(S, dtype=np.bool_)
+    for s in prange(S):
+        st, cm, yy, ww, k, rr, cc = rollout_one(
+            pose,
+            target,
+            a0[s],
+            np.ascontiguousarray(coins[:, s]),
+            s >= n_explore_from,
+            G,
+            bounds,
+            params,
+            centers,
+            sigma,
+            lo,
+            hi,
+            eta,
+            rules,
+            consequent,
+            max_steps,
+        )
+        states[s, : k + 1] = st
+        commands[s, :k] = cm
+        ys[s, : k + 1] = yy
+        weights[s, : k + 1] = ww
+        for j in range(k + 1, max_steps + 1):  # hold the last row, as the reference does
+            states[s, j] = st[k]
+            ys[s, j] = yy[k]
+            weights[s, j] = ww[k]
+        steps[s], reached[s], collided[s] = k, rr, cc
+    return states, commands, ys, weights, steps, reached, collided
+
+
 _WARM = [False]
 
 
@@ -508,5 +570,7 @@ def warm_up() -> None:
         (-2.0, 5.0, -2.0, 2.0),
         np.zeros((2, 2)),
     )
+    planner.rollout(np.zeros(3), scene)
+    planner.cfg = RFNNConfig(starts=2, max_steps=3, backend="numba", parallel=False)
     planner.rollout(np.zeros(3), scene)
     _WARM[0] = True

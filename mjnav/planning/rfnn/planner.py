@@ -365,6 +365,32 @@ class RFNNPlanner:
         )
         consequent = {"sum": 0, "sum_abs": 1, "constant": 2}[self.net.consequent]
         bounds = np.asarray(scene.bounds, dtype=float)
+        args = (
+            G,
+            bounds,
+            params,
+            self.net.centers,
+            self.net.sigma,
+            self.net.lo,
+            self.net.hi,
+            self.net.eta,
+            RULES,
+            consequent,
+        )
+        if cfg.parallel:  # every start in full, the starts spread over the cores
+            st, cm, yy, ww, steps, reached, collided = fast.rollout_all(
+                pose, target, a0, coins, (S + 1) // 2, *args, K
+            )
+            n = int(steps.max())
+            return Rollout(
+                np.ascontiguousarray(st[:, : n + 1].transpose(1, 0, 2)),
+                np.ascontiguousarray(cm[:, :n].transpose(1, 0, 2)),
+                np.ascontiguousarray(yy[:, : n + 1].transpose(1, 0, 2)),
+                np.ascontiguousarray(ww[:, : n + 1].transpose(1, 0, 2)),
+                reached,
+                collided,
+                steps,
+            )
         runs = []
         limit = K
         for s in range(S):  # a start past CAP x the quickest so far cannot be the shortest
