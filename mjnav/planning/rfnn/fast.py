@@ -547,6 +547,21 @@ def rollout_all(
     return states, commands, ys, weights, steps, reached, collided
 
 
+def set_threads() -> int:
+    """Threads for `rollout_all`: every core this process may use, less the ones the last
+    minute's load says are busy (a prange thread that waits for a busy core makes the whole
+    rollout wait; the result does not depend on the thread count)."""
+    import os
+
+    import numba
+
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    busy = int(os.getloadavg()[0]) if hasattr(os, "getloadavg") else 0
+    n = int(max(1, min(cores or 1, numba.config.NUMBA_NUM_THREADS, (cores or 1) - busy + 1)))
+    numba.set_num_threads(n)
+    return n
+
+
 _WARM = [False]
 
 

@@ -378,6 +378,7 @@ class RFNNPlanner:
             consequent,
         )
         if cfg.parallel:  # every start in full, the starts spread over the cores
+            fast.set_threads()  # fewer threads on a busy machine: the same result, sooner
             st, cm, yy, ww, steps, reached, collided = fast.rollout_all(
                 pose, target, a0, coins, (S + 1) // 2, *args, K
             )
