@@ -9,7 +9,7 @@ from typing import Any
 import mjnav
 from mjnav.build import build_navigator
 from mjnav.config import Config
-from mjnav.loop import run_episode
+from mjnav.loop import Episode, run_episode
 from mjnav.metrics import aggregate, run_metrics
 from mjnav.plotting import plot_planner, plot_tracking, plot_trajectory
 from mjnav.record import RunRecord, write_json
@@ -36,10 +36,13 @@ def run_seeds(
     video: bool = False,
     on_step: Callable[[float], None] | None = None,
     on_run: Callable[[dict[str, Any]], None] | None = None,
+    on_episode: Callable[[int, Episode], None] | None = None,
 ) -> dict[str, Any]:
     """Run ``cfg`` once per seed under ``out``; ``summary.json`` is rewritten after each run,
     so an interrupted batch keeps the runs it finished. ``video`` writes ``video.mp4`` (or
-    ``.avi``) per run through MuJoCo (`mjnav.sim.video`; check `gl_problem` first)."""
+    ``.avi``) per run through MuJoCo (`mjnav.sim.video`; check `gl_problem` first).
+    ``on_episode(seed, episode)`` hands each finished in-memory episode to the caller (the
+    experiments' tables and figures)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     summary = {**summary_header(cfg), "runs": [], "aggregate": {}}
@@ -80,6 +83,8 @@ def run_seeds(
         write_json(out / "summary.json", summary)
         if on_run:
             on_run(metrics)
+        if on_episode:
+            on_episode(seed, ep)
     if nmpc_runs:
         plot_tracking(
             cfg,

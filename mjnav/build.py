@@ -22,15 +22,14 @@ from mjnav.world import World
 
 AVAILABLE = {
     "plant": ("kinematic", "mujoco"),
-    "planner": ("astar", "rfnn"),
+    "planner": ("astar", "rfnn", "opti"),
     "tracker": ("pid", "nmpc"),
-    "sensing": ("truth",),
+    "sensing": ("truth", "lidar"),
 }
 COMING = {
     ("plant", "serial"): "M7",
     ("planner", "rfnn"): "M2",
     ("planner", "opti"): "M6",
-    ("sensing", "lidar"): "M5",
 }
 
 
@@ -47,6 +46,11 @@ def check_available(cfg: Config) -> None:
                 f"--{part} {kind}: not available yet (arrives with {ms}); available: "
                 + ", ".join(AVAILABLE[part])
             )
+    if cfg.sensing.kind == "lidar" and cfg.plant.kind != "mujoco":
+        raise NotAvailableError(
+            f"--sensing lidar: needs --plant mujoco (rays and wheel encoders); got --plant "
+            f"{cfg.plant.kind}"
+        )
     if cfg.plant.kind == "mujoco":  # control period, geometry: fail before anything runs
         from mjnav.plants.mujoco import check_config
 
@@ -74,6 +78,10 @@ def build_navigator(cfg: Config, seed: int) -> Navigator:
     else:
         plant = KinematicPlant(cfg.robot, world, disturbance, dt)
     sensing = TruthSensing(cfg.sensing, world, rngs["sensing"])
+    obstacles = world.obstacles_at  # with truth sensing the world is what the robot senses
+    if cfg.sensing.kind == "lidar":  # M5: nothing downstream reads ground truth
+        sensing = build_lidar_sensing(cfg, world, plant, rngs["sensing"])
+        obstacles = sensing.obstacles_at
     astar = AStarPlanner(cfg.planner.astar, cfg.robot, cfg.planner.dt, cfg.sensing.max_range)
     planner, fallback = astar, None
     if cfg.planner.kind == "rfnn":  # a failed RFNN plan falls back to A* (issue M2)
@@ -81,13 +89,37 @@ def build_navigator(cfg: Config, seed: int) -> Navigator:
             cfg.planner.rfnn, cfg.robot, cfg.planner.dt, cfg.sensing.max_range, rngs["planner"]
         )
         fallback = astar
+    elif cfg.planner.kind == "opti":  # a failed OPTI plan falls back to A*, like rfnn (M6)
+        from mjnav.planning.opti import OptiPlanner  # imports CasADi only when asked for
+
+        planner = OptiPlanner(
+            cfg.planner.opti, cfg.robot, cfg.planner.dt, cfg.sensing.max_range, astar
+        )
+        fallback = astar
     if cfg.tracker.kind == "nmpc":
-        # the constraints' obstacles: with truth sensing the world is what the robot senses
         tracker = NMPCTracker(
-            cfg.tracker.nmpc, cfg.tracker.learning, cfg.robot, dt, obstacles=world.obstacles_at
+            cfg.tracker.nmpc, cfg.tracker.learning, cfg.robot, dt, obstacles=obstacles
         )
     else:
         tracker = PIDTracker(cfg.tracker.pid, cfg.robot, dt)
     return Navigator(
         plant=plant, sensing=sensing, planner=planner, tracker=tracker, fallback=fallback
+    )
+
+
+def build_lidar_sensing(cfg: Config, world: World, plant, rng: np.random.Generator):
+    """`LidarSensing` on a `MujocoPlant`: LIDAR and beacon share the sensing Generator."""
+    from mjnav.sensing.lidar import Beacon, Lidar
+    from mjnav.sensing.lidar_sensing import LidarSensing
+
+    lidar = Lidar(plant.model, plant.data, cfg.sensing.lidar, rng)
+    beacon = Beacon(plant.model, plant.data, cfg.sensing.localization.beacon_noise, rng)
+    return LidarSensing(
+        cfg,
+        world,
+        lidar,
+        beacon,
+        rng,
+        wheel_radius=plant.wm.wheel_radius,
+        half_track=plant.wm.half_track,
     )

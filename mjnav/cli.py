@@ -68,11 +68,16 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser("scenarios", help="list the built-in scenarios")
 
     e = sub.add_parser("experiment", help="reproduce one of the paper's tables")
-    e.add_argument("name", help="table2 | table3 | table4 | table5 | plants")
+    e.add_argument("name", help="table2 | table3 | table4 | all | table5 | plants")
     e.add_argument(
         "--scenario", action="append", help="scenario name or .toml (repeatable; default: all)"
     )
-    e.add_argument("--seeds", type=int, default=5, help="number of seeds (default 5)")
+    e.add_argument(
+        "--seeds",
+        type=int,
+        default=None,
+        help="number of seeds (default: plants 5, table2 20, table3 20, table4 5)",
+    )
     e.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
     e.add_argument("--disturbance", default="d1", help="none | d1 | d2 | custom (default d1)")
     e.add_argument("--out", type=Path, help="output directory (default runs/<name>-<time>)")
@@ -85,6 +90,16 @@ def _parser() -> argparse.ArgumentParser:
         help="override a config field for every run",
     )
     e.add_argument("--no-plot", action="store_true", help="skip the plots")
+    e.add_argument(
+        "--plant", help="table2-4: kinematic | mujoco (default kinematic; plants runs both)"
+    )
+    e.add_argument("--sensing", help="table2-4: truth | lidar (default: the scenario's)")
+    e.add_argument(
+        "--video",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="table2-4: write video.mp4 per run (needs --plant mujoco; default off)",
+    )
     return p
 
 
@@ -203,7 +218,13 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     if args.name == "plants":
         from mjnav.experiments_plants import main as plants
 
+        if args.seeds is None:
+            args.seeds = 5
         return plants(args)
+    if args.name in ("table2", "table3", "table4", "all"):  # M6
+        from mjnav.experiments_tables import main as tables
+
+        return tables(args)
     raise NotAvailableError(f"experiment {args.name}: not available yet (arrives with M6)")
 
 

@@ -154,6 +154,78 @@ class PlantConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
+class LidarConfig:
+    """The planar LIDAR cast with ``mj_multiRay`` from the diffbot's ``lidar`` site."""
+
+    beams: int = _f(360, "[-] beams per scan, evenly spread over the field of view", ge=1, le=4096)
+    fov: float = _f(
+        2 * math.pi, "[rad] field of view, centred on the heading", gt=0, le=2 * math.pi
+    )
+    max_range: float = _f(10.0, "[m] farther surfaces give no return", gt=0)
+    min_range: float = _f(0.05, "[m] nearer surfaces give no return", ge=0)
+    noise: float = _f(0.01, "[m] std of the Gaussian range noise (0: exact ranges)", ge=0)
+    dropout: float = _f(0.01, "[-] probability that a beam gives no return", ge=0, lt=1)
+    rate: float = _f(10.0, "[1/s] scans per second (a scan is held between updates)", gt=0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class LocalizationConfig:
+    """The AMCL-style particle filter (mjnav/sensing/particle_filter.py) and scan obstacles."""
+
+    resolution: float = _f(0.05, "[m] cell size of the static occupancy grid", gt=0, le=0.5)
+    particles_min: int = _f(200, "[-] fewest particles KLD sampling may keep", ge=10)
+    particles_max: int = _f(2000, "[-] most particles KLD sampling may keep", ge=10, le=100000)
+    kld_err: float = _f(0.02, "[-] KLD sampling bound epsilon", gt=0, lt=1)
+    kld_z: float = _f(2.33, "[-] upper standard normal quantile of KLD sampling (0.99)", gt=0)
+    kld_bin: tuple[float, float] = _f(
+        (0.2, 0.2), "[m, rad] KLD histogram bin size (x and y, heading)", length=2, gt=0
+    )
+    alpha: tuple[float, float, float, float] = _f(
+        (0.05, 0.05, 0.05, 0.05),
+        "[-] odometry noise alpha1..4: rot from rot, rot from trans, trans from trans, "
+        "trans from rot (Thrun et al., Probabilistic Robotics, table 5.6)",
+        length=4,
+        ge=0,
+    )
+    beams: int = _f(60, "[-] beams of the scan the filter weighs (evenly subsampled)", ge=1)
+    z_hit: float = _f(0.95, "[-] weight of the Gaussian hit term (likelihood field)", ge=0, le=1)
+    z_rand: float = _f(0.05, "[-] weight of the uniform random term", ge=0, le=1)
+    sigma_hit: float = _f(0.05, "[m] std of the hit term", gt=0)
+    resample_ess: float = _f(
+        0.5, "[-] resample when the effective sample size falls below this fraction", gt=0, le=1
+    )
+    alpha_slow: float = _f(0.01, "[-] smoothing of the slow average beam likelihood", gt=0, le=1)
+    alpha_fast: float = _f(0.3, "[-] smoothing of the fast average beam likelihood", gt=0, le=1)
+    lost_likelihood: float = _f(
+        0.8, "[1/m] 'lost' below this fast average of the per-beam likelihood", ge=0
+    )
+    lost_ratio: float = _f(
+        0.5, "[-] 'lost' also while the fast average is below this fraction of the slow", ge=0
+    )
+    initial_xy: float = _f(0.3, "[m] the initial pose is known to +- this (x and y)", ge=0)
+    initial_theta: float = _f(0.2, "[rad] the initial heading is known to +- this", ge=0)
+    lost_timeout: float = _f(
+        10.0, "[s] lost this long without recovering: the run stops (LocalizationLost)", gt=0
+    )
+    obstacle_gap: float = _f(
+        0.15, "[m] scan points farther than this from the map are obstacle points", gt=0
+    )
+    cluster_gap: float = _f(0.25, "[m] neighbouring obstacle points closer than this join", gt=0)
+    min_points: int = _f(3, "[-] smallest cluster taken as an obstacle", ge=1)
+    track_velocities: bool = _f(
+        False,
+        "estimate detected obstacles' velocities (track slopes over 1 s) and hand them to the "
+        "planners; false: velocities unknown (measured better on paper-dynamic, see M5 notes)",
+    )
+    detect_margin: float = _f(
+        0.0, "[m] added to a detected circle's radius (fit error, pose error, latency)", ge=0
+    )
+    beacon_noise: tuple[float, float] = _f(
+        (0.02, 0.01), "[m, rad] std of the target beacon's range and bearing", length=2, ge=0
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
 class SensingConfig:
     kind: str = _f(
         "truth", "where the measurement y (eq. 53) comes from", choices=("truth", "lidar")
@@ -161,6 +233,10 @@ class SensingConfig:
     max_range: float = _f(10.0, "[m] obstacles farther than this are not seen; d_o saturates", gt=0)
     noise_distance: float = _f(0.0, "[m] std of noise on d_g and d_o", ge=0)
     noise_bearing: float = _f(0.0, "[rad] std of noise on theta_g and theta_o", ge=0)
+    lidar: LidarConfig = _nested(LidarConfig, "the LIDAR (sensing.kind = lidar)")
+    localization: LocalizationConfig = _nested(
+        LocalizationConfig, "particle filter and scan obstacles (sensing.kind = lidar)"
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -252,11 +328,34 @@ class RFNNConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
+class OptiConfig:
+    """OPTI baseline: one NLP over the whole path (CasADi Opti + ipopt); mjnav/planning/opti.py."""
+
+    steps_scale: float = _f(
+        1.0, "[-] N = ceil(steps_scale x the A* warm start's step count) (fixed final time)", gt=0
+    )
+    margin: float = _f(0.05, "[m] clearance kept beyond the robot radius", ge=0)
+    terminal_tolerance: float = _f(0.05, "[m] |p_N - target| bound", gt=0)
+    smooth_weight: float = _f(0.1, "[s^2] weight on command differences |u_{k+1} - u_k|^2", ge=0)
+    forward_only: bool = _f(True, "v >= 0 (false: down to -v_max)")
+    predict_moving: bool = _f(
+        True, "extrapolate moving obstacles at their sensed velocity over the plan"
+    )
+    max_iter: int = _f(3000, "[-] ipopt iteration limit", ge=1)
+    tolerance: float = _f(1e-6, "[-] ipopt tol", gt=0)
+    max_cpu_time: float = _f(0.0, "[s] ipopt time limit (0: none)", ge=0)
+    violation_tol: float = _f(
+        1e-4, "[m, m/s, rad/s] a solution violating a constraint by more is a failure", gt=0
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
 class PlannerConfig:
     kind: str = _f("rfnn", "which planner", choices=("astar", "rfnn", "opti"))
     dt: float = _f(0.2, "[s] time step of a plan", gt=0)
     astar: AStarConfig = _nested(AStarConfig, "A* options")
     rfnn: RFNNConfig = _nested(RFNNConfig, "RFNN options")
+    opti: OptiConfig = _nested(OptiConfig, "OPTI (numerical optimisation baseline) options")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -48,3 +48,7 @@ class NoValidPath(PlanningFailure):
 
 class PlannerTimedOut(PlanningFailure):
     """Planning ran past its time budget (eq. 17)."""
+
+
+class LocalizationLost(MjnavError):
+    """The particle filter stayed lost (mjnav.sensing.particle_filter) past its time limit."""

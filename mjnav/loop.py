@@ -30,7 +30,7 @@ import numpy as np
 
 from mjnav.config import Config, LoopConfig
 from mjnav.control.base import Tracker
-from mjnav.errors import PlanningFailure
+from mjnav.errors import LocalizationLost, PlanningFailure
 from mjnav.planning.base import Planner
 from mjnav.plants.base import Plant
 from mjnav.record import RunRecord
@@ -65,9 +65,10 @@ def blocked_ahead(plan: Plan, seen: Perception, t: float, horizon: float, radius
 class Episode:
     """What one run produced, kept in memory for the metrics (the record has it on disk)."""
 
-    outcome: str = "running"  # reached | collided | timeout | plan_failed
+    outcome: str = "running"  # reached | collided | timeout | plan_failed | lost
     times: list[float] = field(default_factory=list)  # [s] after each step
     poses: list[np.ndarray] = field(default_factory=list)
+    estimates: list[np.ndarray] = field(default_factory=list)  # sensing's pose after each step
     references: list[np.ndarray] = field(default_factory=list)
     velocities: list[np.ndarray] = field(default_factory=list)
     control_ms: list[float] = field(default_factory=list)
@@ -180,7 +181,12 @@ def run_episode(
                     ep.outcome = "plan_failed"
                     break
                 state = nav.plant.step(np.zeros(2), brake=True)  # never drive blind
-                seen = nav.sensing.sense(state)
+                try:
+                    seen = nav.sensing.sense(state)
+                except LocalizationLost as exc:  # the localiser gave up: stop, typed, logged
+                    log.event("localization_lost", state.t, message=str(exc))
+                    ep.outcome = "lost"
+                    break
                 if state.collided:  # a moving obstacle can still run into a stopped robot
                     log.event("collision", state.t, pose=state.pose)
                     ep.outcome = "collided"
@@ -197,11 +203,17 @@ def run_episode(
                 ev.get("event", "tracker"), state.t, **{k: v for k, v in ev.items() if k != "event"}
             )
         state = nav.plant.step(control.u, brake=control.brake)
-        seen = nav.sensing.sense(state)
+        try:
+            seen = nav.sensing.sense(state)
+        except LocalizationLost as exc:  # the localiser gave up: stop, typed, logged
+            log.event("localization_lost", state.t, message=str(exc))
+            ep.outcome = "lost"
+            break
         delta = deviation(plan, seen, state.t, loop)
         ref = plan.state_at(state.t)  # the planned state at the time the pose is reached
         ep.times.append(state.t)
         ep.poses.append(state.pose)
+        ep.estimates.append(seen.pose)
         ep.references.append(ref)
         ep.velocities.append(state.velocity)
         ep.control_ms.append(control_ms)
@@ -221,6 +233,7 @@ def run_episode(
                 "plan": len(ep.plans) - 1,
                 "control_ms": control_ms,
                 **{f"tracker_{key}": v for key, v in control.info.items()},
+                **{f"sensing_{key}": v for key, v in seen.info.items()},
             }
         )
         k += 1

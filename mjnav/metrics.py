@@ -51,6 +51,19 @@ def run_metrics(cfg: Config, ep: Episode, seed: int) -> dict[str, Any]:
         "control_time_ms_p50": float(np.percentile(ms, 50)),
         "control_time_ms_p99": float(np.percentile(ms, 99)),
         **_tracker_metrics(ep),
+        **_localization_metrics(cfg, ep),
+    }
+
+
+def _localization_metrics(cfg: Config, ep: Episode) -> dict[str, Any]:
+    """[m] RMS and largest position error of the sensing's estimate against the true pose,
+    for sensing that estimates (not ``truth``)."""
+    if cfg.sensing.kind == "truth" or not ep.estimates:
+        return {}
+    err = np.hypot(*(np.array(ep.estimates)[:, :2] - np.array(ep.poses)[:, :2]).T)
+    return {
+        "localization_rmse_m": float(np.sqrt(np.mean(err**2))),
+        "localization_max_m": float(err.max()),
     }
 
 

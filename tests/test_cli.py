@@ -85,12 +85,11 @@ def test_set_override_is_validated(capsys):
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (
-            ["--planner", "opti"],
-            "--planner opti: not available yet (arrives with M6); available: astar, rfnn",
-        ),
         (["--plant", "serial"], "--plant serial: not available yet (arrives with M7)"),
-        (["--sensing", "lidar"], "--sensing lidar: not available yet (arrives with M5)"),
+        (
+            ["--plant", "kinematic", "--sensing", "lidar"],
+            "--sensing lidar: needs --plant mujoco (rays and wheel encoders)",
+        ),
         (["--disturbance", "d9"], "disturbance.model = 'd9': allowed: none, d1, d2, custom"),
     ],
 )

@@ -1,0 +1,183 @@
+"""LIDAR sensing: wheel odometry + LIDAR scan -> particle filter -> pose estimate, scene, y.
+
+Behind the `Sensing` verb: from the plant's state it reads only the time and the wheel
+encoders (``PlantState.info["wheel_angle"]``); the scan and the beacon come from their sensor
+models (`mjnav.sensing.lidar`). The scene is the map's static obstacles (known in advance, as
+the map is) plus the circles detected in the scan; the target is where the beacon's range and
+bearing put it from the estimated pose; y of eq. 53 is measured from the estimate against that
+scene. Nothing here reads the simulator's pose or its moving obstacles.
+
+``info`` (logged as ``sensing_*`` in every step record) carries the filter's health: effective
+sample size, particle count, mean beam likelihood, the "lost" flag, and the time taken.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from mjnav.config import Config
+from mjnav.errors import LocalizationLost
+from mjnav.measurement import measure
+from mjnav.sensing.lidar import Beacon, Lidar, Scan
+from mjnav.sensing.obstacles import CircleTracker, detect_circles
+from mjnav.sensing.occupancy import build_occupancy
+from mjnav.sensing.particle_filter import ParticleFilter
+from mjnav.types import Perception, PlantState, Scene
+from mjnav.world import Shape, World
+
+
+class LidarSensing:
+    """Particle-filter localisation and scan obstacles; see the module docstring."""
+
+    def __init__(
+        self,
+        cfg: Config,
+        world: World,
+        lidar: Lidar,
+        beacon: Beacon,
+        rng: np.random.Generator,
+        *,
+        wheel_radius: float,
+        half_track: float,
+    ) -> None:
+        loc = cfg.sensing.localization
+        self.cfg, self.loc, self.lidar, self.beacon, self.rng = cfg, loc, lidar, beacon, rng
+        self.max_range = cfg.sensing.max_range
+        self.r, self.b = wheel_radius, half_track
+        self.static: tuple[Shape, ...] = tuple(world.static_obstacles())  # the map
+        self.bounds = world.bounds
+        self.grid = build_occupancy(self.bounds, self.static, loc.resolution)
+        self.pf = ParticleFilter(
+            loc, self.grid, rng, max_range=lidar.cfg.max_range, free_clearance=cfg.robot.radius
+        )
+        self.full_circle = lidar.cfg.fov >= 2 * np.pi - 1e-9
+        self.tracker = CircleTracker()
+        self.detected: list[Shape] = []
+        self.velocities = np.zeros((0, 2))
+        self.scan: Scan | None = None
+        self._enc: np.ndarray | None = None
+        self._lost_since: float | None = None
+        self._scan_t = -np.inf
+
+    # ------------------------------------------------------------------ the verb
+
+    def sense(self, state: PlantState) -> Perception:
+        t = state.t
+        if self._enc is None:  # first call (after reset): the prior, the encoders' zero
+            self._start()
+        ds, dth = self._odometry(state)
+        self.pf.predict(ds, dth)
+        info: dict[str, Any] = {}
+        tic = time.perf_counter()
+        scan = self.lidar.scan(t)
+        info["scan_ms"] = 1e3 * (time.perf_counter() - tic)
+        fresh = scan.t > self._scan_t
+        if fresh:
+            self._scan_t = scan.t
+            self.scan = scan
+            tic = time.perf_counter()
+            self.pf.update(scan)
+            info["filter_ms"] = 1e3 * (time.perf_counter() - tic)
+        pose = self.pf.estimate()
+        if fresh:
+            self._detect(scan, pose, t)
+        dg, thg = self.beacon.measure()
+        target = pose[:2] + dg * np.array([np.cos(pose[2] + thg), np.sin(pose[2] + thg)])
+        obstacles = self.static + tuple(self.detected)
+        vel = None
+        if self.loc.track_velocities:
+            vel = np.vstack([np.zeros((len(self.static), 2)), self.velocities])
+        scene = Scene(t, target, obstacles, self.bounds, vel)
+        y = measure(pose, target, obstacles, self.max_range)
+        y[0], y[1] = dg, thg  # the beacon's own reading (measure gives the same up to round-off)
+        h = self.pf.health
+        self._check_lost(h.lost, t)
+        info.update(
+            ess=h.ess,
+            particles=h.particles,
+            likelihood=h.likelihood,
+            w_fast=h.w_fast,
+            w_slow=h.w_slow,
+            lost=h.lost,
+            resampled=h.resampled,
+            injected=h.injected,
+            beams=h.beams,
+            obstacles=len(self.detected),
+            spread_m=float(np.sqrt(max(np.trace(self.pf.covariance()[:2, :2]), 0.0))),
+        )
+        return Perception(pose, y, scene, info)
+
+    def obstacles_at(self, t: float) -> list[Shape]:
+        """The scene's obstacles as last sensed (the tracker's constraints), moved along their
+        estimated velocities to time ``t`` [s]."""
+        dt = max(t - self._scan_t, 0.0) if np.isfinite(self._scan_t) else 0.0
+        moved = [
+            Shape("circle", sh.cx + v[0] * dt, sh.cy + v[1] * dt, radius=sh.radius)
+            for sh, v in zip(self.detected, self.velocities, strict=True)
+        ]
+        return [*self.static, *moved]
+
+    # ------------------------------------------------------------------ internals
+
+    def _start(self) -> None:
+        loc = self.loc
+        err = np.array([loc.initial_xy, loc.initial_xy, loc.initial_theta])
+        start = np.asarray(self.cfg.world.start, dtype=float)
+        prior = start + self.rng.uniform(-1.0, 1.0, 3) * err  # the user's imprecise guess
+        self.pf.init_gaussian(prior, tuple(np.maximum(err, 1e-3)))
+        self.lidar.reset()
+        self._scan_t = -np.inf
+
+    def _odometry(self, state: PlantState) -> tuple[float, float]:
+        """Arc length [m] and turn [rad] since the last call, from the wheel encoders
+        (eqs. 49-50: v = r (w_r + w_l) / 2, omega = r (w_r - w_l) / (2 b))."""
+        if "wheel_angle" not in state.info:
+            raise ValueError("sensing.kind = lidar needs wheel encoders (plant.kind = mujoco)")
+        enc = np.asarray(state.info["wheel_angle"], dtype=float)  # (left, right) [rad]
+        if self._enc is None or not np.all(np.isfinite(enc)):
+            self._enc = enc if np.all(np.isfinite(enc)) else np.zeros(2)
+            return 0.0, 0.0
+        dl, dr = (enc - self._enc) * self.r
+        self._enc = enc
+        return float((dr + dl) / 2), float((dr - dl) / (2 * self.b))
+
+    def _detect(self, scan: Scan, pose: np.ndarray, t: float) -> None:
+        ok = scan.valid & np.isfinite(scan.ranges)
+        clean = Scan(scan.t, scan.angles, scan.ranges, ok, scan.max_range, scan.offset)
+        pts = clean.points(pose)
+        c, s = np.cos(pose[2]), np.sin(pose[2])
+        sensor = pose[:2] + np.array([c * scan.offset[0] - s * scan.offset[1],
+                                      s * scan.offset[0] + c * scan.offset[1]])  # fmt: skip
+        dist = self.grid.distance_at(pts[:, 0], pts[:, 1]) if len(pts) else np.zeros(0)
+        loc = self.loc
+        self.detected = detect_circles(
+            pts,
+            dist,
+            sensor,
+            obstacle_gap=loc.obstacle_gap,
+            cluster_gap=loc.cluster_gap,
+            min_points=loc.min_points,
+            wrap=self.full_circle,
+            margin=loc.detect_margin,
+        )
+        if self.loc.track_velocities:
+            self.velocities = self.tracker.update(self.detected, t).reshape(-1, 2)
+        else:
+            self.velocities = np.zeros((len(self.detected), 2))
+
+    def _check_lost(self, lost: bool, t: float) -> None:
+        if not lost:
+            self._lost_since = None
+            return
+        if self._lost_since is None:
+            self._lost_since = t
+        elif t - self._lost_since >= self.loc.lost_timeout:
+            raise LocalizationLost(
+                f"the particle filter has been lost since t = {self._lost_since:.2f} s "
+                f"(fast mean beam likelihood {self.pf.w_fast:.3g} 1/m, slow {self.pf.w_slow:.3g}"
+                f" 1/m: below sensing.localization.lost_likelihood = {self.loc.lost_likelihood}"
+                f" or lost_ratio = {self.loc.lost_ratio} of the slow one)"
+            )

@@ -1,0 +1,316 @@
+"""An AMCL-style particle filter on the static map (Thrun, Burgard and Fox, *Probabilistic
+Robotics*, ch. 4.3, 5.4, 6.4, 8.3; Fox 2003 for KLD sampling).
+
+One update (`ParticleFilter.predict` then `ParticleFilter.update`):
+
+1. motion: the wheel encoders' arc ``(ds, dtheta)`` split as ``rot1 = rot2 = dtheta / 2``,
+   ``trans = ds``, each sampled with the four alpha noise parameters (PR table 5.6, with AMCL's
+   standard-deviation form ``std = sqrt(a1 rot^2 + a2 trans^2)``);
+2. measurement: the likelihood field (PR table 6.3) on an even subsample of the scan's beams,
+   ``p = z_hit N(dist; 0, sigma_hit) + z_rand / z_max`` per beam, multiplied over beams (summed
+   in logs); beams without a return are skipped (PR 6.4);
+3. the fast and slow averages of the mean beam likelihood (PR table 8.3, augmented MCL): the
+   fast one below ``lost_likelihood``, or below ``lost_ratio`` times the slow one, is the
+   "lost" flag; while lost, resampling keeps ``particles_max`` particles and injects uniformly
+   drawn ones with probability ``max(0, 1 - w_fast / w_slow)`` (ours: PR injects at any
+   deficit; the slow average rises at the fast rate and holds while lost, see `update`);
+4. resampling when the effective sample size ``1 / sum w^2`` falls below ``resample_ess`` times
+   the particle count: the count from KLD sampling (Fox 2003, eq. 12), the draw by low-variance
+   (systematic) resampling with the run's Generator (PR table 4.4; filterpy's
+   ``systematic_resample`` with the same offset gives the same indices, tested).
+
+Every random draw comes from the Generator passed in.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjnav.config import LocalizationConfig
+from mjnav.sensing.lidar import Scan
+from mjnav.sensing.occupancy import OccupancyGrid
+
+UPDATE_MIN_D = 0.01  # [m] weights change only after this much travel (AMCL update_min_d) ...
+UPDATE_MIN_A = 0.02  # [rad] ... or this much turning: a repeated scan is not new evidence
+
+
+def wrap(a: np.ndarray | float) -> np.ndarray | float:
+    return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2 * np.pi)
+
+
+def systematic_resample(weights: np.ndarray, n: int, u: float) -> np.ndarray:
+    """Indices of ``n`` low-variance draws from normalised ``weights`` at offset ``u`` in [0, 1).
+
+    Positions ``(u + k) / n``; the last cumulative weight is forced to 1 (filterpy PR #186).
+    """
+    cumsum = np.cumsum(weights)
+    cumsum[-1] = 1.0
+    positions = (u + np.arange(n)) / n
+    return np.minimum(np.searchsorted(cumsum, positions, side="right"), len(weights) - 1)
+
+
+def effective_sample_size(weights: np.ndarray) -> float:
+    """``1 / sum w_i^2`` of normalised weights (Liu 1996; PR sec. 4.3.4)."""
+    return float(1.0 / np.sum(np.square(weights)))
+
+
+def kld_count(k: np.ndarray | int, err: float, z: float) -> np.ndarray:
+    """Particles needed for ``k`` occupied bins (Fox 2003, eq. 12, Wilson-Hilferty)."""
+    k = np.asarray(k, dtype=float)
+    km1 = np.maximum(k - 1.0, 1.0)
+    a = 2.0 / (9.0 * km1)
+    n = km1 / (2.0 * err) * (1.0 - a + np.sqrt(a) * z) ** 3
+    return np.where(k <= 1, 1.0, np.ceil(n))
+
+
+@dataclass(frozen=True)
+class Health:
+    """The filter's health after an update, logged every step."""
+
+    ess: float  # effective sample size [-]
+    particles: int
+    likelihood: float  # [1/m] mean beam likelihood of this scan (weighted over particles)
+    w_fast: float  # [1/m]
+    w_slow: float  # [1/m]
+    lost: bool
+    resampled: bool
+    injected: int  # random particles put in by the last resampling
+    beams: int  # beams weighed
+
+    def as_dict(self) -> dict[str, float | int | bool]:
+        return dict(self.__dict__)
+
+
+class ParticleFilter:
+    """Particles ``(n, 3)`` [m, m, rad] and normalised weights on an `OccupancyGrid`."""
+
+    def __init__(
+        self,
+        cfg: LocalizationConfig,
+        grid: OccupancyGrid,
+        rng: np.random.Generator,
+        *,
+        max_range: float,
+        free_clearance: float = 0.0,
+    ) -> None:
+        if cfg.particles_min > cfg.particles_max:
+            raise ValueError(
+                f"sensing.localization.particles_min = {cfg.particles_min} must not exceed "
+                f"particles_max = {cfg.particles_max}"
+            )
+        self.cfg, self.grid, self.rng = cfg, grid, rng
+        self.max_range = max_range
+        a = cfg.alpha
+        self.alpha = tuple(float(x) for x in a)
+        p_hit = (
+            cfg.z_hit
+            / (np.sqrt(2 * np.pi) * cfg.sigma_hit)
+            * np.exp(-0.5 * (grid.distance / cfg.sigma_hit) ** 2)
+        )
+        self._p_rand = cfg.z_rand / max_range  # [1/m]
+        prob = p_hit + self._p_rand
+        # the outermost ring stands for everything off the grid (indices are clipped to it)
+        prob[0, :] = prob[-1, :] = prob[:, 0] = prob[:, -1] = max(self._p_rand, 1e-300)
+        self._prob = prob.ravel()
+        self._cols = grid.shape[1]
+        self._inv_res = 1.0 / grid.resolution
+        self._free = grid.free_cells(free_clearance)
+        if len(self._free) == 0:
+            raise ValueError("the map has no free cell to place random particles in")
+        self.particles = np.zeros((cfg.particles_max, 3))
+        self.weights = np.full(cfg.particles_max, 1.0 / cfg.particles_max)
+        self.w_slow = 0.0
+        self.w_fast = 0.0
+        self._since = np.zeros(2)  # travel, turn since the last weight update
+        self._first = True
+        self.health = Health(float(len(self.weights)), len(self.weights), 0.0, 0.0, 0.0, False,
+                             False, 0, 0)  # fmt: skip
+
+    # ------------------------------------------------------------------ initialisation
+
+    def init_gaussian(self, mean: np.ndarray, std: tuple[float, float, float]) -> None:
+        """Particles ~ N(mean, diag(std^2)), as many as ``particles_max``."""
+        n = self.cfg.particles_max
+        self.particles = np.asarray(mean, float) + self.rng.standard_normal((n, 3)) * np.asarray(
+            std, float
+        )
+        self.particles[:, 2] = wrap(self.particles[:, 2])
+        self.weights = np.full(n, 1.0 / n)
+        self.w_slow = self.w_fast = 0.0
+        self._first = True
+
+    def random_particles(self, n: int) -> np.ndarray:
+        """``n`` poses uniform over the free cells (jittered within the cell), any heading."""
+        res = self.grid.resolution
+        pick = self._free[self.rng.integers(0, len(self._free), n)]
+        xy = pick + (self.rng.random((n, 2)) - 0.5) * res
+        th = self.rng.uniform(-np.pi, np.pi, n)
+        return np.column_stack([xy, th])
+
+    def init_uniform(self) -> None:
+        n = self.cfg.particles_max
+        self.particles = self.random_particles(n)
+        self.weights = np.full(n, 1.0 / n)
+        self.w_slow = self.w_fast = 0.0
+        self._first = True
+
+    # ------------------------------------------------------------------ motion
+
+    def predict(self, ds: float, dtheta: float) -> None:
+        """Move every particle by the odometry arc ``ds`` [m], ``dtheta`` [rad] with noise."""
+        if not (np.isfinite(ds) and np.isfinite(dtheta)):
+            return
+        a1, a2, a3, a4 = self.alpha
+        n = len(self.particles)
+        rot = dtheta / 2  # rot1 = rot2: the arc's chord leaves at half the turn (PR 5.4)
+        trans = ds
+        s_rot = np.sqrt(a1 * rot * rot + a2 * trans * trans)
+        s_trans = np.sqrt(a3 * trans * trans + a4 * 2 * rot * rot)
+        noise = self.rng.standard_normal((n, 3))
+        r1 = rot + s_rot * noise[:, 0]
+        tr = trans + s_trans * noise[:, 1]
+        r2 = rot + s_rot * noise[:, 2]
+        p = self.particles
+        heading = p[:, 2] + r1
+        p[:, 0] += tr * np.cos(heading)
+        p[:, 1] += tr * np.sin(heading)
+        p[:, 2] = wrap(heading + r2)
+        self._since += (abs(ds), abs(dtheta))
+
+    # ------------------------------------------------------------------ measurement
+
+    def beam_likelihoods(self, particles: np.ndarray, scan: Scan) -> np.ndarray:
+        """(n_particles, n_beams) likelihood-field beam likelihoods [1/m] (PR table 6.3)."""
+        idx = self.subsample(scan)
+        r, a = scan.ranges[idx], scan.angles[idx]
+        bx = scan.offset[0] + r * np.cos(a)
+        by = scan.offset[1] + r * np.sin(a)
+        c, s = np.cos(particles[:, 2:3]), np.sin(particles[:, 2:3])
+        ex = particles[:, 0:1] + c * bx - s * by
+        ey = particles[:, 1:2] + s * bx + c * by
+        return self._prob[self._flat(ex, ey)]
+
+    def _flat(self, ex: np.ndarray, ey: np.ndarray) -> np.ndarray:
+        g = self.grid
+        rows, cols = g.shape
+        # truncation equals floor here: anything below cell 1 is clipped to the ring anyway
+        j = np.clip((ex - g.origin[0]) * self._inv_res, 0, cols - 1).astype(np.intp)
+        i = np.clip((ey - g.origin[1]) * self._inv_res, 0, rows - 1).astype(np.intp)
+        i *= cols
+        i += j
+        return i
+
+    def subsample(self, scan: Scan) -> np.ndarray:
+        """Indices of an even subsample of ``beams`` beams, those with a finite return."""
+        n = len(scan.ranges)
+        step = max(n // self.cfg.beams, 1)
+        idx = np.arange(0, n, step)[: self.cfg.beams]
+        ok = scan.valid[idx] & np.isfinite(scan.ranges[idx]) & np.isfinite(scan.angles[idx])
+        ok &= (scan.ranges[idx] > 0) & (scan.ranges[idx] < self.max_range)
+        return idx[ok]
+
+    def update(self, scan: Scan) -> Health:
+        """Weigh the particles by ``scan``, update the health, resample when the ESS is low."""
+        cfg = self.cfg
+        idx = self.subsample(scan)
+        if len(idx) == 0:  # nothing to weigh: the estimate stays as it is
+            self.health = Health(
+                self.ess, len(self.weights), 0.0, self.w_fast, self.w_slow,
+                self.lost, False, 0, 0,
+            )  # fmt: skip
+            return self.health
+        p = self.beam_likelihoods(self.particles, scan)
+        logw = np.log(p).sum(axis=1)
+        w_avg = float(self.weights @ p.mean(axis=1))  # [1/m] mean beam likelihood
+        if self._first or self.w_slow == 0.0:
+            self.w_slow = self.w_fast = w_avg
+        else:
+            # ours: the slow average rises at the fast rate (the prior's poor start would
+            # otherwise hold it low for long) and falls at the slow one; while lost it holds,
+            # so the flag and the injection last until the filter fits the map again
+            rate = cfg.alpha_fast if w_avg > self.w_slow else cfg.alpha_slow
+            if not self.lost:
+                self.w_slow += rate * (w_avg - self.w_slow)
+            self.w_fast += cfg.alpha_fast * (w_avg - self.w_fast)
+        moved = self._first or self._since[0] >= UPDATE_MIN_D or self._since[1] >= UPDATE_MIN_A
+        resampled, injected = False, 0
+        if moved:
+            logw = logw + np.log(np.maximum(self.weights, 1e-300))
+            w = np.exp(logw - logw.max())
+            self.weights = w / w.sum()
+            self._since[:] = 0.0
+            self._first = False
+            if self.ess < cfg.resample_ess * len(self.weights):
+                injected = self.resample()
+                resampled = True
+        self.health = Health(
+            self.ess, len(self.weights), w_avg, self.w_fast, self.w_slow, self.lost,
+            resampled, injected, len(idx),
+        )  # fmt: skip
+        return self.health
+
+    @property
+    def ess(self) -> float:
+        return effective_sample_size(self.weights)
+
+    @property
+    def lost(self) -> bool:
+        cfg = self.cfg
+        return bool(self.w_fast < cfg.lost_likelihood or self.w_fast < cfg.lost_ratio * self.w_slow)
+
+    # ------------------------------------------------------------------ resampling
+
+    def kld_size(self) -> int:
+        """Particle count by KLD sampling: draws in random order until ``n >= kld(k(n))`` and
+        ``n >= particles_min``, ``k(n)`` the bins the first ``n`` draws occupy (Fox 2003)."""
+        cfg = self.cfg
+        n_max = cfg.particles_max
+        draws = systematic_resample(self.weights, n_max, float(self.rng.random()))
+        draws = draws[self.rng.permutation(n_max)]
+        q = self.particles[draws]
+        bx = np.floor(q[:, 0] / cfg.kld_bin[0]).astype(np.int64)
+        by = np.floor(q[:, 1] / cfg.kld_bin[0]).astype(np.int64)
+        bt = np.floor((wrap(q[:, 2]) + np.pi) / cfg.kld_bin[1]).astype(np.int64)
+        key = ((bx + (1 << 20)) << 40) | ((by + (1 << 20)) << 16) | bt  # one int per bin
+        _, first = np.unique(key, return_index=True)
+        first.sort()
+        ns = np.arange(1, n_max + 1)
+        k = np.searchsorted(first, ns, side="left")  # bins among the first n draws
+        ok = (ns >= kld_count(k, cfg.kld_err, cfg.kld_z)) & (ns >= cfg.particles_min)
+        n = int(ns[np.argmax(ok)]) if ok.any() else n_max
+        return int(np.clip(n, cfg.particles_min, n_max))
+
+    def resample(self) -> int:
+        """Low-variance resampling to the KLD count, with random particles injected when the
+        fast likelihood average fell below the slow one (PR table 8.3). Returns how many."""
+        lost = self.lost
+        # ours: inject only while lost (a small deficit of w_fast is noise, occlusion by moving
+        # obstacles; random particles then only blur a good estimate), and then the full set
+        p_inject = max(0.0, 1.0 - self.w_fast / self.w_slow) if lost and self.w_slow > 0 else 0.0
+        n = self.cfg.particles_max if lost else self.kld_size()
+        idx = systematic_resample(self.weights, n, float(self.rng.random()))
+        new = self.particles[idx].copy()
+        inject = self.rng.random(n) < p_inject
+        m = int(inject.sum())
+        if m:
+            new[inject] = self.random_particles(m)
+        self.particles = new
+        self.weights = np.full(n, 1.0 / n)
+        return m
+
+    # ------------------------------------------------------------------ estimate
+
+    def estimate(self) -> np.ndarray:
+        """[m, m, rad] weighted mean pose (heading: circular mean)."""
+        w, p = self.weights, self.particles
+        th = np.arctan2(w @ np.sin(p[:, 2]), w @ np.cos(p[:, 2]))
+        return np.array([w @ p[:, 0], w @ p[:, 1], th])
+
+    def covariance(self) -> np.ndarray:
+        w, p = self.weights, self.particles
+        mu = self.estimate()
+        d = p - mu
+        d[:, 2] = wrap(d[:, 2])
+        return (d * w[:, None]).T @ d
