@@ -11,7 +11,7 @@ from mjnav.build import build_navigator
 from mjnav.config import Config
 from mjnav.loop import Episode, run_episode
 from mjnav.metrics import aggregate, run_metrics
-from mjnav.plotting import plot_planner, plot_tracking, plot_trajectory
+from mjnav.plotting import plot_localization, plot_planner, plot_tracking, plot_trajectory
 from mjnav.record import RunRecord, write_json
 
 
@@ -69,12 +69,14 @@ def run_seeds(
                     f"{cfg.scenario.name}  {cfg.planner.kind}+{cfg.tracker.kind}  "
                     f"{cfg.disturbance.model}  seed {seed}: {ep.outcome}",
                 )
+            if plot and cfg.sensing.kind != "truth":
+                plot_localization(cfg, ep, run_dir / "localization.png")
             if plot and cfg.planner.kind == "rfnn":
                 plot_planner(cfg, ep, run_dir / "planner.png")
             if video:
                 from mjnav.sim.video import write_episode_video  # imports MuJoCo
 
-                write_episode_video(cfg, ep, nav.plant, run_dir / "video.mp4")
+                write_episode_video(cfg, ep, nav.plant, run_dir / "video.mp4", nav.sensing)
             record.finish(metrics)
         finally:
             record.close()

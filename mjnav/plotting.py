@@ -205,3 +205,44 @@ def plot_planner(cfg: Config, ep: Episode, path: Path) -> Path:
     fig.savefig(path)
     plt.close(fig)
     return path
+
+
+def plot_localization(cfg: Config, ep: Episode, path: Path) -> Path:
+    """The sensing's pose estimate against the true pose: paths, and the position and heading
+    errors over time with their RMS (M5)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from mjnav.types import wrap_angle
+
+    fig, (ax_p, ax_e) = plt.subplots(1, 2, figsize=(11, 4.6), dpi=110)
+    if ep.poses and ep.estimates:
+        truth, est = np.array(ep.poses), np.array(ep.estimates)
+        ax_p.plot(truth[:, 0], truth[:, 1], "-", color="tab:red", lw=2, label="true")
+        ax_p.plot(est[:, 0], est[:, 1], "--", color="tab:blue", lw=1.2, label="estimate")
+        err = np.hypot(*(est[:, :2] - truth[:, :2]).T)
+        herr = np.abs(wrap_angle(est[:, 2] - truth[:, 2]))
+        rms = float(np.sqrt(np.mean(err**2)))
+        ax_e.plot(ep.times, err, color="tab:blue", lw=1, label=f"position (RMS {rms:.3f} m)")
+        ax_h = ax_e.twinx()
+        ax_h.plot(ep.times, herr, color="tab:orange", lw=0.8, label="heading")
+        ax_h.set_ylabel("|heading error| [rad]")
+        ax_h.legend(loc="upper right", fontsize=8)
+    for sh in World(cfg.world).static_obstacles():
+        _draw_shape(ax_p, sh, color="0.6", alpha=0.7)
+    ax_p.set_aspect("equal")
+    ax_p.set_xlabel("x [m]")
+    ax_p.set_ylabel("y [m]")
+    ax_p.legend(fontsize=8)
+    ax_p.set_title("estimate vs truth", fontsize=9)
+    ax_e.set_xlabel("t [s]")
+    ax_e.set_ylabel("|position error| [m]")
+    ax_e.legend(loc="upper left", fontsize=8)
+    ax_e.grid(alpha=0.3)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path)
+    plt.close(fig)
+    return path

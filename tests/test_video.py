@@ -141,3 +141,39 @@ def test_tube_edges_are_radius_either_side():
     np.testing.assert_allclose(left[:, 1], 0.1)
     np.testing.assert_allclose(right[:, 1], -0.1)
     assert video_mod.tube_lines(path, 0.0) == []
+
+
+def test_sensing_lines_draw_valid_rays_from_the_pose_and_particle_crosses():
+    import numpy as np
+
+    from mjnav.sensing.lidar_sensing import SensingTrace
+    from mjnav.sim.video import PARTICLE_SIZE, sensing_lines
+
+    trace = [
+        SensingTrace(
+            0.0,
+            np.array([0.0, 1.0]),
+            np.array([9.0, 9.0]),
+            np.array([True, True]),
+            (0.0, 0.0),
+            np.zeros((0, 2)),
+        ),
+        SensingTrace(
+            0.5,
+            np.array([0.0, np.pi / 2, np.pi]),
+            np.array([2.0, 1.0, 3.0]),
+            np.array([True, False, True]),
+            (0.1, 0.0),
+            np.array([[3.0, 4.0], [5.0, 6.0]]),
+        ),
+    ]
+    assert sensing_lines(trace, -0.1, np.zeros(3)) == []
+    lines = sensing_lines(trace, 0.7, np.array([1.0, 1.0, np.pi / 2]))  # the scan at t = 0.5
+    rays, crosses = lines[:2], lines[2:]
+    assert len(rays) == 2 and len(crosses) == 4
+    origin = np.array([1.0, 1.1])  # the sensor 0.1 m ahead of the base, facing +y
+    np.testing.assert_allclose(rays[0].points, [origin, origin + np.array([0.0, 2.0])], atol=1e-12)
+    np.testing.assert_allclose(rays[1].points, [origin, origin + np.array([0.0, -3.0])], atol=1e-12)
+    np.testing.assert_allclose(
+        crosses[0].points, [[3.0 - PARTICLE_SIZE, 4.0], [3.0 + PARTICLE_SIZE, 4.0]], atol=1e-12
+    )

@@ -14,6 +14,7 @@ sample size, particle count, mean beam likelihood, the "lost" flag, and the time
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -27,6 +28,18 @@ from mjnav.sensing.occupancy import build_occupancy
 from mjnav.sensing.particle_filter import ParticleFilter
 from mjnav.types import Perception, PlantState, Scene
 from mjnav.world import Shape, World
+
+
+@dataclass(frozen=True)
+class SensingTrace:
+    """One scan as the video draws it: thinned beams (sensor frame) and particle positions."""
+
+    t: float  # [s]
+    angles: np.ndarray  # [rad]
+    ranges: np.ndarray  # [m]
+    valid: np.ndarray
+    offset: tuple[float, float]  # [m] sensor in the robot's base frame
+    particles: np.ndarray  # [m] (n, 2) world positions
 
 
 class LidarSensing:
@@ -61,6 +74,7 @@ class LidarSensing:
         self._enc: np.ndarray | None = None
         self._lost_since: float | None = None
         self._scan_t = -np.inf
+        self.trace: list[SensingTrace] = []  # thinned scans and particles, for the video
 
     # ------------------------------------------------------------------ the verb
 
@@ -84,6 +98,7 @@ class LidarSensing:
         pose = self.pf.estimate()
         if fresh:
             self._detect(scan, pose, t)
+            self._remember(scan)
         dg, thg = self.beacon.measure()
         target = pose[:2] + dg * np.array([np.cos(pose[2] + thg), np.sin(pose[2] + thg)])
         obstacles = self.static + tuple(self.detected)
@@ -109,6 +124,29 @@ class LidarSensing:
             spread_m=float(np.sqrt(max(np.trace(self.pf.covariance()[:2, :2]), 0.0))),
         )
         return Perception(pose, y, scene, info)
+
+    TRACE_RAYS = 4  # every 4th beam is kept for the video
+    TRACE_PARTICLES = 150  # at most this many particles are kept for the video
+    TRACE_MAX = 20000  # scans kept (about 33 min at 10 Hz)
+
+    def _remember(self, scan: Scan) -> None:
+        """Keep a thinned copy of the scan and of the particles for the run's video."""
+        if len(self.trace) >= self.TRACE_MAX:
+            return
+        k = self.TRACE_RAYS
+        parts = self.pf.particles[:, :2]
+        if len(parts) > self.TRACE_PARTICLES:
+            parts = parts[:: int(np.ceil(len(parts) / self.TRACE_PARTICLES))]
+        self.trace.append(
+            SensingTrace(
+                scan.t,
+                scan.angles[::k].copy(),
+                scan.ranges[::k].copy(),
+                scan.valid[::k].copy(),
+                scan.offset,
+                parts.copy(),
+            )
+        )
 
     def obstacles_at(self, t: float) -> list[Shape]:
         """The scene's obstacles as last sensed (the tracker's constraints), moved along their

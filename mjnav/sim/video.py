@@ -26,6 +26,9 @@ from mjnav.plants.mujoco import FrameLog, MujocoPlant
 from mjnav.sim.world_model import WorldModel, build_world, robot_name
 
 LINE_Z = 0.012  # [m] overlays float just above the floor
+RAY_RGBA = (1.0, 0.85, 0.1, 0.6)  # LIDAR rays
+PARTICLE_RGBA = (0.6, 0.1, 0.8, 1.0)  # particle filter
+PARTICLE_SIZE = 0.03  # [m] half-width of a particle's cross
 PLAN_RGBA = (0.1, 0.35, 0.95, 1.0)
 TUBE_RGBA = (0.1, 0.35, 0.95, 0.5)
 TRAIL_RGBA = (0.9, 0.1, 0.1, 1.0)
@@ -211,10 +214,33 @@ def frames_from_episode(wm: WorldModel, cfg: Config, ep, fps: float) -> FrameLog
     return log
 
 
-def episode_overlays(ep, *, trail: bool = True, tube_radius: float | None = None):
+def sensing_lines(trace, t: float, pose: np.ndarray) -> list[Polyline]:
+    """The LIDAR rays of the last scan at or before ``t`` [s], drawn from the robot's pose,
+    and the particles of the filter then (small crosses). ``trace``: `SensingTrace` items."""
+    times = [tr.t for tr in trace]
+    i = int(np.searchsorted(times, t + 1e-9, side="right")) - 1
+    if i < 0:
+        return []
+    tr = trace[i]
+    x, y, th = (float(v) for v in pose)
+    c, s = np.cos(th), np.sin(th)
+    ox, oy = x + c * tr.offset[0] - s * tr.offset[1], y + s * tr.offset[0] + c * tr.offset[1]
+    out = []
+    for a, r, ok in zip(tr.angles, tr.ranges, tr.valid, strict=True):
+        if ok:
+            end = (ox + r * np.cos(th + a), oy + r * np.sin(th + a))
+            out.append(Polyline(np.array([(ox, oy), end]), RAY_RGBA, 1.0))
+    h = PARTICLE_SIZE
+    for px, py in tr.particles:
+        out.append(Polyline(np.array([(px - h, py), (px + h, py)]), PARTICLE_RGBA, 2.0))
+        out.append(Polyline(np.array([(px, py - h), (px, py + h)]), PARTICLE_RGBA, 2.0))
+    return out
+
+
+def episode_overlays(ep, *, trail: bool = True, tube_radius: float | None = None, trace=None):
     """``overlays(t, pose)`` for `render_frames`: the plan active at ``t``, the tube around it
-    (the ``tube_radius`` [m] the tracker logged at that step, else ``tube_radius``), and the
-    trail of poses up to ``t``."""
+    (the ``tube_radius`` [m] the tracker logged at that step, else ``tube_radius``), the
+    trail of poses up to ``t``, and with a sensing ``trace`` (LIDAR) the rays and particles."""
     starts = np.array([p.times[0] for p in ep.plans]) if ep.plans else np.zeros(0)
     times = np.asarray(ep.times, dtype=float)
     poses = np.array(ep.poses)[:, :2] if ep.poses else np.zeros((0, 2))
@@ -234,12 +260,14 @@ def episode_overlays(ep, *, trail: bool = True, tube_radius: float | None = None
             n = int(np.searchsorted(times, t + 1e-9, side="right"))
             if n:
                 out.append(Polyline(_thin(np.vstack([poses[:n], pose[:2]]), 600), TRAIL_RGBA, 2.0))
+        if trace:
+            out += sensing_lines(trace, t, pose)
         return out
 
     return overlays
 
 
-def write_episode_video(cfg: Config, ep, plant, path: Path) -> tuple[Path, int]:
+def write_episode_video(cfg: Config, ep, plant, path: Path, sensing=None) -> tuple[Path, int]:
     """The video of one run: the MuJoCo plant's own snapshots, or a replay of a kinematic run
     through the scenario's MuJoCo world. Returns (the file written, its number of frames)."""
     mj = cfg.plant.mujoco
@@ -250,5 +278,5 @@ def write_episode_video(cfg: Config, ep, plant, path: Path) -> tuple[Path, int]:
         wm = build_world(cfg, offscreen=size)
         frames = frames_from_episode(wm, cfg, ep, mj.video_fps)
     tube = cfg.tracker.nmpc.tube_radius if cfg.tracker.kind == "nmpc" else None
-    overlays = episode_overlays(ep, tube_radius=tube)
+    overlays = episode_overlays(ep, tube_radius=tube, trace=getattr(sensing, "trace", None))
     return render_frames(wm, frames, path, camera=mj.video_camera, size=size, overlays=overlays)
