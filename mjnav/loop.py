@@ -35,7 +35,7 @@ from mjnav.planning.base import Planner
 from mjnav.plants.base import Plant
 from mjnav.record import RunRecord
 from mjnav.sensing.base import Sensing
-from mjnav.types import Perception, Plan, wrap_angle
+from mjnav.types import Control, Perception, Plan, PlantState, wrap_angle
 
 STOPPED_SPEED = 1e-3  # [m/s, rad/s] "stopped": the brake holds until then; the success test
 
@@ -134,45 +134,111 @@ def _plan(nav: Navigator, seen: Perception, t: float, log: _Log, reason: str) ->
     return None
 
 
+def _brake(nav: Navigator, state: PlantState, limit: float) -> PlantState:
+    """Brake (section 5.1); a dynamic plant coasts, so hold it until stopped (simulated time)."""
+    state = nav.plant.step(np.zeros(2), brake=True)
+    while (
+        not state.collided
+        and np.abs(state.velocity).max() > STOPPED_SPEED
+        and state.t < limit - 1e-9
+    ):
+        state = nav.plant.step(np.zeros(2), brake=True)
+    return state
+
+
+def _sense(nav: Navigator, state: PlantState, log: _Log) -> Perception | None:
+    """Sensor + Location of Algorithm 1; None when the localiser gave up (logged)."""
+    try:
+        return nav.sensing.sense(state)
+    except LocalizationLost as exc:
+        log.event("localization_lost", state.t, message=str(exc))
+        return None
+
+
+def _why_replan(
+    cfg: Config, control: Control, plan: Plan, seen: Perception, delta: float, t: float
+) -> str | None:
+    """Why the inner loop ends after this step (eqs. 17-19), or None to keep tracking."""
+    if control.replan:
+        return "tracker"
+    if delta >= cfg.loop.delta_bound:
+        return "delta"
+    if blocked_ahead(plan, seen, t, cfg.loop.check_ahead, cfg.robot.radius):
+        return "blocked"
+    if t >= plan.t_end - 1e-9:
+        return "plan_end"
+    return None
+
+
+def _remember(
+    ep: Episode,
+    log: _Log,
+    k: int,
+    state: PlantState,
+    seen: Perception,
+    plan: Plan,
+    control: Control,
+    delta: float,
+    control_ms: float,
+) -> None:
+    """Keep one step in memory and write it to the run record."""
+    ref = plan.state_at(state.t)  # the planned state at the time the pose is reached
+    ep.times.append(state.t)
+    ep.poses.append(state.pose)
+    ep.estimates.append(seen.pose)
+    ep.references.append(ref)
+    ep.velocities.append(state.velocity)
+    ep.control_ms.append(control_ms)
+    ep.deltas.append(delta)
+    ep.tracker_info.append(control.info)
+    log.step(
+        {
+            "k": k,
+            "t": state.t,
+            "pose": state.pose,
+            "estimate": seen.pose,
+            "reference": ref,
+            "command": control.u,
+            "velocity": state.velocity,
+            "delta": delta,
+            "y": seen.y,
+            "plan": len(ep.plans) - 1,
+            "control_ms": control_ms,
+            **{f"tracker_{key}": v for key, v in control.info.items()},
+            **{f"sensing_{key}": v for key, v in seen.info.items()},
+        }
+    )
+
+
 def run_episode(
     cfg: Config,
     nav: Navigator,
     record: RunRecord | None = None,
     on_step: Callable[[float], None] | None = None,
 ) -> Episode:
-    """Run Algorithm 1 once; returns the in-memory episode (the record is written as it goes)."""
+    """Run Algorithm 1 once; returns the in-memory episode (the record is written as it goes).
+
+    The outcome is ``reached``, ``collided``, ``timeout``, ``plan_failed`` or ``lost``.
+    """
     loop, limit = cfg.loop, cfg.scenario.time_limit
-    ep = Episode()
+    ep, wall0 = Episode(), time.perf_counter()
     log = _Log(ep, record)
-    wall0 = time.perf_counter()
     state = nav.plant.reset(np.asarray(cfg.world.start, dtype=float))
-    seen = nav.sensing.sense(state)
+    seen = _sense(nav, state, log)
     plan: Plan | None = None
-    reason: str | None = "start"
+    reason: str | None = "start"  # why the inner (tracking) loop ended; None: it goes on
     failures, k = 0, 0
-    while True:
-        inner_done = reason is not None or loop.brake_on_entry
-        if inner_done and seen.y[0] <= loop.beta:  # inside beta: brake (Alg. 1, sec. 5.1)
-            log.event("brake", state.t, d_g=float(seen.y[0]))
-            state = nav.plant.step(np.zeros(2), brake=True)
-            # a dynamic plant coasts: hold the brake until stopped, in simulated time
-            while (
-                not state.collided
-                and np.abs(state.velocity).max() > STOPPED_SPEED
-                and state.t < limit - 1e-9
-            ):
-                state = nav.plant.step(np.zeros(2), brake=True)
-            if state.collided:
-                log.event("collision", state.t, pose=state.pose)
-                ep.outcome = "collided"
-                break
-            ep.outcome = "reached"
+    while seen is not None:
+        if (reason is not None or loop.brake_on_entry) and seen.y[0] <= loop.beta:
+            log.event("brake", state.t, d_g=float(seen.y[0]))  # inside beta: brake
+            state = _brake(nav, state, limit)
+            ep.outcome = "collided" if state.collided else "reached"
             break
         if state.t >= limit - 1e-9:
             log.event("timeout", state.t, time_limit=limit)
             ep.outcome = "timeout"
             break
-        if reason is not None:
+        if reason is not None:  # Prediction (eqs. 4-19), A* if the planner fails
             plan = _plan(nav, seen, state.t, log, reason)
             if plan is None:
                 failures += 1
@@ -181,80 +247,42 @@ def run_episode(
                     ep.outcome = "plan_failed"
                     break
                 state = nav.plant.step(np.zeros(2), brake=True)  # never drive blind
-                try:
-                    seen = nav.sensing.sense(state)
-                except LocalizationLost as exc:  # the localiser gave up: stop, typed, logged
-                    log.event("localization_lost", state.t, message=str(exc))
-                    ep.outcome = "lost"
-                    break
+                seen = _sense(nav, state, log)
                 if state.collided:  # a moving obstacle can still run into a stopped robot
-                    log.event("collision", state.t, pose=state.pose)
                     ep.outcome = "collided"
                     break
                 continue
             failures, reason = 0, None
             ep.plans.append(plan)
             nav.tracker.reset(plan)
-        tic = time.perf_counter()
+        tic = time.perf_counter()  # Tracking (eqs. 20-33)
         control = nav.tracker.track(seen.pose, state.t, plan)
         control_ms = 1e3 * (time.perf_counter() - tic)
         for ev in control.events:
             log.event(
-                ev.get("event", "tracker"), state.t, **{k: v for k, v in ev.items() if k != "event"}
+                ev.get("event", "tracker"),
+                state.t,
+                **{key: v for key, v in ev.items() if key != "event"},
             )
         state = nav.plant.step(control.u, brake=control.brake)
-        try:
-            seen = nav.sensing.sense(state)
-        except LocalizationLost as exc:  # the localiser gave up: stop, typed, logged
-            log.event("localization_lost", state.t, message=str(exc))
-            ep.outcome = "lost"
+        seen = _sense(nav, state, log)  # Sensor, Location
+        if seen is None:
             break
-        delta = deviation(plan, seen, state.t, loop)
-        ref = plan.state_at(state.t)  # the planned state at the time the pose is reached
-        ep.times.append(state.t)
-        ep.poses.append(state.pose)
-        ep.estimates.append(seen.pose)
-        ep.references.append(ref)
-        ep.velocities.append(state.velocity)
-        ep.control_ms.append(control_ms)
-        ep.deltas.append(delta)
-        ep.tracker_info.append(control.info)
-        log.step(
-            {
-                "k": k,
-                "t": state.t,
-                "pose": state.pose,
-                "estimate": seen.pose,
-                "reference": ref,
-                "command": control.u,
-                "velocity": state.velocity,
-                "delta": delta,
-                "y": seen.y,
-                "plan": len(ep.plans) - 1,
-                "control_ms": control_ms,
-                **{f"tracker_{key}": v for key, v in control.info.items()},
-                **{f"sensing_{key}": v for key, v in seen.info.items()},
-            }
-        )
+        delta = deviation(plan, seen, state.t, loop)  # update Delta (eq. 18)
+        _remember(ep, log, k, state, seen, plan, control, delta, control_ms)
         k += 1
         if on_step:
             on_step(state.t)
         if state.collided:
-            log.event("collision", state.t, pose=state.pose)
             ep.outcome = "collided"
             break
-        if control.replan:
-            reason = "tracker"
-            log.event("replan", state.t, reason="tracker")
-        elif delta >= loop.delta_bound:
-            reason = "delta"
-            log.event("replan", state.t, reason="delta", delta=delta)
-        elif blocked_ahead(plan, seen, state.t, loop.check_ahead, cfg.robot.radius):
-            reason = "blocked"
-            log.event("replan", state.t, reason="blocked")
-        elif state.t >= plan.t_end - 1e-9:
-            reason = "plan_end"
-            log.event("replan", state.t, reason="plan_end")
+        reason = _why_replan(cfg, control, plan, seen, delta, state.t)
+        if reason is not None:
+            log.event("replan", state.t, reason=reason, delta=delta)
+    if seen is None:
+        ep.outcome = "lost"
+    if ep.outcome == "collided":
+        log.event("collision", state.t, pose=state.pose)
     ep.final_pose, ep.final_t = state.pose, state.t
     ep.final_speed = float(np.abs(state.velocity).max())
     ep.wall_time_s = time.perf_counter() - wall0
