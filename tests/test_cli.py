@@ -5,22 +5,9 @@ import subprocess
 import sys
 
 import pytest
+from helpers import TINY as VALID
 
 from mjnav.cli import main
-
-VALID = """
-[scenario]
-name = "tiny"
-time_limit = 20.0
-[world]
-bounds = [-1.0, 4.0, -1.0, 2.0]
-start = [0.0, 0.0, 0.0]
-target = { position = [3.0, 0.5] }
-[[world.obstacles]]
-shape = "circle"
-center = [1.5, 0.1]
-radius = 0.3
-"""
 
 
 def run_cli(capsys, *argv):

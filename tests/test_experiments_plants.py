@@ -2,21 +2,9 @@
 
 import json
 
-from mjnav.cli import main
+from helpers import TINY
 
-TINY = """
-[scenario]
-name = "tiny"
-time_limit = 20.0
-[world]
-bounds = [-1.0, 4.0, -1.0, 2.0]
-start = [0.0, 0.0, 0.0]
-target = { position = [3.0, 0.5] }
-[[world.obstacles]]
-shape = "circle"
-center = [1.5, 0.1]
-radius = 0.3
-"""
+from mjnav.cli import main
 
 
 def test_experiment_plants_writes_table_json_and_overlay(capsys, write_toml, tmp_path):

@@ -3,6 +3,7 @@ from contacts, the disturbance applied like the kinematic plant's, and paper-sta
 
 import numpy as np
 import pytest
+from helpers import TINY
 
 from mjnav.build import build_navigator, check_available
 from mjnav.cli import main
@@ -20,19 +21,6 @@ OPEN = [  # a large empty arena: nothing to hit
     "world.bounds=[-10.0, 10.0, -10.0, 10.0]",
     "world.target.position=[9.0, 9.0]",
 ]
-TINY = """
-[scenario]
-name = "tiny"
-time_limit = 20.0
-[world]
-bounds = [-1.0, 4.0, -1.0, 2.0]
-start = [0.0, 0.0, 0.0]
-target = { position = [3.0, 0.5] }
-[[world.obstacles]]
-shape = "circle"
-center = [1.5, 0.1]
-radius = 0.3
-"""
 
 
 def plant_for(overrides=(), scenario="paper-static", seed=0):
