@@ -151,7 +151,7 @@ class LidarSensing:
     def obstacles_at(self, t: float) -> list[Shape]:
         """The scene's obstacles as last sensed (the tracker's constraints), moved along their
         estimated velocities to time ``t`` [s]."""
-        dt = max(t - self._scan_t, 0.0) if np.isfinite(self._scan_t) else 0.0
+        dt = t - self._scan_t if np.isfinite(self._scan_t) else 0.0  # also back in time
         moved = [
             Shape("circle", sh.cx + v[0] * dt, sh.cy + v[1] * dt, radius=sh.radius)
             for sh, v in zip(self.detected, self.velocities, strict=True)
@@ -201,10 +201,9 @@ class LidarSensing:
             wrap=self.full_circle,
             margin=loc.detect_margin,
         )
-        if self.loc.track_velocities:
-            self.velocities = self.tracker.update(self.detected, t).reshape(-1, 2)
-        else:
-            self.velocities = np.zeros((len(self.detected), 2))
+        # tracked velocities always move the tracker's obstacles (obstacles_at); the planner's
+        # scene gets them only with track_velocities
+        self.velocities = self.tracker.update(self.detected, t).reshape(-1, 2)
 
     def _check_lost(self, lost: bool, t: float) -> None:
         if not lost:
