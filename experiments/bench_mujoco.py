@@ -14,66 +14,14 @@ from __future__ import annotations
 
 import argparse
 import os
-import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from mjnav.build import build_navigator
-from mjnav.config import load_config
-from mjnav.loop import run_episode
+from mjnav.bench import loop_rtf
 
 
-class TimedPlant:
-    """A plant wrapper that adds up the wall time spent in ``step``."""
-
-    def __init__(self, plant) -> None:
-        self.plant, self.dt, self.seconds = plant, plant.dt, 0.0
-
-    def reset(self, pose):
-        return self.plant.reset(pose)
-
-    def step(self, u, brake=False):
-        tic = time.perf_counter()
-        state = self.plant.step(u, brake)
-        self.seconds += time.perf_counter() - tic
-        return state
-
-    def close(self) -> None:
-        self.plant.close()
-
-
-def bench(
-    scenario: str, plant: str, seeds: list[int], disturbance: str, planner: str, tracker: str
-) -> dict[str, float]:
-    cfg = load_config(
-        scenario,
-        [
-            f'plant.kind="{plant}"',
-            f'disturbance.model="{disturbance}"',
-            f'planner.kind="{planner}"',
-            f'tracker.kind="{tracker}"',
-        ],
-    )
-    sim = wall = in_plant = 0.0
-    outcomes = []
-    for seed in seeds:
-        nav = build_navigator(cfg, seed)  # building the world is not timed
-        timed = TimedPlant(nav.plant)
-        nav.plant = timed
-        tic = time.perf_counter()
-        ep = run_episode(cfg, nav)
-        wall += time.perf_counter() - tic
-        sim += ep.final_t
-        in_plant += timed.seconds
-        outcomes.append(ep.outcome)
-    return {
-        "sim_s": sim,
-        "wall_s": wall,
-        "rtf": sim / wall,
-        "plant_share": in_plant / wall,
-        "plant_rtf": sim / in_plant,
-        "reached": outcomes.count("reached") / len(outcomes),
-    }
+def bench(scenario, plant, seeds, disturbance, planner, tracker):
+    return loop_rtf(scenario, plant, seeds, disturbance, planner, tracker)
 
 
 def main() -> None:

@@ -12,72 +12,12 @@ length, and the RFNN/A* path-length ratio. Speed is reported as the ratio of the
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
 
+from mjnav.bench import plan_stats, planners
 from mjnav.clutter import solvable_fields
 from mjnav.config import load_config
-from mjnav.errors import PlanningFailure
-from mjnav.planning.astar import AStarPlanner
-from mjnav.planning.rfnn import RFNNPlanner
-from mjnav.planning.rfnn.geometry import SceneGeometry
-from mjnav.sensing.truth import scene_at
-from mjnav.world import World
-
-
-def plan_stats(planner, cfg, repeat: int) -> dict:
-    world = World(cfg.world)
-    scene = scene_at(world, 0.0)
-    pose = np.asarray(cfg.world.start, dtype=float)
-    times, plan, error = [], None, ""
-    for _ in range(repeat):
-        tic = time.perf_counter()
-        try:
-            plan = planner.plan(pose, 0.0, scene)
-        except PlanningFailure as exc:
-            error = type(exc).__name__
-            plan = None
-        times.append(time.perf_counter() - tic)
-    if plan is None:
-        return {"ok": False, "time": float(np.median(times)), "error": error}
-    # clearance against the planner's own model of the scene (the snapshot, moving obstacles
-    # extrapolated: a plan's success), and against the obstacles' true motion at each state's
-    # own time (they move on while the plan runs: the moving horizon replans for that)
-    rf = cfg.planner.rfnn
-    model = SceneGeometry(scene, rf.predict_moving, rf.sweep_lead, rf.sweep)
-    tau = plan.times - plan.times[0]
-    clear = min(
-        float(model.clearance(s[None, :2], t)[0]) for s, t in zip(plan.states, tau, strict=True)
-    )
-    clear -= cfg.robot.radius
-    clear_true = (
-        min(world.clearance(s[:2], t)[0] for s, t in zip(plan.states, plan.times, strict=True))
-        - cfg.robot.radius
-    )
-    end = float(np.hypot(*(plan.states[-1, :2] - scene.target)))
-    ok = clear > 0 and end <= max(cfg.planner.rfnn.terminal_radius, 1e-6) + 1e-9
-    return {
-        "ok": bool(ok),
-        "time": float(np.median(times)),
-        "clear": float(clear),
-        "clear_true": float(clear_true),
-        "length": plan.length_m,
-        "steps": plan.steps,
-    }
-
-
-def planners(cfg, seed: int):
-    return (
-        RFNNPlanner(
-            cfg.planner.rfnn,
-            cfg.robot,
-            cfg.planner.dt,
-            cfg.sensing.max_range,
-            np.random.default_rng(seed),
-        ),
-        AStarPlanner(cfg.planner.astar, cfg.robot, cfg.planner.dt, cfg.sensing.max_range),
-    )
 
 
 def main() -> None:

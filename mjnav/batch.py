@@ -59,6 +59,8 @@ def run_seeds(
             finally:
                 nav.plant.close()
             metrics = run_metrics(cfg, ep, seed)
+            if ep.link:
+                metrics["link"] = ep.link
             if plot and cfg.tracker.kind == "nmpc":
                 nmpc_runs.append(ep)
             if plot:

@@ -21,13 +21,12 @@ from mjnav.sensing import TruthSensing
 from mjnav.world import World
 
 AVAILABLE = {
-    "plant": ("kinematic", "mujoco"),
+    "plant": ("kinematic", "mujoco", "serial"),
     "planner": ("astar", "rfnn", "opti"),
     "tracker": ("pid", "nmpc"),
     "sensing": ("truth", "lidar"),
 }
 COMING = {
-    ("plant", "serial"): "M7",
     ("planner", "rfnn"): "M2",
     ("planner", "opti"): "M6",
 }
@@ -46,12 +45,17 @@ def check_available(cfg: Config) -> None:
                 f"--{part} {kind}: not available yet (arrives with {ms}); available: "
                 + ", ".join(AVAILABLE[part])
             )
+    if cfg.sensing.kind == "lidar" and cfg.plant.kind == "serial":
+        raise NotAvailableError(
+            "--sensing lidar: not available over the serial link yet (scans over the link: "
+            "docs/protocol.md Scan; the host side is not built); use --sensing truth"
+        )
     if cfg.sensing.kind == "lidar" and cfg.plant.kind != "mujoco":
         raise NotAvailableError(
             f"--sensing lidar: needs --plant mujoco (rays and wheel encoders); got --plant "
             f"{cfg.plant.kind}"
         )
-    if cfg.plant.kind == "mujoco":  # control period, geometry: fail before anything runs
+    if cfg.plant.kind in ("mujoco", "serial"):  # control period, geometry: fail early
         from mjnav.plants.mujoco import check_config
 
         check_config(cfg)
@@ -75,6 +79,10 @@ def build_navigator(cfg: Config, seed: int) -> Navigator:
         from mjnav.plants.mujoco import MujocoPlant  # imports MuJoCo only when asked for
 
         plant = MujocoPlant(cfg, disturbance)
+    elif cfg.plant.kind == "serial":
+        from mjnav.plants.serial import SerialPlant  # imports pyserial only when asked for
+
+        plant = SerialPlant(cfg, disturbance)
     else:
         plant = KinematicPlant(cfg.robot, world, disturbance, dt)
     sensing = TruthSensing(cfg.sensing, world, rngs["sensing"])

@@ -46,6 +46,10 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--tracker", help="pid | nmpc")
     r.add_argument("--sensing", help="truth | lidar")
     r.add_argument("--disturbance", help="none | d1 | d2 | custom")
+    r.add_argument(
+        "--port",
+        help="--plant serial: device path or pyserial URL (default: start vehicle-sim on a pty)",
+    )
     r.add_argument("--seeds", type=int, default=1, help="number of seeds (default 1)")
     r.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
     r.add_argument("--out", type=Path, help="output directory (default runs/<scenario>-<time>)")
@@ -66,6 +70,31 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--no-plot", action="store_true", help="skip the trajectory PNG")
 
     sub.add_parser("scenarios", help="list the built-in scenarios")
+    sub.add_parser(
+        "vehicle-sim",
+        add_help=False,
+        help="the vehicle emulator on a pty or port (mjnav vehicle-sim --help)",
+    )
+
+    s = sub.add_parser("sweep", help="run a grid of scenarios x methods x seeds (M8)")
+    s.add_argument("config", type=Path, help="sweep .toml file (see mjnav/sweep.py)")
+    s.add_argument("--engine", help="local | ray (default: the file's, else local)")
+    s.add_argument("--workers", type=int, help="worker processes (default: every core)")
+    s.add_argument("--address", help="ray: the cluster to join (default: RAY_ADDRESS or a new one)")
+    s.add_argument("--out", type=Path, help="output directory (default runs/sweep-<name>)")
+    s.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="K=V",
+        help="override a config field for every run",
+    )
+
+    b = sub.add_parser("bench", help="time every component against its baseline (M8)")
+    b.add_argument("--json", action="store_true", help="print JSON instead of the table")
+    b.add_argument("--repeats", type=int, default=10, help="plans per planner (default 10)")
+    b.add_argument("--seeds", type=int, default=5, help="loop runs per plant (default 5)")
 
     e = sub.add_parser("experiment", help="reproduce one of the paper's tables")
     e.add_argument("name", help="table2 | table3 | table4 | all | table5 | plants")
@@ -111,6 +140,7 @@ def _overrides(args: argparse.Namespace) -> list[str]:
         ("tracker", "tracker.kind"),
         ("sensing", "sensing.kind"),
         ("disturbance", "disturbance.model"),
+        ("port", "plant.serial.port"),
     ):
         value = getattr(args, flag)
         if value is not None:
@@ -225,15 +255,42 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         from mjnav.experiments_tables import main as tables
 
         return tables(args)
+    if args.name == "table5":  # M7: simulation vs over the serial link
+        from mjnav.experiments_table5 import main as table5
+
+        return table5(args)
     raise NotAvailableError(f"experiment {args.name}: not available yet (arrives with M6)")
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    from mjnav.bench import main as bench
+
+    if args.repeats < 1 or args.seeds < 1:
+        raise UserError("--repeats and --seeds: need at least 1")
+    return bench(args)
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from mjnav.sweep import main as sweep
+
+    return sweep(args)
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["vehicle-sim"]:  # its own parser (mjnav/link/vehicle.py)
+        from mjnav.link.vehicle import main as vehicle_sim
+
+        return vehicle_sim(argv[1:])
     args = _parser().parse_args(argv)
     try:
-        return {"run": cmd_run, "scenarios": cmd_scenarios, "experiment": cmd_experiment}[
-            args.command
-        ](args)
+        return {
+            "run": cmd_run,
+            "scenarios": cmd_scenarios,
+            "experiment": cmd_experiment,
+            "sweep": cmd_sweep,
+            "bench": cmd_bench,
+        }[args.command](args)
     except UserError as exc:
         print(f"mjnav: error: {exc}", file=sys.stderr)
         return 2

@@ -148,9 +148,29 @@ class MujocoConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
+class SerialConfig:
+    """The vehicle over a 50 Hz serial link (docs/protocol.md, mjnav/plants/serial.py)."""
+
+    port: str = _f(
+        "",
+        "device path or pyserial URL (loop://, socket://host:port); empty: start the emulator "
+        "(mjnav vehicle-sim) on a pty and stop it afterwards",
+    )
+    stale_after: float = _f(
+        0.1, "[s] no telemetry for this long: the link is stale (event, zero command)", gt=0
+    )
+    timeout: float = _f(
+        0.5, "[s] no telemetry for this long: link fault, reconnect with back-off", gt=0
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
 class PlantConfig:
     kind: str = _f("mujoco", "which plant", choices=("kinematic", "mujoco", "serial"))
-    mujoco: MujocoConfig = _nested(MujocoConfig, "the MuJoCo vehicle (plant.kind = mujoco)")
+    mujoco: MujocoConfig = _nested(
+        MujocoConfig, "the MuJoCo vehicle (plant.kind = mujoco, and the serial emulator)"
+    )
+    serial: SerialConfig = _nested(SerialConfig, "the serial link (plant.kind = serial)")
 
 
 @dataclass(frozen=True, kw_only=True)

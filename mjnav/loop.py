@@ -80,6 +80,7 @@ class Episode:
     final_pose: np.ndarray = field(default_factory=lambda: np.zeros(3))
     final_speed: float = 0.0  # [m/s or rad/s] largest body speed after the last step
     final_t: float = 0.0
+    link: dict[str, Any] = field(default_factory=dict)  # serial plant: link statistics
 
 
 @dataclass
@@ -148,6 +149,8 @@ def _brake(nav: Navigator, state: PlantState, limit: float) -> PlantState:
 
 def _sense(nav: Navigator, state: PlantState, log: _Log) -> Perception | None:
     """Sensor + Location of Algorithm 1; None when the localiser gave up (logged)."""
+    for ev in state.info.pop("events", ()):  # the plant's own (serial link: faults, stale)
+        log.event(ev.pop("event"), state.t, **ev)
     try:
         return nav.sensing.sense(state)
     except LocalizationLost as exc:
@@ -206,6 +209,7 @@ def _remember(
             "control_ms": control_ms,
             **{f"tracker_{key}": v for key, v in control.info.items()},
             **{f"sensing_{key}": v for key, v in seen.info.items()},
+            **{key: v for key, v in state.info.items() if key.startswith("link_")},
         }
     )
 
@@ -286,4 +290,7 @@ def run_episode(
     ep.final_pose, ep.final_t = state.pose, state.t
     ep.final_speed = float(np.abs(state.velocity).max())
     ep.wall_time_s = time.perf_counter() - wall0
+    if hasattr(nav.plant, "link_summary"):  # the serial link: both ends' timing, counters
+        ep.link = nav.plant.link_summary()
+        log.event("link_summary", state.t, **ep.link)
     return ep

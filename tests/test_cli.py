@@ -72,7 +72,15 @@ def test_set_override_is_validated(capsys):
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["--plant", "serial"], "--plant serial: not available yet (arrives with M7)"),
+        (
+            ["--plant", "serial", "--sensing", "lidar"],
+            "--sensing lidar: not available over the serial link yet",
+        ),
+        (
+            ["--plant", "serial", "--port", "/dev/mjnav-no-such-port"],
+            "--port /dev/mjnav-no-such-port: cannot open:",
+        ),
+        (["--plant", "serial", "--port", "bogus://x"], "--port bogus://x: cannot open:"),
         (
             ["--plant", "kinematic", "--sensing", "lidar"],
             "--sensing lidar: needs --plant mujoco (rays and wheel encoders)",

@@ -1,0 +1,342 @@
+"""The vehicle emulator: the MuJoCo diffbot in real time behind the serial protocol.
+
+``mjnav vehicle-sim --pty`` (prints ``pty PATH``) or ``--port PATH``. Every wheel-loop period
+(20 ms, absolute deadlines) it runs the firmware's PI wheel loop one period on the latest
+Command's wheel set-points (`MujocoPlant._wheel_tick`: the same code as ``--plant mujoco``) and
+sends Telemetry and the simulation-only SimTruth; LinkStats once a second. Between deadlines
+it waits on the port and timestamps Commands as they arrive (the vehicle end of the period and
+jitter numbers). Watchdog: the motors' set-points are zero from the first tick after which the
+next would come more than 200 ms after the last valid Command (so at most 200 ms; linorobot2
+zeroes them after 200-220 ms), logged with timestamps (JSON lines, ``--log`` or stderr;
+clock: ``time.monotonic``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import select
+import signal
+import sys
+import time
+import tty
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from mjnav.config import Config, config_from_dict, load_config
+from mjnav.errors import UserError
+from mjnav.link import protocol as p
+
+PERIOD = 0.02  # [s] wheel loop and telemetry (50 Hz)
+WATCHDOG = 0.2  # [s] motors stop this long after the last valid Command
+NOMINAL = 0.02  # [s] the host's command period, for the jitter statistic
+WARMUP = 50  # [-] intervals left out of the period statistics (the first second of a link)
+
+
+def period_stats(times: list[float], nominal: float = NOMINAL) -> dict[str, float]:
+    """Mean period and the 99th percentile of |period - nominal| [s] of arrival/send times."""
+    if len(times) < 2:
+        return {"period_mean": math.nan, "period_p99_jitter": math.nan, "period_count": 0}
+    dt = np.diff(np.asarray(times))
+    return {
+        "period_mean": float(dt.mean()),
+        "period_p99_jitter": float(np.percentile(np.abs(dt - nominal), 99)),
+        "period_count": int(dt.size),
+    }
+
+
+class _FdPort:
+    """Raw non-blocking fd (pty master, or an opened device)."""
+
+    def __init__(self, fd: int, corrupt: float = 0.0, seed: int = 0) -> None:
+        self.fd = fd
+        self.corrupt = corrupt  # [-] probability that a byte is replaced, both directions
+        self.rng = np.random.default_rng(seed)
+        os.set_blocking(fd, False)
+
+    def _noise(self, data: bytes) -> bytes:
+        if not self.corrupt or not data:
+            return data
+        b = np.frombuffer(data, dtype=np.uint8).copy()
+        hit = self.rng.random(b.size) < self.corrupt
+        b[hit] = self.rng.integers(0, 256, int(hit.sum()))
+        return b.tobytes()
+
+    def read(self) -> bytes:
+        try:
+            return self._noise(os.read(self.fd, 4096))
+        except BlockingIOError:
+            return b""
+
+    def write(self, data: bytes) -> bool:
+        try:
+            os.write(self.fd, self._noise(data))
+            return True
+        except BlockingIOError:  # nobody reads the other end: drop, as a UART would
+            return False
+
+    def close(self) -> None:
+        os.close(self.fd)
+
+
+class VehicleEmulator:
+    def __init__(self, cfg: Config, port: _FdPort, log: IO[str]) -> None:
+        from mjnav.disturbance import Disturbance
+        from mjnav.plants.mujoco import MujocoPlant
+
+        self.cfg = cfg
+        # the disturbance enters on the host (the set-point it sends), never here
+        nodist = Disturbance(
+            type(cfg.disturbance)(model="none"), np.random.default_rng(0)
+        )  # draws nothing
+        self.plant = MujocoPlant(cfg, nodist)
+        self.plant.reset(np.asarray(cfg.world.start, dtype=float))
+        self.port = port
+        self.log = log
+        self.decoder = p.StreamDecoder()
+        self.setpoint = np.zeros(2)
+        self.last_valid: float | None = None  # monotonic time of the last valid Command
+        self.tripped = True  # no command yet: motors stopped
+        self.trips = 0
+        self.echo_seq, self.echo_t = 0xFFFF, 0.0
+        self.arrivals: list[float] = []
+        self.seq = 0
+        self.overruns = 0
+        self.dropped = 0
+        self.running = True
+        self.parent: int | None = None  # --exit-with-parent: stop when this process is gone
+
+    def _log(self, event: str, **kw: Any) -> None:
+        self.log.write(json.dumps({"t": time.monotonic(), "event": event, **kw}) + "\n")
+        self.log.flush()
+
+    def _send(self, msg_cls: type, *fields: Any) -> None:
+        msg = msg_cls(self.seq, *fields)
+        self.seq = (self.seq + 1) & 0xFFFF
+        if not self.port.write(p.encode(msg)):
+            self.dropped += 1
+
+    def _receive(self, now: float) -> None:
+        data = self.port.read()
+        for msg in self.decoder.feed(data):
+            if isinstance(msg, p.Command):
+                if not (math.isfinite(msg.left) and math.isfinite(msg.right)):
+                    continue
+                self.setpoint = np.array([msg.left, msg.right])
+                self.last_valid = now
+                self.arrivals.append(now)
+                self.echo_seq, self.echo_t = msg.seq, msg.t_host
+                if self.tripped and self.trips:
+                    self._log("watchdog_cleared", seq=msg.seq)
+                self.tripped = False
+            elif isinstance(msg, p.SimReset):  # simulation only: a run starts
+                self.plant.reset(np.array([msg.x, msg.y, msg.theta], dtype=float))
+                self.setpoint = np.zeros(2)
+                self._log("sim_reset", pose=[msg.x, msg.y, msg.theta])
+
+    def tick(self, now: float) -> None:
+        if (
+            not self.tripped
+            and self.last_valid is not None
+            and now + PERIOD - self.last_valid > WATCHDOG + 1e-4
+        ):  # the next tick would come more than 200 ms after the last valid Command
+            self.tripped = True
+            self.trips += 1
+            self._log(
+                "watchdog_tripped",
+                last_valid_frame=self.last_valid,
+                after=now - self.last_valid,
+                wheel_speed=self.plant._wheel_meas.tolist(),
+            )
+        pl = self.plant
+        pl._wheel_tick(np.zeros(2) if self.tripped else self.setpoint)
+        collided = bool(pl._obstacle_contacts())
+        d = pl.data
+        enc = d.sensordata[pl._enc]
+        counts = [_int32(round(a / (2 * math.pi) * p.ENCODER_CPR)) for a in enc]
+        status = p.SIM_ONLY | (p.WATCHDOG_TRIPPED if self.tripped else 0)
+        wl, wr = pl._wheel_meas
+        self._send(
+            p.Telemetry,
+            pl.t,
+            self.echo_seq,
+            self.echo_t,
+            counts[0],
+            counts[1],
+            float(wl),
+            float(wr),
+            float(d.sensordata[pl._gyro + 2]),
+            status,
+        )
+        x, y, th = pl.pose()
+        v, _, w = pl.body_velocity()
+        self._send(p.SimTruth, pl.t, float(x), float(y), float(th), v, w, collided)
+
+    def send_stats(self) -> None:
+        st = period_stats(self.arrivals[WARMUP:][-3001:])  # the last minute, after warm-up
+        dec = self.decoder
+        self._send(
+            p.LinkStats,
+            dec.frames,
+            dec.crc_rejects,
+            dec.framing_rejects,
+            st["period_mean"],
+            st["period_p99_jitter"],
+            st["period_count"],
+            self.trips,
+        )
+
+    def run(self, duration: float | None = None) -> None:
+        self.port.write(b"\x00")
+        t0 = next_t = time.monotonic()
+        k = 0
+        self._log("started", period=PERIOD, watchdog=WATCHDOG)
+        while self.running and (duration is None or next_t - t0 < duration):
+            now = time.monotonic()
+            remaining = next_t - now
+            if remaining > 0:
+                r, _, _ = select.select([self.port.fd], [], [], remaining)
+                if r:
+                    try:
+                        self._receive(time.monotonic())
+                    except OSError:  # the host closed its end (EIO): keep running
+                        time.sleep(min(remaining, 0.001))
+                continue
+            self.tick(now)
+            k += 1
+            if k % 50 == 0:
+                self.send_stats()
+                if self.parent is not None and os.getppid() != self.parent:
+                    self._log("parent_gone", parent=self.parent)  # never outlive the host
+                    break
+            next_t += PERIOD
+            if time.monotonic() - next_t > PERIOD:  # more than a period late: skip, no burst
+                self.overruns += 1
+                next_t = time.monotonic() + PERIOD
+        dt = np.diff(np.asarray(self.arrivals)) if len(self.arrivals) > 1 else np.zeros(0)
+        late = np.flatnonzero(np.abs(dt - NOMINAL) > 1e-3)
+        self._log(
+            "stopped",
+            ticks=k,
+            overruns=self.overruns,
+            dropped=self.dropped,
+            commands=len(self.arrivals),
+            **period_stats(self.arrivals),
+            off_by_1ms=[[int(i), float(dt[i])] for i in late[:50]],
+        )
+
+
+def realtime_priority() -> str:
+    """Ask for SCHED_FIFO (what ros2_control asks for its loops), else a higher nice, and keep
+    the garbage collector out of the 20 ms loop. Returns what was granted."""
+    import gc
+
+    gc.collect()
+    gc.freeze()
+    gc.disable()  # the loops allocate little; a full collection would cost a deadline
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+        return "SCHED_FIFO"
+    except (OSError, AttributeError):
+        pass
+    try:
+        os.nice(-10)
+        return "nice -10"
+    except OSError:
+        return "normal"
+
+
+def _int32(n: int) -> int:
+    return (n + 2**31) % 2**32 - 2**31
+
+
+def open_pty(link: Path | None) -> tuple[int, int, str]:
+    """A pty pair in raw mode; ``link`` (if given) becomes a symlink to the slave's name."""
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    name = os.ttyname(slave)
+    if link is not None:
+        tmp = link.with_name(link.name + ".tmp")
+        tmp.unlink(missing_ok=True)
+        tmp.symlink_to(name)
+        tmp.replace(link)
+    return master, slave, name
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="mjnav vehicle-sim", description=(__doc__ or "").split("\n")[0]
+    )
+    where = ap.add_mutually_exclusive_group(required=True)
+    where.add_argument("--port", help="serial device path to serve (e.g. /dev/ttyUSB0)")
+    where.add_argument("--pty", action="store_true", help="open a pty and print its name")
+    ap.add_argument("--link", type=Path, help="with --pty: also make this symlink to the pty")
+    ap.add_argument("--scenario", default="paper-static", help="built-in scenario or TOML")
+    ap.add_argument("--config", type=Path, help="a resolved config.json (overrides --scenario)")
+    ap.add_argument("--log", type=Path, help="JSON-lines event log (default: stderr)")
+    ap.add_argument("--duration", type=float, help="[s] stop after this long")
+    ap.add_argument(
+        "--corrupt",
+        type=float,
+        default=0.0,
+        help="[-] fault injection: probability that a byte is replaced, both directions",
+    )
+    ap.add_argument(
+        "--exit-with-parent", action="store_true", help="stop when the starting process ends"
+    )
+    args = ap.parse_args(argv)
+    try:
+        if args.config is not None:
+            try:
+                raw = json.loads(args.config.read_text())
+            except (OSError, ValueError) as exc:
+                raise UserError(f"--config {args.config}: {exc}") from None
+            cfg = config_from_dict(raw, str(args.config))
+        else:
+            cfg = load_config(args.scenario)
+        slave = None
+        if args.pty:
+            fd, slave, name = open_pty(args.link)
+        else:
+            try:
+                fd = os.open(args.port, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+            except OSError as exc:
+                raise UserError(f"--port {args.port}: {exc.strerror}") from None
+            if os.isatty(fd):
+                tty.setraw(fd)
+            name = args.port
+    except UserError as exc:
+        print(f"mjnav vehicle-sim: error: {exc}", file=sys.stderr)
+        return 2
+    log = open(args.log, "a", buffering=1) if args.log else sys.stderr  # noqa: SIM115
+    if not 0.0 <= args.corrupt < 1.0:
+        print(f"mjnav vehicle-sim: error: --corrupt {args.corrupt}: need [0, 1)", file=sys.stderr)
+        return 2
+    emu = VehicleEmulator(cfg, _FdPort(fd, args.corrupt), log)
+    if args.exit_with_parent:
+        emu.parent = os.getppid()
+
+    def stop(*_: Any) -> None:
+        emu.running = False
+
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    emu._log("priority", granted=realtime_priority())
+    print(f"pty {name}" if args.pty else f"port {name}", flush=True)
+    try:
+        emu.run(args.duration)
+    finally:
+        emu.port.close()  # closing the master: the host sees the cable pulled
+        if slave is not None:
+            os.close(slave)
+        if args.link is not None and args.link.is_symlink():
+            args.link.unlink(missing_ok=True)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

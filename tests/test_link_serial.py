@@ -1,0 +1,225 @@
+"""The serial link end to end: emulator processes on ptys, the host backend, faults, timing.
+
+Every test starts and stops its own `mjnav vehicle-sim` (mjnav.plants.serial.Emulator).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import pytest
+import serial
+
+from mjnav.config import load_config
+from mjnav.disturbance import Disturbance
+from mjnav.link import protocol as p
+from mjnav.plants.serial import Emulator, SerialPlant
+
+
+def _cfg(*extra: str):
+    return load_config("paper-static", ['plant.kind="serial"', *extra])
+
+
+def _plant(cfg, port=None):
+    return SerialPlant(cfg, Disturbance(cfg.disturbance, np.random.default_rng(0)), port=port)
+
+
+@pytest.fixture
+def emulators():
+    started: list[Emulator] = []
+    yield started
+    for emu in started:
+        emu.stop()
+        assert emu.proc.poll() is not None  # never leave one running
+
+
+@pytest.mark.slow
+def test_watchdog_stops_motors_within_200ms_of_last_frame(emulators, tmp_path):
+    emu = Emulator(_cfg(), log=tmp_path / "vehicle.log")
+    emulators.append(emu)
+    port = serial.serial_for_url(emu.port, timeout=0)
+    dec = p.StreamDecoder()
+    speeds = []
+    next_t = time.monotonic()
+    for seq in range(75):  # 1.5 s of 5 rad/s on both wheels at 50 Hz
+        port.write(p.encode(p.Command(seq, time.monotonic(), 5.0, 5.0)))
+        for m in dec.feed(port.read(port.in_waiting or 0)):
+            if isinstance(m, p.Telemetry):
+                speeds.append((m.speed_left, m.status))
+        next_t += 0.02
+        time.sleep(max(0.0, next_t - time.monotonic()))
+    port.close()  # the cable is pulled at the host's end
+    time.sleep(0.5)
+    emu.stop()
+    events = emu.events()
+    trips = [e for e in events if e["event"] == "watchdog_tripped"]
+    assert len(trips) == 1
+    after = trips[0]["after"]
+    assert 0.17 < after <= 0.200  # from the emulator's own log
+    assert trips[0]["wheel_speed"][0] > 4.0  # it was driving when it stopped
+    moving = [s for s, st in speeds[-20:]]
+    assert np.mean(moving) == pytest.approx(5.0, abs=0.5)
+    assert all(not st & p.WATCHDOG_TRIPPED for _, st in speeds[-20:])
+
+
+@pytest.mark.slow
+def test_host_records_fault_and_reconnects_to_restarted_emulator(emulators, tmp_path):
+    link = tmp_path / "vehicle"
+    cfg = _cfg()
+    emulators.append(Emulator(cfg, link=link))
+    plant = _plant(cfg, port=str(link))
+    try:
+        s = plant.reset(np.zeros(3))
+        for _ in range(10):
+            s = plant.step(np.array([0.3, 0.0]))
+        assert s.info["link_ok"] and s.pose[0] > 0.05
+        emulators[0].stop()  # closes the pty master: an unplug
+        events = []
+        for _ in range(20):
+            s = plant.step(np.array([0.3, 0.0]))
+            events += [e["event"] for e in s.info["events"]]
+            if "link_fault" in events:
+                break
+        assert "link_fault" in events and not s.info["link_ok"]
+        emulators.append(Emulator(cfg, link=link))
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 8.0:
+            s = plant.step(np.array([0.3, 0.0]))
+            events += [e["event"] for e in s.info["events"]]
+            if s.info["link_ok"]:
+                break
+        assert "link_reconnected" in events and s.info["link_ok"]
+        frames = s.info["link_frames"]
+        for _ in range(5):
+            s = plant.step(np.array([0.3, 0.0]))
+        assert s.info["link_frames"] >= frames + 20  # telemetry and truth flow again
+        summary = plant.link_summary()
+        assert summary["faults"] >= 1 and summary["reconnects"] >= 1
+    finally:
+        plant.close()
+
+
+@pytest.mark.slow
+def test_run_record_complete_after_unplug(tmp_path, monkeypatch):
+    import mjnav.batch as batch
+
+    navs = []
+
+    def build(cfg, seed):
+        nav = batch_build(cfg, seed)
+        navs.append(nav)
+        return nav
+
+    batch_build = batch.build_navigator
+    monkeypatch.setattr(batch, "build_navigator", build)
+
+    def on_step(t):
+        emu = navs[0].plant.emulator
+        if t > 1.0 and emu.proc.poll() is None:
+            emu.stop()
+
+    cfg = _cfg("scenario.time_limit=3.0", 'tracker.kind="pid"', 'planner.kind="astar"')
+    out = tmp_path / "run"
+    summary = batch.run_seeds(cfg, [0], out, plot=False, on_step=on_step)
+    run = out / "seed-0"
+    assert (run / "result.json").exists() and (run / "COMPLETE").exists()
+    result = json.loads((run / "result.json").read_text())
+    assert result["link"]["faults"] >= 1
+    events = [json.loads(x)["event"] for x in (run / "events.jsonl").read_text().splitlines()]
+    assert "link_fault" in events and "link_summary" in events
+    assert summary["runs"][0]["outcome"] == "timeout"
+    assert navs[0].plant.emulator.proc.poll() is not None
+
+
+@pytest.mark.slow
+def test_command_period_both_ends(emulators):
+    cfg = _cfg()
+    plant = _plant(cfg)
+    try:
+        plant.reset(np.zeros(3))
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 12.0:
+            plant.step(np.array([0.3, 0.2 * np.sin(time.monotonic())]))
+        summary = plant.link_summary()
+    finally:
+        plant.close()
+    assert plant.emulator.proc.poll() is not None
+    assert summary["commands_sent"] > 550
+    assert summary["host_period_mean_ms"] == pytest.approx(20.0, abs=0.2)
+    assert summary["host_period_p99_jitter_ms"] < 2.0
+    assert summary["vehicle_period_mean_ms"] == pytest.approx(20.0, abs=0.2)
+    assert summary["vehicle_period_p99_jitter_ms"] < 2.0
+    assert summary["crc_rejects"] == 0 and summary["vehicle_rejects"] == 0
+    assert 0 < summary["rtt_mean_ms"] < 25.0
+
+
+def test_loop_url_without_vehicle_refuses_to_start_blind():
+    from mjnav.errors import UserError
+
+    cfg = _cfg("plant.serial.timeout=0.2")
+    plant = _plant(cfg, port="loop://")  # loopback: our own Commands come back, no telemetry
+    try:
+        with pytest.raises(UserError, match=r"^--port loop://: no telemetry .* within 0.8 s$"):
+            plant.reset(np.zeros(3))
+    finally:
+        summary = plant.link_summary()
+        plant.close()
+    assert summary["commands_sent"] >= 30  # it kept sending (zero) commands at 50 Hz
+    assert summary["faults"] >= 1  # no telemetry for longer than the timeout
+    assert summary["rtt_mean_ms"] != summary["rtt_mean_ms"]  # NaN: nothing ever echoed
+
+
+def test_bad_port_is_one_line_user_error():
+    from mjnav.errors import UserError
+
+    with pytest.raises(UserError, match=r"^--port /nonexistent/tty: cannot open: .*"):
+        _plant(_cfg(), port="/nonexistent/tty")
+
+
+@pytest.mark.slow
+def test_table5_writes_both_columns_with_paper_values(tmp_path):
+    from mjnav.experiments_table5 import run_table5
+
+    result = run_table5([0], tmp_path, overrides=["scenario.time_limit=2.0"])
+    rows = {(r["row"], r["source"]): r for r in result["rows"]}
+    sim = rows[("simulation (MuJoCo)", "mjnav")]
+    link = rows[("over the serial link", "mjnav")]
+    assert sim["host_period_mean_ms"] is None  # no link in simulation
+    assert link["host_period_mean_ms"] == pytest.approx(20.0, abs=0.5)
+    assert link["sim_time_s"] == pytest.approx(2.0, abs=0.11)
+    assert rows[("over the serial link", "paper")]["computation_s"] == 0.539
+    md = (tmp_path / "table5.md").read_text()
+    assert "0.551" in md and "0.539" in md and "actual distance [m]" in md
+
+
+@pytest.mark.slow
+def test_corrupted_bytes_are_rejected_and_navigation_succeeds(emulators, tmp_path):
+    from mjnav.batch import run_seeds
+
+    cfg = _cfg(
+        "world.target.position=[2.5, 0.0]",
+        "scenario.time_limit=15.0",
+        'planner.kind="astar"',
+        'tracker.kind="pid"',
+    )
+    # 0.5% of bytes replaced in both directions: about one frame in five is damaged
+    emu = Emulator(cfg, link=tmp_path / "vehicle", extra=("--corrupt", "0.005"))
+    emulators.append(emu)
+    cfg = _cfg(
+        "world.target.position=[2.5, 0.0]",
+        "scenario.time_limit=15.0",
+        'planner.kind="astar"',
+        'tracker.kind="pid"',
+        f'plant.serial.port="{emu.port}"',
+    )
+    summary = run_seeds(cfg, [0], tmp_path / "run", plot=False)
+    run = summary["runs"][0]
+    assert run["outcome"] == "reached"
+    link = run["link"]
+    assert link["crc_rejects"] + link["framing_rejects"] > 20  # host end saw the damage
+    assert link["vehicle_rejects"] > 10  # and so did the vehicle
+    steps = [json.loads(x) for x in (tmp_path / "run/seed-0/steps.jsonl").read_text().splitlines()]
+    xy = np.array([s["pose"][:2] for s in steps])
+    assert np.abs(np.diff(xy, axis=0)).max() < 0.1  # no bad frame accepted: no jumps
