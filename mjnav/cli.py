@@ -30,7 +30,11 @@ TABLE_COLUMNS = (
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="mjnav", description=__doc__)
+    p = argparse.ArgumentParser(
+        prog="mjnav",
+        description="Robust mobile-robot navigation research in MuJoCo: the RFNN + tube NMPC "
+        "navigator of Zhu et al. (2018), its baselines, and the paper's experiments.",
+    )
     p.add_argument("--version", action="version", version=f"mjnav {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
 
