@@ -29,6 +29,13 @@ TABLE_COLUMNS = (
 )
 
 
+def _add_set(parser: argparse.ArgumentParser, help_text: str) -> None:
+    """The repeatable ``--set key.path=value`` override, the same for every command."""
+    parser.add_argument(
+        "--set", dest="overrides", action="append", default=[], metavar="K=V", help=help_text
+    )
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="mjnav",
@@ -57,14 +64,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--seeds", type=int, default=1, help="number of seeds (default 1)")
     r.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
     r.add_argument("--out", type=Path, help="output directory (default runs/<scenario>-<time>)")
-    r.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="K=V",
-        help="override a config field, e.g. --set loop.control_period=0.05",
-    )
+    _add_set(r, "override a config field, e.g. --set loop.control_period=0.05")
     r.add_argument(
         "--video",
         action=argparse.BooleanOptionalAction,
@@ -86,14 +86,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=int, help="worker processes (default: every core)")
     s.add_argument("--address", help="ray: the cluster to join (default: RAY_ADDRESS or a new one)")
     s.add_argument("--out", type=Path, help="output directory (default runs/sweep-<name>)")
-    s.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="K=V",
-        help="override a config field for every run",
-    )
+    _add_set(s, "override a config field for every run")
 
     b = sub.add_parser("bench", help="time every component against its baseline (M8)")
     b.add_argument("--json", action="store_true", help="print JSON instead of the table")
@@ -114,14 +107,7 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
     e.add_argument("--disturbance", default="d1", help="none | d1 | d2 | custom (default d1)")
     e.add_argument("--out", type=Path, help="output directory (default runs/<name>-<time>)")
-    e.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="K=V",
-        help="override a config field for every run",
-    )
+    _add_set(e, "override a config field for every run")
     e.add_argument("--no-plot", action="store_true", help="skip the plots")
     e.add_argument(
         "--plant", help="table2-4: kinematic | mujoco (default kinematic; plants runs both)"

@@ -332,11 +332,6 @@ class RFNNConfig:
         "with predict_moving > 0: keep clear of the capsule a moving obstacle sweeps "
         "(true) or only of its extrapolated position (false)",
     )
-    parallel: bool = _f(
-        True,
-        "numba backend: roll the starts out in parallel over the cores, each in full (false: "
-        "one after the other, a start past 1.5 x the quickest one's steps cut short)",
-    )
     backend: str = _f(
         "numba",
         "the compiled rollout, or the NumPy reference it is tested on",

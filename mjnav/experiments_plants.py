@@ -26,9 +26,10 @@ from mjnav.config import Config, load_config
 from mjnav.errors import UserError
 from mjnav.loop import Episode, run_episode
 from mjnav.metrics import aggregate, run_metrics
+from mjnav.plotting import draw_shape, pyplot, save_figure
 from mjnav.record import RunRecord, write_json
 from mjnav.types import PlantState
-from mjnav.world import Shape, World
+from mjnav.world import World
 
 PLANTS = ("kinematic", "mujoco")
 DEFAULT_SCENARIOS = ("paper-static", "paper-dynamic", "paper-indoor")
@@ -145,26 +146,12 @@ def format_table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def _patch(sh: Shape, **kw):
-    from matplotlib.patches import Circle, Polygon
-
-    if sh.kind == "circle":
-        return Circle((sh.cx, sh.cy), sh.radius, **kw)
-    c, s = np.cos(sh.yaw), np.sin(sh.yaw)
-    corners = np.array([[-sh.hx, -sh.hy], [sh.hx, -sh.hy], [sh.hx, sh.hy], [-sh.hx, sh.hy]])
-    return Polygon(corners @ np.array([[c, s], [-s, c]]) + [sh.cx, sh.cy], closed=True, **kw)
-
-
 def plot_overlay(
     cfg: Config, episodes: dict[str, list[Episode]], seeds: list[int], path: Path
 ) -> Path:
     """Both plants' trajectories, every seed, over the world at t = 0 (moving obstacles with
     their paths dotted)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     world = World(cfg.world)
     fig, ax = plt.subplots(figsize=(6.4, 6.4), dpi=110)
     xmin, xmax, ymin, ymax = world.bounds
@@ -172,7 +159,7 @@ def plot_overlay(
     for i, sh in enumerate(world.obstacles_at(0.0)):
         ob = cfg.world.obstacles[i]
         moving = ob.path is not None
-        ax.add_patch(_patch(sh, color="tab:orange" if moving else "0.45", alpha=0.4))
+        draw_shape(ax, sh, color="tab:orange" if moving else "0.45", alpha=0.4)
         if moving:
             wp = np.array(ob.path.waypoints)
             ax.plot(wp[:, 0], wp[:, 1], ":", color="tab:orange", lw=1)
@@ -208,9 +195,7 @@ def plot_overlay(
     )
     ax.legend(loc="upper left", fontsize=8)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    save_figure(fig, path)
     return path
 
 

@@ -40,6 +40,7 @@ from mjnav.build import check_available
 from mjnav.config import Config, config_to_dict, load_config
 from mjnav.errors import UserError
 from mjnav.loop import Episode
+from mjnav.plotting import draw_shape, pyplot, save_figure
 from mjnav.record import write_json
 from mjnav.world import World
 
@@ -628,24 +629,13 @@ def run_table4(
 # --------------------------------------------------------------------------- figures
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _world(ax, cfg: Config, t: float = 0.0) -> None:
-    from mjnav.experiments_plants import _patch
-
     world = World(cfg.world)
     xmin, xmax, ymin, ymax = world.bounds
     ax.plot([xmin, xmax, xmax, xmin, xmin], [ymin, ymin, ymax, ymax, ymin], "k-", lw=1.2)
     for i, sh in enumerate(world.obstacles_at(t)):
         moving = cfg.world.obstacles[i].path is not None
-        ax.add_patch(_patch(sh, color="tab:orange" if moving else "0.45", alpha=0.4))
+        draw_shape(ax, sh, color="tab:orange" if moving else "0.45", alpha=0.4)
     tgt = world.target_position(t)
     ax.add_patch(_circle(tgt, cfg.loop.beta))
     ax.plot(*tgt, "*", color="tab:green", ms=12)
@@ -672,7 +662,7 @@ def plot_table2(
 ) -> list[Path]:
     from mjnav.plotting import plot_tracking
 
-    plt = _plt()
+    plt = pyplot()
     colors = {"d1": "tab:blue", "d2": "tab:cyan", "d2_no_learning": "tab:pink"}
     figs = []
     # Figs. 7 and 10: the bundles of trajectories
@@ -690,10 +680,8 @@ def plot_table2(
         ax.set_title(
             f"Figs. 7/10: {', '.join(keys)} ({len(seeds)} seeds; dashed: a plan)", fontsize=9
         )
-    fig.tight_layout()
     figs.append(out / "fig7-10-trajectories.png")
-    fig.savefig(figs[-1])
-    plt.close(fig)
+    save_figure(fig, figs[-1])
     # Figs. 8a and 11: error band, disturbance estimate, J_min (the NMPC's tracking figure)
     for k in eps:
         figs.append(
@@ -724,10 +712,8 @@ def plot_table2(
     fig.suptitle(
         "Figs. 8b-c and 9: applied velocities and control computation per step", fontsize=9
     )
-    fig.tight_layout()
     figs.append(out / "fig8-9-velocities-cost.png")
-    fig.savefig(figs[-1])
-    plt.close(fig)
+    save_figure(fig, figs[-1])
     # Fig. 12: largest bias at each step over the seeds
     fig, ax = plt.subplots(figsize=(7.5, 3.8), dpi=100)
     for k in eps:
@@ -744,15 +730,13 @@ def plot_table2(
     ax.set_title("Fig. 12: largest |actual - planned| at each step over the seeds", fontsize=9)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
     figs.append(out / "fig12-largest-bias.png")
-    fig.savefig(figs[-1])
-    plt.close(fig)
+    save_figure(fig, figs[-1])
     return figs
 
 
 def plot_table3(cfgs: dict[str, Config], eps: dict[str, list[Episode]], path: Path) -> Path:
-    plt = _plt()
+    plt = pyplot()
     style = {
         "opti_pid_d1": ("tab:purple", "o"),
         "astar_pid_d1": ("tab:red", "s"),
@@ -777,16 +761,14 @@ def plot_table3(cfgs: dict[str, Config], eps: dict[str, list[Episode]], path: Pa
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title("Fig. 13: every method's paths (first seed bold; x: collision)", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    save_figure(fig, path)
     return path
 
 
 def plot_table4(cfg: Config, ep: Episode, out: Path) -> list[Path]:
     from mjnav.plotting import plot_planner
 
-    plt = _plt()
+    plt = pyplot()
     figs = []
     # Fig. 14: a snapshot at each (re)plan: the world then, the plan, the path so far
     shown = list(range(len(ep.plans)))
@@ -813,10 +795,8 @@ def plot_table4(cfg: Config, ep: Episode, out: Path) -> list[Path]:
     fig.suptitle(
         "Fig. 14: world, plan (red dashed) and path so far (blue) at each plan", fontsize=9
     )
-    fig.tight_layout()
     figs.append(out / "fig14-snapshots.png")
-    fig.savefig(figs[-1])
-    plt.close(fig)
+    save_figure(fig, figs[-1])
     # Figs. 15-16: Delta over time and the RFNN weights
     figs.append(plot_planner(cfg, ep, out / "fig15-16-delta-weights.png"))
     # Fig. 17: distance to the target, velocities
@@ -839,10 +819,8 @@ def plot_table4(cfg: Config, ep: Episode, out: Path) -> list[Path]:
         ax.grid(alpha=0.3)
     fig.suptitle("Fig. 17: position error to the moving target and velocities (dotted: plans)",
                  fontsize=9)  # fmt: skip
-    fig.tight_layout()
     figs.append(out / "fig17-error-velocities.png")
-    fig.savefig(figs[-1])
-    plt.close(fig)
+    save_figure(fig, figs[-1])
     return figs
 
 

@@ -11,7 +11,28 @@ from mjnav.loop import Episode
 from mjnav.world import Shape, World
 
 
-def _draw_shape(ax, sh: Shape, **kw) -> None:
+def pyplot():
+    """matplotlib.pyplot on the Agg backend (no display), imported only when plotting."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save_figure(fig, path: Path) -> Path:
+    """Lay out, write and close a figure; returns the path."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def draw_shape(ax, sh: Shape, **kw) -> None:
     from matplotlib.patches import Circle, Polygon
 
     if sh.kind == "circle":
@@ -25,10 +46,7 @@ def _draw_shape(ax, sh: Shape, **kw) -> None:
 
 def plot_trajectory(cfg: Config, ep: Episode, path: Path, title: str = "") -> Path:
     """World, obstacles (moving ones with their paths and final place), plans, actual path."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     world = World(cfg.world)
     fig, ax = plt.subplots(figsize=(6.4, 6.4), dpi=110)
@@ -38,12 +56,12 @@ def plot_trajectory(cfg: Config, ep: Episode, path: Path, title: str = "") -> Pa
     for i, sh in enumerate(world.obstacles_at(0.0)):
         ob = cfg.world.obstacles[i]
         if ob.path is None:
-            _draw_shape(ax, sh, color="0.45", alpha=0.8)
+            draw_shape(ax, sh, color="0.45", alpha=0.8)
             continue
         wp = np.array(ob.path.waypoints)
         ax.plot(wp[:, 0], wp[:, 1], ":", color="tab:orange", lw=1)
-        _draw_shape(ax, sh, color="tab:orange", alpha=0.25)
-        _draw_shape(ax, world.obstacles_at(t_end)[i], fill=False, ec="tab:orange", lw=1.2)
+        draw_shape(ax, sh, color="tab:orange", alpha=0.25)
+        draw_shape(ax, world.obstacles_at(t_end)[i], fill=False, ec="tab:orange", lw=1.2)
     tgt0, tgt1 = world.target_position(0.0), world.target_position(t_end)
     if cfg.world.target.path is not None:
         wp = np.array(cfg.world.target.path.waypoints)
@@ -78,11 +96,7 @@ def plot_trajectory(cfg: Config, ep: Episode, path: Path, title: str = "") -> Pa
     ax.set_title(title or cfg.scenario.name, fontsize=10)
     ax.legend(loc="upper left", fontsize=8)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def injected_mean(cfg: Config) -> np.ndarray:
@@ -102,10 +116,7 @@ def plot_tracking(
 ) -> Path:
     """Tube NMPC over several runs: the position error band (Fig. 8a), the learned disturbance
     estimate against the injected mean (Fig. 11), and J_min against the tube level (eq. 24)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, axes = plt.subplots(3, 1, figsize=(7.0, 8.0), dpi=110, sharex=True)
     ax_err, ax_est, ax_j = axes
@@ -161,19 +172,12 @@ def plot_tracking(
         ax.grid(alpha=0.3)
     runs = f" ({len(episodes)} runs)" if seeds is None else f" (seeds {seeds[0]}..{seeds[-1]})"
     fig.suptitle((title or cfg.scenario.name) + runs, fontsize=10)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def plot_planner(cfg: Config, ep: Episode, path: Path) -> Path:
     """The RFNN weights along each plan (Figs. 6 and 16) and Delta over time (Figs. 15, 20)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, (ax_w, ax_d) = plt.subplots(2, 1, figsize=(7.5, 6.4), dpi=110)
     cmap = plt.get_cmap("tab20")
@@ -200,20 +204,13 @@ def plot_planner(cfg: Config, ep: Episode, path: Path) -> Path:
     ax_d.set_ylim(bottom=0.0)
     ax_d.legend(fontsize=8, loc="upper right")
     ax_d.grid(alpha=0.3)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def plot_localization(cfg: Config, ep: Episode, path: Path) -> Path:
     """The sensing's pose estimate against the true pose: paths, and the position and heading
     errors over time with their RMS (M5)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     from mjnav.types import wrap_angle
 
@@ -231,7 +228,7 @@ def plot_localization(cfg: Config, ep: Episode, path: Path) -> Path:
         ax_h.set_ylabel("|heading error| [rad]")
         ax_h.legend(loc="upper right", fontsize=8)
     for sh in World(cfg.world).static_obstacles():
-        _draw_shape(ax_p, sh, color="0.6", alpha=0.7)
+        draw_shape(ax_p, sh, color="0.6", alpha=0.7)
     ax_p.set_aspect("equal")
     ax_p.set_xlabel("x [m]")
     ax_p.set_ylabel("y [m]")
@@ -241,8 +238,4 @@ def plot_localization(cfg: Config, ep: Episode, path: Path) -> Path:
     ax_e.set_ylabel("|position error| [m]")
     ax_e.legend(loc="upper left", fontsize=8)
     ax_e.grid(alpha=0.3)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

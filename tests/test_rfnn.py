@@ -340,24 +340,17 @@ def test_numba_rollout_reproduces_numpy_reference(which, clutter_fields):
     nb_planner, np_planner = _pair(*args)
     nb, ref = nb_planner.rollout(pose, scene), np_planner.rollout(pose, scene)
     S = cfg.planner.rfnn.starts
-    # the numba rollout stops a start at CAP x the quickest clear start before it
-    limit, caps = nb_planner.step_limit(pose, np.asarray(scene.target)), []
-    for s in range(S):
-        caps.append(limit)
-        if nb.reached[s] and not nb.collided[s]:
-            limit = min(limit, math.ceil(RFNNPlanner.CAP * nb.steps[s]))
     agree = 0
     for s in range(S):
         d = _gap(nb, ref, s)
         if d.max() <= 1e-8:
             agree += 1
-            same = (nb.steps[s], nb.reached[s], nb.collided[s]) == (
+            # every start runs in full, as in the reference
+            assert (nb.steps[s], nb.reached[s], nb.collided[s]) == (
                 ref.steps[s],
                 ref.reached[s],
                 ref.collided[s],
-            )
-            capped = nb.steps[s] == caps[s] < ref.steps[s] and not (nb.reached[s] or nb.collided[s])
-            assert same or capped, s
+            ), s
             continue
         # Otherwise the start went through a chattering stretch (bang-bang commands, r_k ~
         # 1e-4) that amplifies rounding differences (LU vs Cholesky solve, summation order)

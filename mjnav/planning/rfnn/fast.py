@@ -70,32 +70,6 @@ def _surface(
 
 
 @njit(cache=True)
-def _nearest(px, py, tau, G, swept=True):
-    geo_c, geo_v, geo_box, geo_r, geo_h, geo_cos, geo_sin, horizon, lead, sweep = G
-    best, bj = np.inf, -1
-    for j in range(geo_c.shape[0]):
-        d = _surface(
-            px,
-            py,
-            j,
-            tau,
-            geo_c,
-            geo_v,
-            geo_box,
-            geo_r,
-            geo_h,
-            geo_cos,
-            geo_sin,
-            horizon,
-            lead,
-            swept and sweep,
-        )[0]
-        if d < best:
-            best, bj = d, j
-    return bj
-
-
-@njit(cache=True)
 def _surf(px, py, j, tau, G, swept=True):
     geo_c, geo_v, geo_box, geo_r, geo_h, geo_cos, geo_sin, horizon, lead, sweep = G
     return _surface(
@@ -114,6 +88,16 @@ def _surf(px, py, j, tau, G, swept=True):
         lead,
         swept and sweep,
     )
+
+
+@njit(cache=True)
+def _nearest(px, py, tau, G, swept=True):
+    best, bj = np.inf, -1
+    for j in range(G[0].shape[0]):
+        d = _surf(px, py, j, tau, G, swept)[0]
+        if d < best:
+            best, bj = d, j
+    return bj
 
 
 @njit(cache=True)
@@ -585,7 +569,5 @@ def warm_up() -> None:
         (-2.0, 5.0, -2.0, 2.0),
         np.zeros((2, 2)),
     )
-    planner.rollout(np.zeros(3), scene)
-    planner.cfg = RFNNConfig(starts=2, max_steps=3, backend="numba", parallel=False)
     planner.rollout(np.zeros(3), scene)
     _WARM[0] = True

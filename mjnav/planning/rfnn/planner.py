@@ -103,7 +103,6 @@ def _bearing_grad(p: np.ndarray, q: np.ndarray) -> np.ndarray:
 class RFNNPlanner:
     name = "rfnn"
     GROUP_PASSES = 3  # obstacles on a tangent merged into the avoided group, at most
-    CAP = 1.5  # a start still running at CAP x the quickest start's steps is stopped
 
     def __init__(
         self,
@@ -377,65 +376,19 @@ class RFNNPlanner:
             RULES,
             consequent,
         )
-        if cfg.parallel:  # every start in full, the starts spread over the cores
-            fast.set_threads()  # fewer threads on a busy machine: the same result, sooner
-            st, cm, yy, ww, steps, reached, collided = fast.rollout_all(
-                pose, target, a0, coins, (S + 1) // 2, *args, K
-            )
-            n = int(steps.max())
-            return Rollout(
-                np.ascontiguousarray(st[:, : n + 1].transpose(1, 0, 2)),
-                np.ascontiguousarray(cm[:, :n].transpose(1, 0, 2)),
-                np.ascontiguousarray(yy[:, : n + 1].transpose(1, 0, 2)),
-                np.ascontiguousarray(ww[:, : n + 1].transpose(1, 0, 2)),
-                reached,
-                collided,
-                steps,
-            )
-        runs = []
-        limit = K
-        for s in range(S):  # a start past CAP x the quickest so far cannot be the shortest
-            out = fast.rollout_one(
-                pose,
-                target,
-                a0[s],
-                np.ascontiguousarray(coins[:, s]),
-                s >= (S + 1) // 2,
-                G,
-                bounds,
-                params,
-                self.net.centers,
-                self.net.sigma,
-                self.net.lo,
-                self.net.hi,
-                self.net.eta,
-                RULES,
-                consequent,
-                limit,
-            )
-            runs.append(out)
-            if out[5] and not out[6]:
-                limit = min(limit, int(np.ceil(self.CAP * out[4])))
-        n = max(r[4] for r in runs)
-
-        def pad(arr, length):  # hold the last row, as the batched rollout does
-            extra = length - len(arr)
-            return np.concatenate([arr, np.repeat(arr[-1:], extra, axis=0)]) if extra else arr
-
-        states = np.stack([pad(r[0], n + 1) for r in runs], axis=1)
-        ys = np.stack([pad(r[2], n + 1) for r in runs], axis=1)
-        weights = np.stack([pad(r[3], n + 1) for r in runs], axis=1)
-        commands = np.stack(
-            [np.concatenate([r[1], np.zeros((n - len(r[1]), 2))]) for r in runs], axis=1
+        fast.set_threads()  # fewer threads on a busy machine: the same result, sooner
+        st, cm, yy, ww, steps, reached, collided = fast.rollout_all(
+            pose, target, a0, coins, (S + 1) // 2, *args, K
         )
+        n = int(steps.max())
         return Rollout(
-            states,
-            commands,
-            ys,
-            weights,
-            np.array([r[5] for r in runs]),
-            np.array([r[6] for r in runs]),
-            np.array([r[4] for r in runs]),
+            np.ascontiguousarray(st[:, : n + 1].transpose(1, 0, 2)),
+            np.ascontiguousarray(cm[:, :n].transpose(1, 0, 2)),
+            np.ascontiguousarray(yy[:, : n + 1].transpose(1, 0, 2)),
+            np.ascontiguousarray(ww[:, : n + 1].transpose(1, 0, 2)),
+            reached,
+            collided,
+            steps,
         )
 
     def _rollout_numpy(self, pose, scene, target, a0, coins, K) -> Rollout:
