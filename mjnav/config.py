@@ -162,6 +162,24 @@ class SerialConfig:
     timeout: float = _f(
         0.5, "[s] no telemetry for this long: link fault, reconnect with back-off", gt=0
     )
+    fec: int = _f(
+        24,
+        "[bytes] Reed-Solomon parity per frame, corrects half as many damaged bytes (0: plain "
+        "COBS + CRC-16 frames); the vehicle must use the same (docs/protocol.md)",
+        ge=0,
+        le=64,
+        multiple_of=2,
+    )
+    frame_log: str = _f(
+        "", "file that gets every frame sent and accepted, as JSON lines (empty: none)"
+    )
+    emulator_corrupt: float = _f(
+        0.0,
+        "[-] fault injection in the emulator the host starts (port empty): probability that a "
+        "byte is replaced, both directions",
+        ge=0,
+        lt=1,
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -567,6 +585,8 @@ def _check_number(v: Any, src: str, key: str, meta: dict[str, Any], integer: boo
     if not all(ok for _, _, ok in checks):
         bounds = [text.format(meta[rule]) for rule, text, _ in checks if rule in meta]
         raise ConfigError(src, key, v, "allowed: " + " and ".join(bounds))
+    if "multiple_of" in meta and v % meta["multiple_of"]:
+        raise ConfigError(src, key, v, f"allowed: a multiple of {meta['multiple_of']}")
     return int(v) if integer else float(v)
 
 

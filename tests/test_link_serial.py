@@ -197,29 +197,42 @@ def test_table5_writes_both_columns_with_paper_values(tmp_path):
 @pytest.mark.slow
 def test_corrupted_bytes_are_rejected_and_navigation_succeeds(emulators, tmp_path):
     from mjnav.batch import run_seeds
+    from mjnav.link.framelog import read_frame_log
 
-    cfg = _cfg(
+    over = (
         "world.target.position=[2.5, 0.0]",
         "scenario.time_limit=15.0",
         'planner.kind="astar"',
         'tracker.kind="pid"',
     )
-    # 0.5% of bytes replaced in both directions: about one frame in five is damaged
-    emu = Emulator(cfg, link=tmp_path / "vehicle", extra=("--corrupt", "0.005"))
+    # 10% of bytes replaced in both directions: 9 frames in 10 are damaged (Telemetry: 71 bytes)
+    vehicle_log = tmp_path / "vehicle-frames.jsonl"
+    extra = ("--corrupt", "0.1", "--frame-log", str(vehicle_log))
+    emu = Emulator(
+        _cfg(*over), link=tmp_path / "vehicle", log=tmp_path / "vehicle.log", extra=extra
+    )
     emulators.append(emu)
-    cfg = _cfg(
-        "world.target.position=[2.5, 0.0]",
-        "scenario.time_limit=15.0",
-        'planner.kind="astar"',
-        'tracker.kind="pid"',
-        f'plant.serial.port="{emu.port}"',
-    )
+    host_log = tmp_path / "host-frames.jsonl"
+    cfg = _cfg(*over, f'plant.serial.port="{emu.port}"', f'plant.serial.frame_log="{host_log}"')
     summary = run_seeds(cfg, [0], tmp_path / "run", plot=False)
+    emu.stop()
     run = summary["runs"][0]
     assert run["outcome"] == "reached"
     link = run["link"]
-    assert link["crc_rejects"] + link["framing_rejects"] > 20  # host end saw the damage
-    assert link["vehicle_rejects"] > 10  # and so did the vehicle
-    steps = [json.loads(x) for x in (tmp_path / "run/seed-0/steps.jsonl").read_text().splitlines()]
-    xy = np.array([s["pose"][:2] for s in steps])
-    assert np.abs(np.diff(xy, axis=0)).max() < 0.1  # no bad frame accepted: no jumps
+    # pieces that failed on their own (a hit delimiter, a byte turned 0x00): one in ten or so
+    assert link["crc_rejects"] + link["framing_rejects"] > 0.05 * link["frames"]
+    assert link["vehicle_rejects"] > 0.03 * link["vehicle_frames"]  # the vehicle saw it too
+    assert link["fec_corrected"] > 0.8 * link["frames"]  # most frames needed repair
+    host, vehicle = read_frame_log(host_log), read_frame_log(vehicle_log)
+
+    def frames(log, way):
+        return [(f["type"], f["seq"], f["payload"]) for f in log if f["dir"] == way]
+
+    # no bad frame accepted: every frame one end accepted is, byte for byte, one the other sent
+    assert set(frames(host, "rx")) <= set(frames(vehicle, "tx"))
+    assert set(frames(vehicle, "rx")) <= set(frames(host, "tx"))
+    tel_sent = sum(t == "Telemetry" for t, _, _ in frames(vehicle, "tx"))
+    tel_got = sum(t == "Telemetry" for t, _, _ in frames(host, "rx"))
+    cmd_sent = sum(t == "Command" for t, _, _ in frames(host, "tx"))
+    cmd_got = sum(t == "Command" for t, _, _ in frames(vehicle, "rx"))
+    assert tel_got > 0.9 * tel_sent and cmd_got > 0.9 * cmd_sent  # and the FEC delivered

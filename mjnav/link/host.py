@@ -25,7 +25,9 @@ from typing import Any
 
 import numpy as np
 
+from mjnav.config import SerialConfig
 from mjnav.link import protocol as p
+from mjnav.link.framelog import FrameLog
 from mjnav.link.vehicle import PERIOD, WARMUP, period_stats, realtime_priority
 
 BACKOFF = (0.1, 2.0)  # [s] first and largest reconnection delay
@@ -49,17 +51,17 @@ def _fileno(port) -> int | None:
 
 
 class LinkIO:
-    def __init__(
-        self, url: str, stale_after: float, timeout: float, setpoint, reset, stop, out
-    ) -> None:
-        self.url, self.stale_after, self.timeout = url, stale_after, timeout
+    def __init__(self, url: str, sc: SerialConfig, setpoint, reset, stop, out) -> None:
+        self.url, self.stale_after, self.timeout = url, sc.stale_after, sc.timeout
+        self.fec = sc.fec
+        self.frame_log = FrameLog(sc.frame_log or None)
         self.setpoint, self.stop, self.out = setpoint, stop, out
         self.reset = reset  # shared [request counter, x, y, theta]: send a SimReset
         self.reset_done = 0.0
         self.port: Any = None
         self.fd: int | None = None
-        self.decoder = p.StreamDecoder()
-        self.rejects = [0, 0]  # crc, framing of decoders replaced on reconnect
+        self.decoder = p.StreamDecoder(fec=self.fec)
+        self.rejects = [0, 0, 0, 0]  # crc, framing, corrected, recovered of replaced decoders
         self.frames = 0
         self.seq = 0
         self.sent: dict[int, float] = {}
@@ -87,10 +89,11 @@ class LinkIO:
                 self.out.put(("open_failed", f"{exc}"))
             return False
         self.fd = _fileno(self.port)
-        self.rejects[0] += self.decoder.crc_rejects
-        self.rejects[1] += self.decoder.framing_rejects
-        self.frames += self.decoder.frames
-        self.decoder = p.StreamDecoder()
+        dec = self.decoder
+        for i, n in enumerate((dec.crc_rejects, dec.framing_rejects, dec.corrected, dec.recovered)):
+            self.rejects[i] += n
+        self.frames += dec.frames
+        self.decoder = p.StreamDecoder(fec=self.fec)
         self.last_rx = time.monotonic()
         self.healthy, self.stale = True, True  # zero command until telemetry flows
         if not first:
@@ -143,10 +146,15 @@ class LinkIO:
                 self.fault(f"{type(exc).__name__}: {exc}")
         if self.port is not None:
             with contextlib.suppress(Exception):  # zero command on shutdown
-                self.port.write(p.encode(p.Command(self.seq, time.monotonic(), 0.0, 0.0)))
+                self.write(p.Command(self.seq, time.monotonic(), 0.0, 0.0))
                 self.port.flush()
                 self.port.close()
+        self.frame_log.close()
         self.out.put(("summary", self.summary()))
+
+    def write(self, msg: p.Message) -> None:
+        self.port.write(p.encode(msg, self.fec))
+        self.frame_log.tx(msg)
 
     def send(self, now: float) -> None:
         ok = self.healthy and not self.stale
@@ -160,12 +168,13 @@ class LinkIO:
         if self.reset[0] != self.reset_done:  # simulation only (docs/protocol.md)
             self.reset_done = self.reset[0]
             x, y, th = self.reset[1], self.reset[2], self.reset[3]
-            self.port.write(p.encode(p.SimReset(self.seq, now, x, y, th)))
+            self.write(p.SimReset(self.seq, now, x, y, th))
             self.seq = (self.seq + 1) & 0xFFFF
-        self.port.write(p.encode(p.Command(seq, now, left, right)))
+        self.write(p.Command(seq, now, left, right))
 
     def receive(self, data: bytes, now: float) -> None:
         for msg in self.decoder.feed(data):
+            self.frame_log.rx(msg)
             if isinstance(msg, p.Telemetry):
                 rtt = None
                 if msg.echo_seq in self.sent and msg.echo_seq != self.last_echo:
@@ -201,6 +210,9 @@ class LinkIO:
             "frames": dec.frames + self.frames,
             "crc_rejects": dec.crc_rejects + self.rejects[0],
             "framing_rejects": dec.framing_rejects + self.rejects[1],
+            "fec": self.fec,
+            "fec_corrected": dec.corrected + self.rejects[2],
+            "fec_recovered": dec.recovered + self.rejects[3],
             "commands_sent": len(self.send_times),
             "host_period_mean_ms": 1e3 * host["period_mean"],
             "host_period_p99_jitter_ms": 1e3 * host["period_p99_jitter"],
@@ -216,9 +228,9 @@ class LinkIO:
         }
 
 
-def run_link(url: str, stale_after: float, timeout: float, setpoint, reset, stop, out) -> None:
+def run_link(url: str, sc: SerialConfig, setpoint, reset, stop, out) -> None:
     """Entry point of the link process (multiprocessing, spawn)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C: the parent stops us (zero command)
-    io = LinkIO(url, stale_after, timeout, setpoint, reset, stop, out)
+    io = LinkIO(url, sc, setpoint, reset, stop, out)
     io.event("link_priority", granted=realtime_priority())
     io.run()

@@ -1,20 +1,26 @@
-"""The mjnav serial link, protocol version 1 (docs/protocol.md): pure encode and decode.
+"""The mjnav serial link, protocol version 2 (docs/protocol.md): pure encode and decode.
 
-A frame on the wire is ``COBS(payload + CRC16) + 0x00``; the payload is a 4-byte header
-(version, message type, sequence number) and a fixed-size little-endian body per type. The
-CRC is CRC-16/CCITT-FALSE (``binascii.crc_hqx(payload, 0xFFFF)``), big-endian. Nothing here
-touches a port: `encode` turns a message into bytes, `decode_frame` turns one frame (without
-its 0x00 delimiter) back into a message or raises a `ProtocolError` subclass, and
-`StreamDecoder` cuts a byte stream at 0x00, counting what it rejects.
+A frame on the wire is ``COBS(whiten(RS(payload + CRC16))) + 0x00`` (`mjnav.link.fec`:
+Reed-Solomon with ``fec`` parity bytes and PN9 whitening), or ``COBS(payload + CRC16) + 0x00``
+with ``fec = 0``; the payload is a 4-byte header (version, message type, sequence number) and
+a fixed-size little-endian body per type. The CRC is CRC-16/CCITT-FALSE
+(``binascii.crc_hqx(payload, 0xFFFF)``), big-endian. Nothing here touches a port: `encode`
+turns a message into bytes, `decode_frame` turns one frame (without its 0x00 delimiter) back
+into a message or raises a `ProtocolError` subclass, and `StreamDecoder` cuts a byte stream at
+0x00, repairs what the FEC can repair, and counts what it rejects.
 """
 
 from __future__ import annotations
 
 import binascii
+import contextlib
 import struct
 from dataclasses import dataclass, field
 
-VERSION = 1
+from mjnav.link import fec as fec_
+
+VERSION = 2
+FEC = 24  # [bytes] Reed-Solomon parity per frame by default: corrects 12 damaged bytes
 MAX_FRAME = 1024  # [bytes] longest encoded frame; longer runs are dropped as framing errors
 ENCODER_CPR = 4096  # [counts/rev] encoder counts per wheel revolution on the wire
 RANGE_UNIT = 0.001  # [m] one LIDAR range count; 0 means no return
@@ -26,7 +32,7 @@ SIM_ONLY = 0x80  # the sender is the emulator and sends SimTruth (never a real v
 
 
 class ProtocolError(Exception):
-    """A frame that is not a valid protocol-version-1 message."""
+    """A frame that is not a valid protocol-version-2 message."""
 
 
 class FramingError(ProtocolError):
@@ -35,6 +41,10 @@ class FramingError(ProtocolError):
 
 class CrcError(ProtocolError):
     """The CRC-16 does not match the payload."""
+
+
+class UncorrectableError(ProtocolError):
+    """More damaged bytes than the frame's Reed-Solomon parity corrects."""
 
 
 class MessageError(ProtocolError):
@@ -249,10 +259,20 @@ def encode_payload(msg: Message) -> bytes:
     raise TypeError(f"not a protocol message: {msg!r}")  # pragma: no cover
 
 
-def encode(msg: Message) -> bytes:
-    """One frame on the wire, with its trailing 0x00 delimiter."""
+def _fec(fec: int) -> int:
+    if not 0 <= fec <= 64 or fec % 2:
+        raise ValueError(f"fec {fec}: must be an even number of parity bytes in [0, 64]")
+    return fec
+
+
+def encode(msg: Message, fec: int = FEC) -> bytes:
+    """One frame on the wire, with its trailing 0x00 delimiter; ``fec`` parity bytes per
+    255-byte Reed-Solomon block (0: no FEC, the plain COBS + CRC frame)."""
     payload = encode_payload(msg)
-    frame = cobs_encode(payload + crc16(payload).to_bytes(2, "big"))
+    raw = payload + crc16(payload).to_bytes(2, "big")
+    if _fec(fec):
+        raw = fec_.whiten(fec_.rs_encode(raw, fec))
+    frame = cobs_encode(raw)
     if len(frame) > MAX_FRAME:
         raise ValueError(f"message encodes to {len(frame)} bytes > MAX_FRAME {MAX_FRAME}")
     return frame + b"\x00"
@@ -283,36 +303,91 @@ def decode_payload(payload: bytes) -> Message:
     return cls(seq, *f)
 
 
-def decode_frame(frame: bytes) -> Message:
+def frame_length(cls: type, fec: int = FEC) -> int | None:
+    """Encoded length (without the delimiter) of a fixed-size message type; None for Scan."""
+    if cls is Scan:
+        return None
+    n = _HEADER.size + _BODIES[cls][1].size + 2 + fec
+    return n + 1  # COBS adds one code byte to a block shorter than 254 bytes
+
+
+def decode_frame(frame: bytes, fec: int = FEC) -> Message:
     """One frame without its 0x00 delimiter -> a message; raises a ProtocolError subclass."""
+    return _decode(frame, fec)[0]
+
+
+def _decode(frame: bytes, fec: int) -> tuple[Message, int]:
+    """(message, bytes the FEC corrected)."""
     if not frame:
         raise FramingError("empty frame")
     if len(frame) > MAX_FRAME:
         raise FramingError(f"frame of {len(frame)} bytes > MAX_FRAME {MAX_FRAME}")
-    raw = cobs_decode(bytes(frame))
+    frame = bytes(frame)
+    if not _fec(fec):
+        raw, fixed = cobs_decode(frame), 0
+    else:
+        raw, fixed = _correct(frame, fec)
     if len(raw) < 3:
         raise FramingError(f"frame of {len(raw)} bytes cannot hold a payload and a CRC")
     payload, crc = raw[:-2], int.from_bytes(raw[-2:], "big")
     if crc16(payload) != crc:
         raise CrcError(f"CRC 0x{crc:04x} != 0x{crc16(payload):04x}")
-    return decode_payload(payload)
+    return decode_payload(payload), fixed
+
+
+def _correct(frame: bytes, fec: int) -> tuple[bytes, int]:
+    """The Reed-Solomon data of a FEC frame. The codeword is the COBS-decoded frame; if that
+    fails (a code byte was hit) or does not correct, ``frame[1:]`` is: for a frame shorter
+    than 255 bytes it is the codeword with each 0x00 replaced by its code byte, i.e. with as
+    many extra damaged bytes as the codeword has zeros, which whitening makes rare."""
+    candidates, why = [], "COBS"
+    try:
+        candidates.append(cobs_decode(frame))
+    except FramingError as exc:
+        why = f"{exc}"
+    if len(frame) <= 254 and frame[1:] not in candidates:
+        candidates.append(frame[1:])
+    for code in candidates:
+        try:
+            data, fixed = fec_.rs_decode(fec_.whiten(code), fec)
+        except (fec_.FecError, ValueError) as exc:
+            why = f"{exc}"
+            continue
+        return data, fixed
+    raise UncorrectableError(why)
 
 
 @dataclass
 class StreamDecoder:
     """Cuts a byte stream into frames at 0x00 and decodes them; never raises.
 
-    A bad frame is counted (``crc_rejects``, ``framing_rejects``: framing and message errors)
-    and dropped; the next 0x00 resynchronises. Bytes before the first delimiter after a
-    (re)start are a partial frame and are dropped as one framing reject.
+    A bad frame is counted (``crc_rejects``: CRC mismatch or uncorrectable by the FEC;
+    ``framing_rejects``: framing and message errors) and dropped; the next 0x00
+    resynchronises. Bytes before the first delimiter after a (re)start are a partial frame
+    and are dropped as one framing reject. With FEC (``fec`` > 0) damage is repaired where it
+    can be: ``corrected`` counts frames whose bytes the Reed-Solomon code fixed, and
+    ``recovered`` frames read from a piece that failed on its own: two frames run together
+    because their delimiter was hit (cut where the first one's type says it ends), or a frame
+    cut in two by a byte turned into 0x00 (joined with the failed piece before it). A piece
+    that fails is counted as a reject even if a frame is later recovered from it.
     """
 
+    fec: int = FEC
     frames: int = 0
     crc_rejects: int = 0
     framing_rejects: int = 0
+    corrected: int = 0
+    recovered: int = 0
     last_error: str = ""
     _buf: bytearray = field(default_factory=bytearray)
     _overflow: bool = False
+    _failed: bytes = b""  # the last piece that failed on its own
+
+    def __post_init__(self) -> None:
+        _fec(self.fec)
+        lengths = {frame_length(cls, self.fec): code for cls, (code, _) in _BODIES.items()}
+        self._lengths = {n: c for n, c in lengths.items() if n is not None}
+        self._length_of = {c: n for n, c in self._lengths.items()}
 
     def feed(self, data: bytes) -> list[Message]:
         out: list[Message] = []
@@ -334,15 +409,68 @@ class StreamDecoder:
             self._buf.clear()
             if not frame:
                 continue  # back-to-back delimiters: a sender may flush with an extra 0x00
-            try:
-                out.append(decode_frame(frame))
-                self.frames += 1
-            except ProtocolError as exc:
-                self._reject(exc)
+            out += self._piece(frame)
         return out
 
+    def _piece(self, frame: bytes) -> list[Message]:
+        try:
+            msg = self._accept(frame)
+        except ProtocolError as exc:
+            self._reject(exc)
+        else:
+            self._failed = b""
+            return [msg]
+        if not self.fec:
+            return []
+        failed, self._failed = self._failed, frame
+        joined = failed + b"\x01" + frame  # the 0x00 that cut it: one more damaged byte
+        if failed and len(joined) in self._lengths:
+            with contextlib.suppress(ProtocolError):
+                msg = self._accept(joined)
+                self._failed = b""
+                self.recovered += 1
+                return [msg]
+        return self._unmerge(frame, depth=2)
+
+    def _unmerge(self, frame: bytes, depth: int) -> list[Message]:
+        """Frames in a piece where a hit delimiter ran two (or more) together."""
+        if depth == 0 or len(frame) <= min(self._lengths, default=0) + 1:
+            return []
+        n = self._length_hint(frame)
+        cuts = [n] if n else sorted(self._lengths)
+        for n in cuts:
+            if len(frame) <= n + 1:
+                continue
+            try:
+                head = self._accept(frame[:n])
+            except ProtocolError:
+                continue
+            self.recovered += 1
+            tail = frame[n + 1 :]
+            try:
+                rest = [self._accept(tail)]
+                self.recovered += 1
+            except ProtocolError:
+                rest = self._unmerge(tail, depth - 1)
+            self._failed = b""
+            return [head, *rest]
+        return []
+
+    def _length_hint(self, frame: bytes) -> int | None:
+        """The encoded length the first frame's (whitened, uncorrected) header announces."""
+        if len(frame) < 3:
+            return None
+        code = frame[2] ^ fec_.pn9(2)[1]  # frame[1:] is the codeword; its byte 1 the type
+        return self._length_of.get(code)
+
+    def _accept(self, frame: bytes) -> Message:
+        msg, fixed = _decode(frame, self.fec)
+        self.frames += 1
+        self.corrected += fixed > 0
+        return msg
+
     def _reject(self, exc: ProtocolError) -> None:
-        if isinstance(exc, CrcError):
+        if isinstance(exc, CrcError | UncorrectableError):
             self.crc_rejects += 1
         else:
             self.framing_rejects += 1

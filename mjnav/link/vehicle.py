@@ -30,6 +30,7 @@ import numpy as np
 from mjnav.config import Config, config_from_dict, load_config
 from mjnav.errors import UserError
 from mjnav.link import protocol as p
+from mjnav.link.framelog import FrameLog
 
 PERIOD = 0.02  # [s] wheel loop and telemetry (50 Hz)
 WATCHDOG = 0.2  # [s] motors stop this long after the last valid Command
@@ -84,7 +85,15 @@ class _FdPort:
 
 
 class VehicleEmulator:
-    def __init__(self, cfg: Config, port: _FdPort, log: IO[str]) -> None:
+    def __init__(
+        self,
+        cfg: Config,
+        port: _FdPort,
+        log: IO[str],
+        *,
+        fec: int | None = None,
+        frame_log: FrameLog | None = None,
+    ) -> None:
         from mjnav.disturbance import Disturbance
         from mjnav.plants.mujoco import MujocoPlant
 
@@ -97,7 +106,9 @@ class VehicleEmulator:
         self.plant.reset(np.asarray(cfg.world.start, dtype=float))
         self.port = port
         self.log = log
-        self.decoder = p.StreamDecoder()
+        self.fec = cfg.plant.serial.fec if fec is None else fec
+        self.frame_log = frame_log or FrameLog(None)
+        self.decoder = p.StreamDecoder(fec=self.fec)
         self.setpoint = np.zeros(2)
         self.last_valid: float | None = None  # monotonic time of the last valid Command
         self.tripped = True  # no command yet: motors stopped
@@ -117,12 +128,14 @@ class VehicleEmulator:
     def _send(self, msg_cls: type, *fields: Any) -> None:
         msg = msg_cls(self.seq, *fields)
         self.seq = (self.seq + 1) & 0xFFFF
-        if not self.port.write(p.encode(msg)):
+        if not self.port.write(p.encode(msg, self.fec)):
             self.dropped += 1
+        self.frame_log.tx(msg)
 
     def _receive(self, now: float) -> None:
         data = self.port.read()
         for msg in self.decoder.feed(data):
+            self.frame_log.rx(msg)
             if isinstance(msg, p.Command):
                 if not (math.isfinite(msg.left) and math.isfinite(msg.right)):
                     continue
@@ -194,7 +207,7 @@ class VehicleEmulator:
         self.port.write(b"\x00")
         t0 = next_t = time.monotonic()
         k = 0
-        self._log("started", period=PERIOD, watchdog=WATCHDOG)
+        self._log("started", period=PERIOD, watchdog=WATCHDOG, fec=self.fec)
         while self.running and (duration is None or next_t - t0 < duration):
             now = time.monotonic()
             remaining = next_t - now
@@ -224,6 +237,11 @@ class VehicleEmulator:
             ticks=k,
             overruns=self.overruns,
             dropped=self.dropped,
+            frames=self.decoder.frames,
+            crc_rejects=self.decoder.crc_rejects,
+            framing_rejects=self.decoder.framing_rejects,
+            fec_corrected=self.decoder.corrected,
+            fec_recovered=self.decoder.recovered,
             commands=len(self.arrivals),
             **period_stats(self.arrivals),
             off_by_1ms=[[int(i), float(dt[i])] for i in late[:50]],
@@ -286,6 +304,15 @@ def main(argv: list[str] | None = None) -> int:
         help="[-] fault injection: probability that a byte is replaced, both directions",
     )
     ap.add_argument(
+        "--fec",
+        type=int,
+        help="[bytes] Reed-Solomon parity per frame, 0 for none (default: the scenario's "
+        "plant.serial.fec, 24); the host must use the same",
+    )
+    ap.add_argument(
+        "--frame-log", type=Path, help="JSON-lines capture of every frame sent and accepted"
+    )
+    ap.add_argument(
         "--exit-with-parent", action="store_true", help="stop when the starting process ends"
     )
     args = ap.parse_args(argv)
@@ -316,7 +343,14 @@ def main(argv: list[str] | None = None) -> int:
     if not 0.0 <= args.corrupt < 1.0:
         print(f"mjnav vehicle-sim: error: --corrupt {args.corrupt}: need [0, 1)", file=sys.stderr)
         return 2
-    emu = VehicleEmulator(cfg, _FdPort(fd, args.corrupt), log)
+    if args.fec is not None and not (0 <= args.fec <= 64 and args.fec % 2 == 0):
+        print(
+            f"mjnav vehicle-sim: error: --fec {args.fec}: need an even number in [0, 64]",
+            file=sys.stderr,
+        )
+        return 2
+    frames = FrameLog(args.frame_log)
+    emu = VehicleEmulator(cfg, _FdPort(fd, args.corrupt), log, fec=args.fec, frame_log=frames)
     if args.exit_with_parent:
         emu.parent = os.getppid()
 
@@ -331,6 +365,7 @@ def main(argv: list[str] | None = None) -> int:
         emu.run(args.duration)
     finally:
         emu.port.close()  # closing the master: the host sees the cable pulled
+        frames.close()
         if slave is not None:
             os.close(slave)
         if args.link is not None and args.link.is_symlink():

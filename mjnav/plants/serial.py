@@ -111,7 +111,8 @@ class SerialPlant:
         url = port if port is not None else sc.port
         self.emulator: Emulator | None = None
         if not url:
-            self.emulator = Emulator(cfg)
+            corrupt = sc.emulator_corrupt
+            self.emulator = Emulator(cfg, extra=("--corrupt", f"{corrupt}") if corrupt else ())
             url = self.emulator.port
         self.url = url
         ctx = mp.get_context("spawn")
@@ -121,15 +122,7 @@ class SerialPlant:
         self._queue = ctx.Queue()
         self._proc = ctx.Process(
             target=run_link,
-            args=(
-                url,
-                sc.stale_after,
-                sc.timeout,
-                self._setpoint,
-                self._reset,
-                self._stop,
-                self._queue,
-            ),
+            args=(url, sc, self._setpoint, self._reset, self._stop, self._queue),
             name="mjnav-link",
             daemon=True,
         )
@@ -175,8 +168,18 @@ class SerialPlant:
         while not self._ready() and time.monotonic() < end:
             self._drain(end)
         if not self._ready():  # never start a run blind
+            self._end_link()
+            s = self._summary
+            rejects = s.get("crc_rejects", 0) + s.get("framing_rejects", 0)
+            hint = (
+                f" ({rejects} frames rejected: does the vehicle use plant.serial.fec = "
+                f"{self.cfg.plant.serial.fec}?)"
+                if rejects > 1  # the first piece after opening is always a partial frame
+                else ""
+            )
             raise UserError(
                 f"--port {self.url}: no telemetry from the vehicle within {4 * self.timeout:g} s"
+                + hint
             )
         self._k, self._t0, self._overruns = 0, time.monotonic(), 0
         self._collided = False
