@@ -45,15 +45,10 @@ def check_available(cfg: Config) -> None:
                 f"--{part} {kind}: not available yet (arrives with {ms}); available: "
                 + ", ".join(AVAILABLE[part])
             )
-    if cfg.sensing.kind == "lidar" and cfg.plant.kind == "serial":
+    if cfg.sensing.kind == "lidar" and cfg.plant.kind == "kinematic":
         raise NotAvailableError(
-            "--sensing lidar: not available over the serial link yet (scans over the link: "
-            "docs/protocol.md Scan; the host side is not built); use --sensing truth"
-        )
-    if cfg.sensing.kind == "lidar" and cfg.plant.kind != "mujoco":
-        raise NotAvailableError(
-            f"--sensing lidar: needs --plant mujoco (rays and wheel encoders); got --plant "
-            f"{cfg.plant.kind}"
+            "--sensing lidar: needs --plant mujoco or serial (rays and wheel encoders); got "
+            "--plant kinematic"
         )
     if cfg.plant.kind in ("mujoco", "serial"):  # control period, geometry: fail early
         from mjnav.plants.mujoco import check_config
@@ -116,10 +111,23 @@ def build_navigator(cfg: Config, seed: int) -> Navigator:
 
 
 def build_lidar_sensing(cfg: Config, world: World, plant, rng: np.random.Generator):
-    """`LidarSensing` on a `MujocoPlant`: LIDAR and beacon share the sensing Generator."""
+    """`LidarSensing` on a `MujocoPlant` (LIDAR and beacon share the sensing Generator), or on
+    a `SerialPlant`: the vehicle's scans over the link and the target from the map."""
     from mjnav.sensing.lidar import Beacon, Lidar
     from mjnav.sensing.lidar_sensing import LidarSensing
 
+    if cfg.plant.kind == "serial":
+        from mjnav.sensing.remote import MapGoal
+
+        return LidarSensing(
+            cfg,
+            world,
+            plant.link_lidar(cfg.sensing.lidar),
+            MapGoal(world),
+            rng,
+            wheel_radius=plant.r,
+            half_track=plant.b,
+        )
     lidar = Lidar(plant.model, plant.data, cfg.sensing.lidar, rng)
     beacon = Beacon(plant.model, plant.data, cfg.sensing.localization.beacon_noise, rng)
     return LidarSensing(

@@ -73,17 +73,14 @@ def test_set_override_is_validated(capsys):
     ("argv", "message"),
     [
         (
-            ["--plant", "serial", "--sensing", "lidar"],
-            "--sensing lidar: not available over the serial link yet",
-        ),
-        (
             ["--plant", "serial", "--port", "/dev/mjnav-no-such-port"],
             "--port /dev/mjnav-no-such-port: cannot open:",
         ),
         (["--plant", "serial", "--port", "bogus://x"], "--port bogus://x: cannot open:"),
         (
             ["--plant", "kinematic", "--sensing", "lidar"],
-            "--sensing lidar: needs --plant mujoco (rays and wheel encoders)",
+            "--sensing lidar: needs --plant mujoco or serial (rays and wheel encoders); got "
+            "--plant kinematic",
         ),
         (["--disturbance", "d9"], "disturbance.model = 'd9': allowed: none, d1, d2, custom"),
     ],

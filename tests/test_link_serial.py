@@ -236,3 +236,69 @@ def test_corrupted_bytes_are_rejected_and_navigation_succeeds(emulators, tmp_pat
     cmd_sent = sum(t == "Command" for t, _, _ in frames(host, "tx"))
     cmd_got = sum(t == "Command" for t, _, _ in frames(vehicle, "rx"))
     assert tel_got > 0.9 * tel_sent and cmd_got > 0.9 * cmd_sent  # and the FEC delivered
+
+
+@pytest.mark.slow
+def test_lidar_over_the_link_localises_as_well_as_in_simulation(tmp_path):
+    from mjnav.batch import run_seeds
+
+    over = (
+        "world.target.position=[2.5, 0.0]",
+        "scenario.time_limit=15.0",
+        'sensing.kind="lidar"',
+        'planner.kind="astar"',
+        'tracker.kind="pid"',
+    )
+    link = run_seeds(_cfg(*over), [0], tmp_path / "link", plot=False)["runs"][0]
+    sim = run_seeds(
+        load_config("paper-static", ['plant.kind="mujoco"', *over]), [0], tmp_path / "sim",
+        plot=False,
+    )["runs"][0]  # fmt: skip
+    assert link["outcome"] == sim["outcome"] == "reached"
+    print(
+        link["localization_rmse_m"],
+        sim["localization_rmse_m"],
+        link["link"]["scans"],
+        link["sim_time_s"],
+    )
+    # the filter ran on the host on scans and encoders that came over the pty
+    assert link["link"]["scans"] >= 0.9 * 10 * link["sim_time_s"]  # 10 Hz LIDAR
+    assert link["localization_rmse_m"] < 0.05
+    assert link["localization_rmse_m"] <= 1.5 * sim["localization_rmse_m"] + 0.005
+
+
+@pytest.mark.slow
+def test_motor_fault_is_an_event_and_the_host_commands_nothing(emulators, tmp_path):
+    from mjnav.batch import run_seeds
+
+    over = ("scenario.time_limit=3.0", 'planner.kind="astar"', 'tracker.kind="pid"')
+    emu = Emulator(
+        _cfg(*over),
+        link=tmp_path / "vehicle",
+        log=tmp_path / "vehicle.log",
+        extra=("--motor-fault-at", "1.0"),
+    )
+    emulators.append(emu)
+    frames = tmp_path / "host-frames.jsonl"
+    cfg = _cfg(*over, f'plant.serial.port="{emu.port}"', f'plant.serial.frame_log="{frames}"')
+    run = run_seeds(cfg, [0], tmp_path / "run", plot=False)["runs"][0]
+    emu.stop()
+    assert run["outcome"] == "timeout"
+    from mjnav.link.framelog import read_frame_log
+
+    sent = [f for f in read_frame_log(frames) if f["dir"] == "tx" and f["type"] == "Command"]
+    last = [p.decode_payload(bytes.fromhex(f["payload"])) for f in sent[-50:]]  # the last 1 s
+    assert all((c.left, c.right) == (0.0, 0.0) for c in last)  # the host commands nothing
+    moving = [p.decode_payload(bytes.fromhex(f["payload"])) for f in sent[:60]]
+    assert any(c.left != 0.0 for c in moving)  # and it did before the fault
+    rec = tmp_path / "run/seed-0"
+    events = [json.loads(x) for x in (rec / "events.jsonl").read_text().splitlines()]
+    fault = [e for e in events if e["event"] == "motor_fault"]
+    assert len(fault) == 1 and 1.0 <= fault[0]["t"] <= 1.2  # the first step that saw it
+    steps = [json.loads(x) for x in (rec / "steps.jsonl").read_text().splitlines()]
+    after = [s for s in steps if s["link_motor_fault"]]
+    assert after and after[0]["t"] <= 1.2
+    assert all(max(abs(v) for v in s["velocity"]) < 0.01 for s in after[3:])  # it stood still
+    moved = np.hypot(*np.subtract(after[-1]["pose"][:2], after[3]["pose"][:2]))
+    assert moved < 0.005  # stopped: nothing moves it after the fault
+    assert [e["event"] for e in emu.events()].count("motor_fault") == 1  # the vehicle's log

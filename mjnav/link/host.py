@@ -74,6 +74,7 @@ class LinkIO:
         self.faults = 0
         self.reconnects = 0
         self.vehicle: p.LinkStats | None = None
+        self.scans = 0
 
     def event(self, name: str, **kw: Any) -> None:
         self.out.put(("event", {"event": name, "wall": time.monotonic(), **kw}))
@@ -189,6 +190,9 @@ class LinkIO:
                 self.out.put(("tel", msg, rtt, self.decoder.frames + self.frames))
             elif isinstance(msg, p.SimTruth):
                 self.out.put(("truth", msg))
+            elif isinstance(msg, p.Scan):
+                self.scans += 1
+                self.out.put(("scan", msg, now))
             elif isinstance(msg, p.LinkStats):
                 self.vehicle = msg
 
@@ -214,6 +218,7 @@ class LinkIO:
             "fec_corrected": dec.corrected + self.rejects[2],
             "fec_recovered": dec.recovered + self.rejects[3],
             "commands_sent": len(self.send_times),
+            "scans": self.scans,
             "host_period_mean_ms": 1e3 * host["period_mean"],
             "host_period_p99_jitter_ms": 1e3 * host["period_p99_jitter"],
             "rtt_mean_ms": 1e3 * float(np.mean(rtt)),

@@ -31,6 +31,7 @@ from mjnav.config import Config, config_from_dict, load_config
 from mjnav.errors import UserError
 from mjnav.link import protocol as p
 from mjnav.link.framelog import FrameLog
+from mjnav.sensing.remote import message_from_scan
 
 PERIOD = 0.02  # [s] wheel loop and telemetry (50 Hz)
 WATCHDOG = 0.2  # [s] motors stop this long after the last valid Command
@@ -93,6 +94,7 @@ class VehicleEmulator:
         *,
         fec: int | None = None,
         frame_log: FrameLog | None = None,
+        seed: int = 0,
     ) -> None:
         from mjnav.disturbance import Disturbance
         from mjnav.plants.mujoco import MujocoPlant
@@ -104,6 +106,16 @@ class VehicleEmulator:
         )  # draws nothing
         self.plant = MujocoPlant(cfg, nodist)
         self.plant.reset(np.asarray(cfg.world.start, dtype=float))
+        self.lidar = None  # the vehicle's LIDAR, streamed when the host localises from scans
+        if cfg.sensing.kind == "lidar":
+            from mjnav.sensing.lidar import Lidar
+
+            pl = self.plant
+            self.lidar = Lidar(pl.model, pl.data, cfg.sensing.lidar, np.random.default_rng(seed))
+        self._scan_t = -math.inf
+        self.scans = 0
+        self.fault_at = math.inf  # [s] fault injection: the motor driver fails at this time
+        self.motor_fault = False
         self.port = port
         self.log = log
         self.fec = cfg.plant.serial.fec if fec is None else fec
@@ -126,7 +138,9 @@ class VehicleEmulator:
         self.log.flush()
 
     def _send(self, msg_cls: type, *fields: Any) -> None:
-        msg = msg_cls(self.seq, *fields)
+        self._write(msg_cls(self.seq, *fields))
+
+    def _write(self, msg: p.Message) -> None:
         self.seq = (self.seq + 1) & 0xFFFF
         if not self.port.write(p.encode(msg, self.fec)):
             self.dropped += 1
@@ -149,6 +163,10 @@ class VehicleEmulator:
             elif isinstance(msg, p.SimReset):  # simulation only: a run starts
                 self.plant.reset(np.array([msg.x, msg.y, msg.theta], dtype=float))
                 self.setpoint = np.zeros(2)
+                self.motor_fault = False  # a new run (simulation only)
+                if self.lidar is not None:
+                    self.lidar.reset()
+                    self._scan_t = -math.inf
                 self._log("sim_reset", pose=[msg.x, msg.y, msg.theta])
 
     def tick(self, now: float) -> None:
@@ -166,12 +184,17 @@ class VehicleEmulator:
                 wheel_speed=self.plant._wheel_meas.tolist(),
             )
         pl = self.plant
-        pl._wheel_tick(np.zeros(2) if self.tripped else self.setpoint)
+        if not self.motor_fault and pl.t >= self.fault_at - 1e-9:
+            self.motor_fault = True  # a driver fault: the firmware cuts the motors and says so
+            self._log("motor_fault", sim_time=pl.t)
+        stopped = self.tripped or self.motor_fault
+        pl._wheel_tick(np.zeros(2) if stopped else self.setpoint)
         collided = bool(pl._obstacle_contacts())
         d = pl.data
         enc = d.sensordata[pl._enc]
         counts = [_int32(round(a / (2 * math.pi) * p.ENCODER_CPR)) for a in enc]
         status = p.SIM_ONLY | (p.WATCHDOG_TRIPPED if self.tripped else 0)
+        status |= p.MOTOR_FAULT if self.motor_fault else 0
         wl, wr = pl._wheel_meas
         self._send(
             p.Telemetry,
@@ -188,6 +211,12 @@ class VehicleEmulator:
         x, y, th = pl.pose()
         v, _, w = pl.body_velocity()
         self._send(p.SimTruth, pl.t, float(x), float(y), float(th), v, w, collided)
+        if self.lidar is not None:
+            scan = self.lidar.scan(pl.t)  # a new one at the LIDAR's rate
+            if scan.t != self._scan_t:
+                self._scan_t = scan.t
+                self.scans += 1
+                self._write(message_from_scan(scan, self.seq, pl.t))
 
     def send_stats(self) -> None:
         st = period_stats(self.arrivals[WARMUP:][-3001:])  # the last minute, after warm-up
@@ -237,6 +266,7 @@ class VehicleEmulator:
             ticks=k,
             overruns=self.overruns,
             dropped=self.dropped,
+            scans=self.scans,
             frames=self.decoder.frames,
             crc_rejects=self.decoder.crc_rejects,
             framing_rejects=self.decoder.framing_rejects,
@@ -310,6 +340,15 @@ def main(argv: list[str] | None = None) -> int:
         "plant.serial.fec, 24); the host must use the same",
     )
     ap.add_argument(
+        "--motor-fault-at",
+        type=float,
+        help="[s] fault injection: the motor driver fails at this simulated time after a reset "
+        "(motors cut, MOTOR_FAULT set)",
+    )
+    ap.add_argument(
+        "--seed", type=int, default=0, help="seed of the LIDAR's noise (sensing.kind = lidar)"
+    )
+    ap.add_argument(
         "--frame-log", type=Path, help="JSON-lines capture of every frame sent and accepted"
     )
     ap.add_argument(
@@ -350,7 +389,11 @@ def main(argv: list[str] | None = None) -> int:
         )
         return 2
     frames = FrameLog(args.frame_log)
-    emu = VehicleEmulator(cfg, _FdPort(fd, args.corrupt), log, fec=args.fec, frame_log=frames)
+    emu = VehicleEmulator(
+        cfg, _FdPort(fd, args.corrupt), log, fec=args.fec, frame_log=frames, seed=args.seed
+    )
+    if args.motor_fault_at is not None:
+        emu.fault_at = args.motor_fault_at
     if args.exit_with_parent:
         emu.parent = os.getppid()
 

@@ -13,10 +13,13 @@ Safety (in the link process): telemetry older than ``stale_after`` zeroes the co
 (``link_stale``); older than ``timeout``, or a port error (cable pulled), is a ``link_fault``
 and the port is reopened with back-off until ``link_reconnected``; a zero command is sent on
 `close` (also on Ctrl-C). The vehicle's own watchdog stops it 200 ms after the last Command.
+A Telemetry with MOTOR_FAULT set is a ``motor_fault`` event, and the set-points stay zero
+until the vehicle clears it (``motor_fault_cleared``).
 
 The pose (run record, collisions) comes from SimTruth, the emulator's simulation-only message;
-without it (a real vehicle) the pose is NaN and the navigator must localise from the link's
-encoders (``sensing.kind = lidar`` over the link is not built yet).
+without it (a real vehicle) the pose is NaN and the navigator must localise: with
+``sensing.kind = lidar`` the particle filter runs here on the link's encoders and scans
+(`link_lidar`, `mjnav.sensing.remote`).
 """
 
 from __future__ import annotations
@@ -36,13 +39,16 @@ from typing import Any
 
 import numpy as np
 
-from mjnav.config import Config, config_to_dict
+from mjnav.config import Config, LidarConfig, config_to_dict
 from mjnav.disturbance import Disturbance
 from mjnav.errors import UserError
 from mjnav.link import protocol as p
 from mjnav.link.host import run_link
 from mjnav.link.vehicle import PERIOD
 from mjnav.plants.kinematic import wheel_limited
+from mjnav.sensing.lidar import SITE as LIDAR_SITE
+from mjnav.sensing.remote import LinkLidar
+from mjnav.sim.world_model import robot_name
 from mjnav.types import PlantState
 
 
@@ -105,6 +111,10 @@ class SerialPlant:
         wm = check_config(cfg)
         self.cfg, self.robot, self.disturbance = cfg, cfg.robot, disturbance
         self.b, self.r = wm.half_track, wm.wheel_radius
+        site = wm.model.site(robot_name(LIDAR_SITE)).id  # the vehicle's LIDAR mount
+        self.lidar_offset = (float(wm.model.site_pos[site][0]), float(wm.model.site_pos[site][1]))
+        self._scan: tuple[float, p.Scan, np.ndarray] | None = None
+        self._motor_fault = False
         self.dt = cfg.loop.control_period
         sc = cfg.plant.serial
         self.timeout = sc.timeout
@@ -163,6 +173,7 @@ class SerialPlant:
         self._reset[1], self._reset[2], self._reset[3] = x, y, th
         self._reset[0] += 1
         self._tel = self._truth = self._enc_prev = None
+        self._motor_fault = False
         self._awaiting = True  # until telemetry from after the SimReset arrives
         end = time.monotonic() + 4 * self.timeout
         while not self._ready() and time.monotonic() < end:
@@ -183,7 +194,13 @@ class SerialPlant:
             )
         self._k, self._t0, self._overruns = 0, time.monotonic(), 0
         self._collided = False
+        self._scan = None  # scans from before the run are not this run's
         return self._state(np.zeros(2), np.zeros(2))
+
+    def link_lidar(self, cfg: LidarConfig) -> LinkLidar:
+        """The vehicle's LIDAR as its scans arrive over the link (``sensing.kind = lidar``;
+        the emulator sends them when its configuration asks for LIDAR sensing)."""
+        return LinkLidar(cfg, lambda: self._scan, self.lidar_offset)
 
     def step(self, u: np.ndarray, brake: bool = False) -> PlantState:
         noise = self.disturbance.sample()
@@ -193,6 +210,8 @@ class SerialPlant:
             body = wheel_limited(np.asarray(u, dtype=float), self.robot)
             if self.disturbance.enters == "velocity":
                 body = body + noise
+        if self._motor_fault:  # the vehicle reports a motor fault: command nothing
+            body = np.zeros(2)
         v, w = body
         setpoint = np.array([v - self.b * w, v + self.b * w]) / self.r
         self._set(setpoint)
@@ -283,9 +302,18 @@ class SerialPlant:
                 self._angle = self._angle + np.asarray(d) * (2 * math.pi / p.ENCODER_CPR)
             self._enc_prev = enc
             self._tel = msg
+            fault = bool(msg.status & p.MOTOR_FAULT)
+            if fault != self._motor_fault:
+                ev = "motor_fault" if fault else "motor_fault_cleared"
+                self._events.append({"event": ev, "wall": time.monotonic() - self._t0})
+                self._motor_fault = fault
             self._frames = frames
             if rtt is not None:
                 self._rtt = rtt
+        elif kind == "scan" and not self._awaiting:
+            # stamped with the loop's clock, and with the encoders of the Telemetry of the
+            # vehicle tick that took it (sent just before it), else the latest
+            self._scan = (item[2] - self._t0, item[1], self._angle.copy())
         elif kind == "truth" and not self._awaiting:
             self._truth = item[1]
             self._collided |= item[1].collided
@@ -312,6 +340,7 @@ class SerialPlant:
             "gyro_z": tel.gyro_z if tel else 0.0,
             "link_ok": self._healthy,
             "link_watchdog": bool(tel and tel.status & p.WATCHDOG_TRIPPED),
+            "link_motor_fault": self._motor_fault,
             "link_rtt_ms": 1e3 * self._rtt,
             "link_frames": self._frames,
             "link_time": time.monotonic() - self._t0,

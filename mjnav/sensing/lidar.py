@@ -38,7 +38,9 @@ class Scan:
 
     ``ranges[i]`` [m] along ``angles[i]`` [rad]; where ``valid`` is False (no return: nothing
     within range, dropout, or below the minimum range) the range reads ``max_range``.
-    ``offset`` [m] is the sensor's (x, y) in the robot's base frame.
+    ``offset`` [m] is the sensor's (x, y) in the robot's base frame. ``wheel_angle`` is the
+    encoder reading at the moment the scan was taken when that is not the moment it is used
+    (scans over the serial link), so the filter weighs it where the robot was.
     """
 
     t: float
@@ -47,6 +49,7 @@ class Scan:
     valid: np.ndarray
     max_range: float
     offset: tuple[float, float] = (0.0, 0.0)
+    wheel_angle: np.ndarray | None = None  # [rad] (left, right) encoders when taken, if known
 
     def points(self, pose: np.ndarray) -> np.ndarray:
         """[m] (n_valid, 2) world points of the returns, seen from ``pose`` [x, y, theta]."""
@@ -178,3 +181,10 @@ class Beacon:
         bearing = float(np.arctan2(rel[1], rel[0]) - heading)
         bearing += self.noise[1] * float(self.rng.standard_normal())
         return max(rng_m, 0.0), float(np.pi - np.mod(np.pi - bearing, 2 * np.pi))
+
+    def locate(self, pose: np.ndarray, t: float) -> tuple[np.ndarray, float, float]:
+        """The target where the reading puts it seen from ``pose`` (the estimate), and the
+        reading (range [m], bearing [rad])."""
+        dg, thg = self.measure()
+        heading = float(pose[2]) + thg
+        return np.asarray(pose[:2]) + dg * np.array([np.cos(heading), np.sin(heading)]), dg, thg

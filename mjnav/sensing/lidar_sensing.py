@@ -26,6 +26,7 @@ from mjnav.sensing.lidar import Beacon, Lidar, Scan
 from mjnav.sensing.obstacles import CircleTracker, detect_circles
 from mjnav.sensing.occupancy import build_occupancy
 from mjnav.sensing.particle_filter import ParticleFilter
+from mjnav.sensing.remote import LinkLidar, MapGoal
 from mjnav.types import Perception, PlantState, Scene
 from mjnav.world import Shape, World
 
@@ -49,8 +50,8 @@ class LidarSensing:
         self,
         cfg: Config,
         world: World,
-        lidar: Lidar,
-        beacon: Beacon,
+        lidar: Lidar | LinkLidar,
+        beacon: Beacon | MapGoal,
         rng: np.random.Generator,
         *,
         wheel_radius: float,
@@ -82,25 +83,28 @@ class LidarSensing:
         t = state.t
         if self._enc is None:  # first call (after reset): the prior, the encoders' zero
             self._start()
-        ds, dth = self._odometry(state)
-        self.pf.predict(ds, dth)
+        enc = self._encoders(state)
         info: dict[str, Any] = {}
         tic = time.perf_counter()
         scan = self.lidar.scan(t)
         info["scan_ms"] = 1e3 * (time.perf_counter() - tic)
         fresh = scan.t > self._scan_t
+        # a scan that carries its encoder reading was taken before now (over a link): the
+        # filter moves to where it was taken, weighs it there, then moves on to now
+        stamped = fresh and scan.wheel_angle is not None
+        self.pf.predict(*self._odometry(scan.wheel_angle if stamped else enc))
         if fresh:
             self._scan_t = scan.t
             self.scan = scan
             tic = time.perf_counter()
             self.pf.update(scan)
             info["filter_ms"] = 1e3 * (time.perf_counter() - tic)
-        pose = self.pf.estimate()
-        if fresh:
-            self._detect(scan, pose, t)
+            self._detect(scan, self.pf.estimate(), t)  # seen from where it was taken
             self._remember(scan)
-        dg, thg = self.beacon.measure()
-        target = pose[:2] + dg * np.array([np.cos(pose[2] + thg), np.sin(pose[2] + thg)])
+        if stamped:
+            self.pf.predict(*self._odometry(enc))
+        pose = self.pf.estimate()
+        target, dg, thg = self.beacon.locate(pose, t)
         obstacles = self.static + tuple(self.detected)
         vel = None
         if self.loc.track_velocities:
@@ -169,12 +173,14 @@ class LidarSensing:
         self.lidar.reset()
         self._scan_t = -np.inf
 
-    def _odometry(self, state: PlantState) -> tuple[float, float]:
-        """Arc length [m] and turn [rad] since the last call, from the wheel encoders
-        (eqs. 49-50: v = r (w_r + w_l) / 2, omega = r (w_r - w_l) / (2 b))."""
+    def _encoders(self, state: PlantState) -> np.ndarray:
         if "wheel_angle" not in state.info:
             raise ValueError("sensing.kind = lidar needs wheel encoders (plant.kind = mujoco)")
-        enc = np.asarray(state.info["wheel_angle"], dtype=float)  # (left, right) [rad]
+        return np.asarray(state.info["wheel_angle"], dtype=float)  # (left, right) [rad]
+
+    def _odometry(self, enc: np.ndarray) -> tuple[float, float]:
+        """Arc length [m] and turn [rad] from the last encoder reading to ``enc`` [rad] (left,
+        right), eqs. 49-50: v = r (w_r + w_l) / 2, omega = r (w_r - w_l) / (2 b)."""
         if self._enc is None or not np.all(np.isfinite(enc)):
             self._enc = enc if np.all(np.isfinite(enc)) else np.zeros(2)
             return 0.0, 0.0
