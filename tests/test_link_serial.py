@@ -231,11 +231,16 @@ def test_corrupted_bytes_are_rejected_and_navigation_succeeds(emulators, tmp_pat
     # no bad frame accepted: every frame one end accepted is, byte for byte, one the other sent
     assert set(frames(host, "rx")) <= set(frames(vehicle, "tx"))
     assert set(frames(vehicle, "rx")) <= set(frames(host, "tx"))
-    tel_sent = sum(t == "Telemetry" for t, _, _ in frames(vehicle, "tx"))
-    tel_got = sum(t == "Telemetry" for t, _, _ in frames(host, "rx"))
-    cmd_sent = sum(t == "Command" for t, _, _ in frames(host, "tx"))
-    cmd_got = sum(t == "Command" for t, _, _ in frames(vehicle, "rx"))
-    assert tel_got > 0.9 * tel_sent and cmd_got > 0.9 * cmd_sent  # and the FEC delivered
+
+    def delivered(kind, sender, receiver):  # while the receiver was listening
+        got = [f for f in receiver if f["dir"] == "rx" and f["type"] == kind]
+        t0, t1 = got[0]["t"], got[-1]["t"]  # both ends share CLOCK_MONOTONIC
+        sent = [f for f in sender if f["dir"] == "tx" and f["type"] == kind]
+        return len(got) / sum(t0 - 0.1 <= f["t"] <= t1 for f in sent)
+
+    # and the FEC delivered (97.5% of Telemetry, 99% of Commands in test_link_protocol.py)
+    assert delivered("Telemetry", vehicle, host) > 0.9
+    assert delivered("Command", host, vehicle) > 0.9
 
 
 @pytest.mark.slow
@@ -302,3 +307,21 @@ def test_motor_fault_is_an_event_and_the_host_commands_nothing(emulators, tmp_pa
     moved = np.hypot(*np.subtract(after[-1]["pose"][:2], after[3]["pose"][:2]))
     assert moved < 0.005  # stopped: nothing moves it after the fault
     assert [e["event"] for e in emu.events()].count("motor_fault") == 1  # the vehicle's log
+
+
+@pytest.mark.slow
+def test_fec_mismatch_refuses_to_start_and_says_why(emulators, tmp_path):
+    from mjnav.errors import UserError
+
+    emu = Emulator(_cfg(), link=tmp_path / "vehicle", extra=("--fec", "0"))
+    emulators.append(emu)
+    plant = _plant(_cfg("plant.serial.timeout=0.25"), port=emu.port)
+    try:
+        with pytest.raises(UserError) as info:
+            plant.reset(np.zeros(3))
+    finally:
+        plant.close()
+    assert str(info.value).startswith(
+        f"--port {emu.port}: no telemetry from the vehicle within 1 s"
+    )
+    assert "a vehicle that does not use plant.serial.fec = 24" in str(info.value)

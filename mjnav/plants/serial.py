@@ -183,8 +183,8 @@ class SerialPlant:
             s = self._summary
             rejects = s.get("crc_rejects", 0) + s.get("framing_rejects", 0)
             hint = (
-                f" ({rejects} frames rejected: does the vehicle use plant.serial.fec = "
-                f"{self.cfg.plant.serial.fec}?)"
+                f" ({rejects} frames rejected: a damaged line, or a vehicle that does not use "
+                f"plant.serial.fec = {self.cfg.plant.serial.fec})"
                 if rejects > 1  # the first piece after opening is always a partial frame
                 else ""
             )
