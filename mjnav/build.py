@@ -59,7 +59,8 @@ def check_available(cfg: Config) -> None:
 def component_rngs(seed: int) -> dict[str, np.random.Generator]:
     """Independent streams per component from one seed, so adding noise in one place does not
     shift the draws of another (SeedSequence.spawn)."""
-    names = ("disturbance", "sensing", "planner", "tracker")
+    # appending a name keeps the others' streams (child i of spawn(n) does not depend on n)
+    names = ("disturbance", "sensing", "planner", "tracker", "vehicle")
     children = np.random.SeedSequence(seed).spawn(len(names))
     return {n: np.random.default_rng(c) for n, c in zip(names, children, strict=True)}
 
@@ -77,7 +78,8 @@ def build_navigator(cfg: Config, seed: int) -> Navigator:
     elif cfg.plant.kind == "serial":
         from mjnav.plants.serial import SerialPlant  # imports pyserial only when asked for
 
-        plant = SerialPlant(cfg, disturbance)
+        # the emulator's own draws (its LIDAR's noise) come from the run's seed too
+        plant = SerialPlant(cfg, disturbance, seed=int(rngs["vehicle"].integers(2**31)))
     else:
         plant = KinematicPlant(cfg.robot, world, disturbance, dt)
     sensing = TruthSensing(cfg.sensing, world, rngs["sensing"])

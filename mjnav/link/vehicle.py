@@ -54,7 +54,9 @@ def period_stats(times: list[float], nominal: float = NOMINAL) -> dict[str, floa
 class _FdPort:
     """Raw non-blocking fd (pty master, or an opened device)."""
 
-    def __init__(self, fd: int, corrupt: float = 0.0, seed: int = 0) -> None:
+    def __init__(
+        self, fd: int, corrupt: float = 0.0, seed: int | np.random.SeedSequence = 0
+    ) -> None:
         self.fd = fd
         self.corrupt = corrupt  # [-] probability that a byte is replaced, both directions
         self.rng = np.random.default_rng(seed)
@@ -94,7 +96,7 @@ class VehicleEmulator:
         *,
         fec: int | None = None,
         frame_log: FrameLog | None = None,
-        seed: int = 0,
+        seed: int | np.random.SeedSequence = 0,
     ) -> None:
         from mjnav.disturbance import Disturbance
         from mjnav.plants.mujoco import MujocoPlant
@@ -346,7 +348,11 @@ def main(argv: list[str] | None = None) -> int:
         "(motors cut, MOTOR_FAULT set)",
     )
     ap.add_argument(
-        "--seed", type=int, default=0, help="seed of the LIDAR's noise (sensing.kind = lidar)"
+        "--seed",
+        type=int,
+        default=0,
+        help="seed of the emulator's draws: its LIDAR's noise (sensing.kind = lidar) and the "
+        "--corrupt faults, from independent streams",
     )
     ap.add_argument(
         "--frame-log", type=Path, help="JSON-lines capture of every frame sent and accepted"
@@ -389,8 +395,14 @@ def main(argv: list[str] | None = None) -> int:
         )
         return 2
     frames = FrameLog(args.frame_log)
+    lidar_seed, noise_seed = np.random.SeedSequence(args.seed).spawn(2)
     emu = VehicleEmulator(
-        cfg, _FdPort(fd, args.corrupt), log, fec=args.fec, frame_log=frames, seed=args.seed
+        cfg,
+        _FdPort(fd, args.corrupt, noise_seed),
+        log,
+        fec=args.fec,
+        frame_log=frames,
+        seed=lidar_seed,
     )
     if args.motor_fault_at is not None:
         emu.fault_at = args.motor_fault_at

@@ -100,7 +100,10 @@ class Emulator:
 class SerialPlant:
     """The vehicle at the other end of a serial link."""
 
-    def __init__(self, cfg: Config, disturbance: Disturbance, *, port: str | None = None) -> None:
+    def __init__(
+        self, cfg: Config, disturbance: Disturbance, *, port: str | None = None, seed: int = 0
+    ) -> None:
+        """``seed``: of the draws in the emulator the plant starts when no port is given."""
         from mjnav.plants.mujoco import check_config  # geometry: the diffbot's wheels
 
         if disturbance.active and disturbance.enters == "state":
@@ -121,8 +124,10 @@ class SerialPlant:
         url = port if port is not None else sc.port
         self.emulator: Emulator | None = None
         if not url:
-            corrupt = sc.emulator_corrupt
-            self.emulator = Emulator(cfg, extra=("--corrupt", f"{corrupt}") if corrupt else ())
+            extra = ("--seed", str(seed))
+            if sc.emulator_corrupt:
+                extra += ("--corrupt", f"{sc.emulator_corrupt}")
+            self.emulator = Emulator(cfg, extra=extra)
             url = self.emulator.port
         self.url = url
         ctx = mp.get_context("spawn")

@@ -73,6 +73,8 @@ def beam_angles(cfg: LidarConfig) -> np.ndarray:
 class Lidar:
     """Casts one scan per ``1 / rate`` [s] of simulated time; noise from the passed Generator."""
 
+    delayed = False  # a scan is taken at the time it is asked for
+
     def __init__(
         self,
         model: mujoco.MjModel,

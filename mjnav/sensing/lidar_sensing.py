@@ -84,15 +84,19 @@ class LidarSensing:
         if self._enc is None:  # first call (after reset): the prior, the encoders' zero
             self._start()
         enc = self._encoders(state)
+        late = self.lidar.delayed  # its scans were taken before they are read (over a link)
+        if not late:  # a scan taken now: the filter moves to now first
+            self.pf.predict(*self._odometry(enc))
         info: dict[str, Any] = {}
         tic = time.perf_counter()
         scan = self.lidar.scan(t)
         info["scan_ms"] = 1e3 * (time.perf_counter() - tic)
         fresh = scan.t > self._scan_t
-        # a scan that carries its encoder reading was taken before now (over a link): the
-        # filter moves to where it was taken, weighs it there, then moves on to now
-        stamped = fresh and scan.wheel_angle is not None
-        self.pf.predict(*self._odometry(scan.wheel_angle if stamped else enc))
+        # a late scan carries the encoder reading it was taken at: the filter moves to where
+        # it was taken, weighs it there, then moves on to now
+        stamped = late and fresh and scan.wheel_angle is not None
+        if late:
+            self.pf.predict(*self._odometry(scan.wheel_angle if stamped else enc))
         if fresh:
             self._scan_t = scan.t
             self.scan = scan

@@ -47,6 +47,8 @@ class LinkLidar:
     over the link. ``source()`` returns the latest (arrival loop time [s], protocol Scan,
     encoder reading [rad] when it was taken) or None before the first."""
 
+    delayed = True  # a scan was taken before it is read: it carries its encoder reading
+
     def __init__(
         self,
         cfg: LidarConfig,
