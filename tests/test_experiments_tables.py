@@ -154,3 +154,16 @@ def test_video_needs_mujoco(capsys, tmp_path):
     argv = ["experiment", "table4", "--seeds", "1", "--video", "--out", str(tmp_path)]
     assert main(argv) == 2
     assert "--plant mujoco" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_table2_on_the_mujoco_plant_with_lidar_names_them(tmp_path, write_toml):
+    path = write_toml(SHORT)
+    out = tmp_path / "t2"
+    argv = ["experiment", "table2", "--scenario", str(path), "--seeds", "1", "--out", str(out)]
+    assert main([*argv, "--plant", "mujoco", "--sensing", "lidar"]) == 0
+    md, result = _read(out, "table2")
+    assert "plant **mujoco**, sensing **lidar**" in md
+    runs = _run_json(out, "d1")
+    assert runs and all("localization_rmse_m" in r for r in runs)  # the filter ran
+    assert _mine(result, "disturbance 1")["runs"] == 1

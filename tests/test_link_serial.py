@@ -223,6 +223,8 @@ def test_corrupted_bytes_are_rejected_and_navigation_succeeds(emulators, tmp_pat
     assert link["crc_rejects"] + link["framing_rejects"] > 0.05 * link["frames"]
     assert link["vehicle_rejects"] > 0.03 * link["vehicle_frames"]  # the vehicle saw it too
     assert link["fec_corrected"] > 0.8 * link["frames"]  # most frames needed repair
+    # repairs wait while a send is due: the sender keeps its deadlines through the damage
+    assert link["host_period_p99_jitter_ms"] < 2.0
     host, vehicle = read_frame_log(host_log), read_frame_log(vehicle_log)
 
     def frames(log, way):

@@ -8,10 +8,11 @@ writes the wheel set-points into shared memory and reads what arrives from a que
 Every 20 ms on absolute deadlines (``next += period``) a Command carries the current
 set-points, or zero while the link is stale or down; between deadlines the port is waited on
 (``select`` where it has a file descriptor, 0.5 ms polls for ``loop://``/``socket://``) so
-frames are timestamped as they arrive. Telemetry older than ``stale_after`` is a
-``link_stale`` event; older than ``timeout``, or a port error, a ``link_fault``: the port is
-closed and reopened with back-off (0.1 s doubling to 2 s) until ``link_reconnected``. On stop a
-zero Command is sent before the port closes.
+frames are timestamped as they arrive (and decoded at once, unless a send is due within
+5 ms: a damaged frame's repair can take milliseconds, so it waits until after the send).
+Telemetry older than ``stale_after`` is a ``link_stale`` event; older than ``timeout``, or a
+port error, a ``link_fault``: the port is closed and reopened with back-off (0.1 s doubling to
+2 s) until ``link_reconnected``. On stop a zero Command is sent before the port closes.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from mjnav.link.framelog import FrameLog
 from mjnav.link.vehicle import PERIOD, WARMUP, period_stats, realtime_priority
 
 BACKOFF = (0.1, 2.0)  # [s] first and largest reconnection delay
+DECODE_GUARD = 0.005  # [s] bytes read closer than this to a send deadline wait until after it
 
 
 def open_url(url: str):
@@ -69,6 +71,7 @@ class LinkIO:
         self.rtts: list[float] = []
         self.last_echo: int | None = None
         self.last_rx = time.monotonic()
+        self.pending: list[tuple[bytes, float]] = []  # read, not yet decoded: (bytes, read time)
         self.healthy = False
         self.stale = True
         self.faults = 0
@@ -95,6 +98,7 @@ class LinkIO:
             self.rejects[i] += n
         self.frames += dec.frames
         self.decoder = p.StreamDecoder(fec=self.fec)
+        self.pending.clear()  # bytes of the old connection
         self.last_rx = time.monotonic()
         self.healthy, self.stale = True, True  # zero command until telemetry flows
         if not first:
@@ -133,6 +137,7 @@ class LinkIO:
                     next_t += PERIOD
                     if time.monotonic() - next_t > PERIOD:  # a period late: no burst
                         next_t = time.monotonic() + PERIOD
+                    self.decode_pending()
                     self.check(now)
                     continue
                 if self.fd is not None:
@@ -141,7 +146,10 @@ class LinkIO:
                     time.sleep(min(next_t - now, 0.0005))
                 data = self.port.read(self.port.in_waiting or 0)
                 if data:
-                    self.receive(data, time.monotonic())
+                    t_read = time.monotonic()
+                    self.pending.append((data, t_read))
+                    if next_t - t_read > DECODE_GUARD:  # repairing a frame can take ms: never
+                        self.decode_pending()  # while a send is due
                     backoff = BACKOFF[0]
             except Exception as exc:
                 self.fault(f"{type(exc).__name__}: {exc}")
@@ -172,6 +180,11 @@ class LinkIO:
             self.write(p.SimReset(self.seq, now, x, y, th))
             self.seq = (self.seq + 1) & 0xFFFF
         self.write(p.Command(seq, now, left, right))
+
+    def decode_pending(self) -> None:
+        pending, self.pending = self.pending, []
+        for data, t_read in pending:
+            self.receive(data, t_read)
 
     def receive(self, data: bytes, now: float) -> None:
         for msg in self.decoder.feed(data):

@@ -357,6 +357,9 @@ def _correct(frame: bytes, fec: int) -> tuple[bytes, int]:
     raise UncorrectableError(why)
 
 
+_PN9_TYPE = fec_.pn9(2)[1]  # the whitening byte over the header's type
+
+
 @dataclass
 class StreamDecoder:
     """Cuts a byte stream into frames at 0x00 and decodes them; never raises.
@@ -437,7 +440,12 @@ class StreamDecoder:
         if depth == 0 or len(frame) <= min(self._lengths, default=0) + 1:
             return []
         n = self._length_hint(frame)
-        cuts = [n] if n else sorted(self._lengths)
+        # the first frame's type byte says where to cut; if it was hit too, cut only where
+        # the rest is a whole frame (a few decodes, not one per length: the link's sender
+        # waits while this runs)
+        cuts = (
+            [n] if n else [m for m in sorted(self._lengths) if len(frame) - m - 1 in self._lengths]
+        )
         for n in cuts:
             if len(frame) <= n + 1:
                 continue
@@ -460,7 +468,7 @@ class StreamDecoder:
         """The encoded length the first frame's (whitened, uncorrected) header announces."""
         if len(frame) < 3:
             return None
-        code = frame[2] ^ fec_.pn9(2)[1]  # frame[1:] is the codeword; its byte 1 the type
+        code = frame[2] ^ _PN9_TYPE  # frame[1:] is the codeword; its byte 1 the type
         return self._length_of.get(code)
 
     def _accept(self, frame: bytes) -> Message:
