@@ -245,6 +245,12 @@ class LocalizationConfig:
     lost_timeout: float = _f(
         10.0, "[s] lost this long without recovering: the run stops (LocalizationLost)", gt=0
     )
+    scan_timeout: float = _f(
+        1.0,
+        "[s] no new LIDAR scan for this long (a dead sensor, scans lost on the link): the run "
+        "stops (LocalizationLost) instead of driving on odometry alone",
+        gt=0,
+    )
     obstacle_gap: float = _f(
         0.15, "[m] scan points farther than this from the map are obstacle points", gt=0
     )

@@ -327,3 +327,46 @@ def test_fec_mismatch_refuses_to_start_and_says_why(emulators, tmp_path):
         f"--port {emu.port}: no telemetry from the vehicle within 1 s"
     )
     assert "a vehicle that does not use plant.serial.fec = 24" in str(info.value)
+
+
+def test_a_real_vehicle_is_never_steered_by_truth_it_does_not_send():
+    """A vehicle that is not the emulator (no SIM_ONLY flag, no SimTruth) and truth sensing:
+    refused at reset with one line, before anything moves."""
+    import os
+    import threading
+
+    from mjnav.errors import UserError
+    from mjnav.link.vehicle import open_pty
+
+    master, slave, name = open_pty(None)
+    stop = threading.Event()
+
+    def vehicle():  # a bare firmware: Telemetry at 50 Hz, status 0
+        seq = 0
+        while not stop.is_set():
+            tel = p.Telemetry(seq, seq * 0.02, 0xFFFF, 0.0, 0, 0, 0.0, 0.0, 0.0, 0)
+            try:
+                os.write(master, p.encode(tel))
+            except OSError:
+                return
+            seq = (seq + 1) & 0xFFFF
+            time.sleep(0.02)
+
+    thread = threading.Thread(target=vehicle, daemon=True)
+    thread.start()
+    plant = _plant(_cfg(), port=name)
+    try:
+        with pytest.raises(UserError) as info:
+            plant.reset(np.zeros(3))
+        summary = plant.link_summary()
+    finally:
+        plant.close()
+        stop.set()
+        thread.join(1.0)
+        os.close(master)
+        os.close(slave)
+    assert str(info.value) == (
+        f"--sensing truth: the vehicle at --port {name} is not the emulator and sends no "
+        "ground truth; localise on the host with --sensing lidar"
+    )
+    assert summary["frames"] >= 1  # its telemetry did arrive: it is there, just not the emulator

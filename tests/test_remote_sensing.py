@@ -65,3 +65,24 @@ def test_map_goal_is_range_and_bearing_from_the_estimate():
     assert thg == pytest.approx((expected + np.pi) % (2 * np.pi) - np.pi)
     heading = pose[2] + thg
     np.testing.assert_allclose(pose[:2] + dg * np.array([np.cos(heading), np.sin(heading)]), target)
+
+
+def test_no_scans_stop_the_run_after_the_scan_timeout():
+    """A LIDAR that stops sending (dead sensor, scans lost on the link) is a LocalizationLost
+    after sensing.localization.scan_timeout, not a robot driving on odometry alone."""
+    from mjnav.errors import LocalizationLost
+    from mjnav.sensing.lidar_sensing import LidarSensing
+    from mjnav.types import PlantState
+
+    cfg = load_config("paper-indoor", ['plant.kind="serial"', 'sensing.kind="lidar"'])
+    world = World(cfg.world)
+    lidar = LinkLidar(cfg.sensing.lidar, lambda: None, (0.0, 0.0))
+    sensing = LidarSensing(
+        cfg, world, lidar, MapGoal(world), np.random.default_rng(0),
+        wheel_radius=0.05, half_track=0.2,
+    )  # fmt: skip
+    info = {"wheel_angle": [0.0, 0.0]}
+    for k in range(11):  # 0 .. 1.0 s: within the timeout
+        sensing.sense(PlantState(0.1 * k, np.full(3, np.nan), np.zeros(2), False, dict(info)))
+    with pytest.raises(LocalizationLost, match=r"^no new LIDAR scan for 1\.10 s \(sensing\.loc"):
+        sensing.sense(PlantState(1.1, np.full(3, np.nan), np.zeros(2), False, dict(info)))

@@ -197,6 +197,12 @@ class SerialPlant:
                 f"--port {self.url}: no telemetry from the vehicle within {4 * self.timeout:g} s"
                 + hint
             )
+        if not self._tel.status & p.SIM_ONLY and self.cfg.sensing.kind == "truth":
+            self._end_link()  # a real vehicle: there is no ground truth to steer by
+            raise UserError(
+                f"--sensing truth: the vehicle at --port {self.url} is not the emulator and sends "
+                "no ground truth; localise on the host with --sensing lidar"
+            )
         self._k, self._t0, self._overruns = 0, time.monotonic(), 0
         self._collided = False
         self._scan = None  # scans from before the run are not this run's

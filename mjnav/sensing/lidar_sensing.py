@@ -75,6 +75,7 @@ class LidarSensing:
         self._enc: np.ndarray | None = None
         self._lost_since: float | None = None
         self._scan_t = -np.inf
+        self._t_start: float | None = None
         self.trace: list[SensingTrace] = []  # thinned scans and particles, for the video
 
     # ------------------------------------------------------------------ the verb
@@ -117,6 +118,7 @@ class LidarSensing:
         y = measure(pose, target, obstacles, self.max_range)
         y[0], y[1] = dg, thg  # the beacon's own reading (measure gives the same up to round-off)
         h = self.pf.health
+        self._check_scans(t)
         self._check_lost(h.lost, t)
         info.update(
             ess=h.ess,
@@ -176,6 +178,7 @@ class LidarSensing:
         self.pf.init_gaussian(prior, tuple(np.maximum(err, 1e-3)))
         self.lidar.reset()
         self._scan_t = -np.inf
+        self._t_start: float | None = None
 
     def _encoders(self, state: PlantState) -> np.ndarray:
         if "wheel_angle" not in state.info:
@@ -214,6 +217,16 @@ class LidarSensing:
         # tracked velocities always move the tracker's obstacles (obstacles_at); the planner's
         # scene gets them only with track_velocities
         self.velocities = self.tracker.update(self.detected, t).reshape(-1, 2)
+
+    def _check_scans(self, t: float) -> None:
+        if self._t_start is None:
+            self._t_start = t
+        since = max(self._scan_t, self._t_start)
+        if t - since > self.loc.scan_timeout + 1e-9:
+            raise LocalizationLost(
+                f"no new LIDAR scan for {t - since:.2f} s (sensing.localization.scan_timeout = "
+                f"{self.loc.scan_timeout} s): the robot would drive on odometry alone"
+            )
 
     def _check_lost(self, lost: bool, t: float) -> None:
         if not lost:
