@@ -17,8 +17,7 @@ from typing import Any
 import numpy as np
 
 from mjnav.errors import UserError
-from mjnav.experiments_tables import _config, _header, _mean, _run_set, markdown_table
-from mjnav.record import write_json
+from mjnav.experiments_tables import _config, _finish, _header, _mean, _run_set, markdown_table
 
 PAPER_TABLE5 = {"simulation": {"computation_s": 0.551}, "link": {"computation_s": 0.539}}
 
@@ -119,10 +118,7 @@ def run_table5(
         "(docs/protocol.md), the navigator's sensing is the same as in the other column.",
         "",
     ]
-    (out / "table5.md").write_text("\n".join(md))
-    result = {"rows": rows, "runs": sets}
-    write_json(out / "table5.json", result)
-    return result
+    return _finish(out, "table5", md, [], {"rows": rows, "runs": sets})
 
 
 def main(args: argparse.Namespace) -> int:

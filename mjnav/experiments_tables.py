@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -192,6 +193,40 @@ def _header(name: str, cfg: Config, seeds: list[int], args_text: str) -> list[st
     ]
 
 
+def _run_sets(
+    cfgs: dict[str, Config],
+    labels: dict[str, str],
+    keys: tuple[str, ...],
+    paper: dict[str, dict],
+    paper_row: Callable[[dict], dict[str, Any]],
+    seeds: list[int],
+    out: Path,
+    video: bool,
+) -> tuple[list[dict], dict[str, dict], dict[str, dict], dict[str, list[Episode]]]:
+    """Each set's runs under ``out/<key>``: its row (source mjnav), the paper's row beside it
+    where the paper has one (``paper_row`` maps the paper's values to our columns), and what
+    the JSON keeps. Returns (rows, our row per key, sets for the JSON, episodes per key)."""
+    rows, mine, result_sets, eps = [], {}, {}, {}
+    for key, cfg in cfgs.items():
+        summary, eps[key] = _run_set(cfg, seeds, out / key, video)
+        row = {**_row(labels[key], summary["runs"], keys), "source": "mjnav"}
+        rows.append(row)
+        mine[key] = row
+        if key in paper:
+            rows.append({"row": labels[key], "source": "paper", **paper_row(paper[key])})
+        result_sets[key] = {"config": config_to_dict(cfg), "runs": summary["runs"], "row": row}
+    return rows, mine, result_sets, eps
+
+
+def _finish(out: Path, name: str, md: list[str], figs: list[Path], result: dict) -> dict:
+    """Write ``<name>.md`` (with the figures' names) and ``<name>.json``; returns ``result``."""
+    if figs:
+        md = [*md, "Figures: " + ", ".join(f"`{f.name}`" for f in figs), ""]
+    (out / f"{name}.md").write_text("\n".join(md))
+    write_json(out / f"{name}.json", result)
+    return result
+
+
 T2_COLUMNS = (
     ("row", "trajectories", "{}"),
     ("source", "source", "{}"),
@@ -245,28 +280,24 @@ def run_table2(
         k: _config(scenario, base, plant=plant, planner="rfnn", tracker="nmpc", **v)
         for k, v in sets.items()
     }
-    rows, result_sets, eps = [], {}, {}
-    for key, cfg in cfgs.items():
-        summary, eps[key] = _run_set(cfg, seeds, out / key, video)
-        row = _row(labels[key], summary["runs"], T2_KEYS)
-        rows.append({**row, "source": "mjnav"})
-        if key in PAPER_TABLE2:
-            p = PAPER_TABLE2[key]
-            rows.append(
-                {
-                    "row": labels[key],
-                    "source": "paper",
-                    "runs": 20,
-                    "prediction_cost_s": p["prediction_cost_s"],
-                    "plan_steps": p["plan_steps"],
-                    "path_length_m": p["distance_m"],
-                    "terminal_error_m": p["terminal_error_m"],
-                    "bias_m": p["bias_m"],
-                }
-            )
-        result_sets[key] = {"config": config_to_dict(cfg), "runs": summary["runs"], "row": row}
-    mine = {r["row"]: r for r in rows if r["source"] == "mjnav"}
-    d1, d2, nl = (mine[labels[k]] for k in sets)
+    rows, mine, result_sets, eps = _run_sets(
+        cfgs,
+        labels,
+        T2_KEYS,
+        PAPER_TABLE2,
+        lambda p: {
+            "runs": 20,
+            "prediction_cost_s": p["prediction_cost_s"],
+            "plan_steps": p["plan_steps"],
+            "path_length_m": p["distance_m"],
+            "terminal_error_m": p["terminal_error_m"],
+            "bias_m": p["bias_m"],
+        },
+        seeds,
+        out,
+        video,
+    )
+    d1, d2, nl = (mine[k] for k in sets)
     notes = _table2_notes(d1, d2, nl)
     md = _header("table2", cfgs["d1"], seeds, args_text)
     md += [
@@ -280,13 +311,9 @@ def run_table2(
         *[f"- {n}" for n in notes],
         "",
     ]
-    if plot:
-        figs = plot_table2(cfgs, eps, seeds, out)
-        md += ["Figures: " + ", ".join(f"`{f.name}`" for f in figs), ""]
-    (out / "table2.md").write_text("\n".join(md))
+    figs = plot_table2(cfgs, eps, seeds, out) if plot else []
     result = {"name": "table2", "seeds": seeds, "rows": rows, "notes": notes, "sets": result_sets}
-    write_json(out / "table2.json", result)
-    return result
+    return _finish(out, "table2", md, figs, result)
 
 
 def _ratio(a: float | None, b: float | None) -> float | None:
@@ -391,27 +418,22 @@ def run_table3(
     out.mkdir(parents=True, exist_ok=True)
     base = list(overrides or [])
     cfgs = {k: _config(scenario, base, plant=plant, **kinds) for k, (_, kinds) in T3_SETS.items()}
-    rows, mine, result_sets, eps = [], {}, {}, {}
-    for key, cfg in cfgs.items():
-        label = T3_SETS[key][0]
-        summary, eps[key] = _run_set(cfg, seeds, out / key, video)
-        row = {**_row(label, summary["runs"], T3_KEYS), "source": "mjnav"}
-        rows.append(row)
-        mine[key] = row
-        if key in PAPER_TABLE3:
-            p = PAPER_TABLE3[key]
-            rows.append(
-                {
-                    "row": label,
-                    "source": "paper",
-                    "path_length_m": p["distance_m"],
-                    "plan_steps": p["steps"],
-                    "plan_time_s_total": p["cost_s"],
-                    "terminal_error_m": p["terminal_error_m"],
-                    "tracking_error_m": p["tracking_error_m"],
-                }
-            )
-        result_sets[key] = {"config": config_to_dict(cfg), "runs": summary["runs"], "row": row}
+    rows, mine, result_sets, eps = _run_sets(
+        cfgs,
+        {k: label for k, (label, _) in T3_SETS.items()},
+        T3_KEYS,
+        PAPER_TABLE3,
+        lambda p: {
+            "path_length_m": p["distance_m"],
+            "plan_steps": p["steps"],
+            "plan_time_s_total": p["cost_s"],
+            "terminal_error_m": p["terminal_error_m"],
+            "tracking_error_m": p["tracking_error_m"],
+        },
+        seeds,
+        out,
+        video,
+    )
     notes = _table3_notes(mine, cfgs["astar_pid_d2"])
     md = _header("table3", cfgs["ours_d1"], seeds, args_text)
     md += [
@@ -425,13 +447,9 @@ def run_table3(
         *[f"- {n}" for n in notes],
         "",
     ]
-    if plot:
-        figs = [plot_table3(cfgs, eps, out / "fig13-paths.png")]
-        md += ["Figures: " + ", ".join(f"`{f.name}`" for f in figs), ""]
-    (out / "table3.md").write_text("\n".join(md))
+    figs = [plot_table3(cfgs, eps, out / "fig13-paths.png")] if plot else []
     result = {"name": "table3", "seeds": seeds, "rows": rows, "notes": notes, "sets": result_sets}
-    write_json(out / "table3.json", result)
-    return result
+    return _finish(out, "table3", md, figs, result)
 
 
 def _table3_notes(m: dict[str, dict], pid_cfg: Config) -> list[str]:
@@ -608,10 +626,7 @@ def run_table4(
         f"{_cell(agg.get('terminal_error_m_mean'), '{:.3f}')} m.",
         "",
     ]
-    if plot:
-        figs = plot_table4(cfg, eps[0], out)
-        md += ["Figures: " + ", ".join(f"`{f.name}`" for f in figs), ""]
-    (out / "table4.md").write_text("\n".join(md))
+    figs = plot_table4(cfg, eps[0], out) if plot else []
     result = {
         "name": "table4",
         "seeds": seeds,
@@ -622,8 +637,7 @@ def run_table4(
         "runs": summary["runs"],
         "aggregate": agg,
     }
-    write_json(out / "table4.json", result)
-    return result
+    return _finish(out, "table4", md, figs, result)
 
 
 # --------------------------------------------------------------------------- figures

@@ -15,7 +15,7 @@ from __future__ import annotations
 import binascii
 import contextlib
 import struct
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 from mjnav.link import fec as fec_
 
@@ -153,6 +153,7 @@ _BODIES: dict[type, tuple[int, struct.Struct]] = {
     Scan: (0x20, struct.Struct("<dffH")),  # followed by H ranges
 }
 _BY_CODE = {code: (cls, st) for cls, (code, st) in _BODIES.items()}
+_FIELDS = {cls: tuple(f.name for f in fields(cls))[1:] for cls in _BODIES}  # after seq
 _HEADER = struct.Struct("<BBH")  # version, type, seq
 
 
@@ -215,40 +216,12 @@ def _seq(seq: int) -> int:
 
 
 def encode_payload(msg: Message) -> bytes:
+    """Header and body: the message's fields after ``seq``, in their declared order, packed
+    by the type's struct (a Scan's ranges follow its fixed part)."""
+    if type(msg) not in _BODIES:
+        raise TypeError(f"not a protocol message: {msg!r}")
     code, st = _BODIES[type(msg)]
     head = _HEADER.pack(VERSION, code, _seq(msg.seq))
-    if isinstance(msg, Command):
-        return head + st.pack(msg.t_host, msg.left, msg.right)
-    if isinstance(msg, Heartbeat):
-        return head + st.pack(msg.t_host)
-    if isinstance(msg, SimReset):
-        return head + st.pack(msg.t_host, msg.x, msg.y, msg.theta)
-    if isinstance(msg, Telemetry):
-        return head + st.pack(
-            msg.t_vehicle,
-            msg.echo_seq,
-            msg.echo_t_host,
-            msg.enc_left,
-            msg.enc_right,
-            msg.speed_left,
-            msg.speed_right,
-            msg.gyro_z,
-            msg.status,
-        )
-    if isinstance(msg, SimTruth):
-        return head + st.pack(
-            msg.t_vehicle, msg.x, msg.y, msg.theta, msg.v, msg.omega, int(msg.collided)
-        )
-    if isinstance(msg, LinkStats):
-        return head + st.pack(
-            msg.frames,
-            msg.crc_rejects,
-            msg.framing_rejects,
-            msg.period_mean,
-            msg.period_p99_jitter,
-            msg.period_count,
-            msg.watchdog_trips,
-        )
     if isinstance(msg, Scan):
         r = msg.ranges
         return (
@@ -256,7 +229,7 @@ def encode_payload(msg: Message) -> bytes:
             + st.pack(msg.t_vehicle, msg.angle_min, msg.angle_inc, len(r))
             + struct.pack(f"<{len(r)}H", *r)
         )
-    raise TypeError(f"not a protocol message: {msg!r}")  # pragma: no cover
+    return head + st.pack(*(getattr(msg, name) for name in _FIELDS[type(msg)]))
 
 
 def _fec(fec: int) -> int:

@@ -27,6 +27,24 @@ def wheel_limited(u: np.ndarray, robot: RobotConfig) -> np.ndarray:
     return np.array([v, w])
 
 
+def applied_command(
+    u: np.ndarray, brake: bool, robot: RobotConfig, noise: np.ndarray, enters: str
+) -> np.ndarray:
+    """The body velocity [v, omega] a plant applies for the command ``u``: zero under a brake,
+    else ``u`` within the limits (`wheel_limited`) plus the disturbance draw when it enters the
+    velocity (``disturbance.enters = "velocity"``)."""
+    if brake:
+        return np.zeros(2)
+    body = wheel_limited(np.asarray(u, dtype=float), robot)
+    return body + noise if enters == "velocity" else body
+
+
+def wheel_setpoints(body: np.ndarray, half_track: float, wheel_radius: float) -> np.ndarray:
+    """(left, right) wheel speeds [rad/s] of a body velocity [v, omega] (eqs. 49-50 inverted)."""
+    v, w = body
+    return np.array([v - half_track * w, v + half_track * w]) / wheel_radius
+
+
 class KinematicPlant:
     """Explicit-Euler unicycle (eq. 52) stepped at the control period ``dt`` [s]."""
 
@@ -51,16 +69,9 @@ class KinematicPlant:
 
     def step(self, u: np.ndarray, brake: bool = False) -> PlantState:
         noise = self.disturbance.sample()  # drawn every step: same stream whatever happens
-        if brake:
-            vel = np.zeros(2)
-            dx = np.zeros(2)
-        else:
-            vel = wheel_limited(u, self.robot)
-            dx = np.zeros(2)
-            if self.disturbance.enters == "velocity":
-                vel = vel + noise
-            else:
-                dx = noise * self.dt
+        enters = self.disturbance.enters
+        vel = applied_command(u, brake, self.robot, noise, enters)
+        dx = noise * self.dt if not brake and enters != "velocity" else np.zeros(2)
         x, y, th = self._pose
         self._pose = np.array(
             [

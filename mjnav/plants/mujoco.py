@@ -34,7 +34,7 @@ import numpy as np
 from mjnav.config import Config
 from mjnav.disturbance import Disturbance
 from mjnav.errors import ConfigError
-from mjnav.plants.kinematic import wheel_limited
+from mjnav.plants.kinematic import applied_command, wheel_setpoints
 from mjnav.sim import mujoco
 from mjnav.sim.world_model import WorldModel, build_world, robot_name
 from mjnav.types import PlantState
@@ -182,14 +182,8 @@ class MujocoPlant:
 
     def step(self, u: np.ndarray, brake: bool = False) -> PlantState:
         noise = self.disturbance.sample()  # drawn every step: same stream as the kinematic
-        if brake:
-            body = np.zeros(2)
-        else:
-            body = wheel_limited(np.asarray(u, dtype=float), self.robot)
-            if self.disturbance.enters == "velocity":
-                body = body + noise
-        v, w = body
-        setpoint = np.array([v - self.b * w, v + self.b * w]) / self.r  # (left, right) rad/s
+        body = applied_command(u, brake, self.robot, noise, self.disturbance.enters)
+        setpoint = wheel_setpoints(body, self.b, self.r)  # (left, right) rad/s
         touched: set[int] = set()
         for _ in range(self.ticks):
             self._wheel_tick(setpoint)

@@ -45,7 +45,7 @@ from mjnav.errors import UserError
 from mjnav.link import protocol as p
 from mjnav.link.host import run_link
 from mjnav.link.vehicle import PERIOD
-from mjnav.plants.kinematic import wheel_limited
+from mjnav.plants.kinematic import applied_command, wheel_setpoints
 from mjnav.sensing.lidar import SITE as LIDAR_SITE
 from mjnav.sensing.remote import LinkLidar
 from mjnav.sim.world_model import robot_name
@@ -215,16 +215,11 @@ class SerialPlant:
 
     def step(self, u: np.ndarray, brake: bool = False) -> PlantState:
         noise = self.disturbance.sample()
-        if brake:
-            body = np.zeros(2)
-        else:
-            body = wheel_limited(np.asarray(u, dtype=float), self.robot)
-            if self.disturbance.enters == "velocity":
-                body = body + noise
-        if self._motor_fault:  # the vehicle reports a motor fault: command nothing
-            body = np.zeros(2)
-        v, w = body
-        setpoint = np.array([v - self.b * w, v + self.b * w]) / self.r
+        # a motor fault reported by the vehicle: command nothing, as under a brake
+        body = applied_command(
+            u, brake or self._motor_fault, self.robot, noise, self.disturbance.enters
+        )
+        setpoint = wheel_setpoints(body, self.b, self.r)
         self._set(setpoint)
         self._collided = False
         self._k += 1
