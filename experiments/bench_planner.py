@@ -15,9 +15,9 @@ import argparse
 
 import numpy as np
 
-from mjnav.bench import plan_stats, planners
-from mjnav.clutter import solvable_fields
 from mjnav.config import load_config
+from mjnav.scenarios.clutter import solvable_fields
+from mjnav.study.bench import plan_stats, planners
 
 
 def main() -> None:

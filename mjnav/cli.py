@@ -4,29 +4,13 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
-from typing import Any
 
 from mjnav import __version__
-from mjnav.build import check_available
-from mjnav.config import builtin_scenarios, load_config
-from mjnav.errors import NotAvailableError, UserError
+from mjnav.config import builtin_scenarios
+from mjnav.errors import UserError
 
 DEFAULT_SCENARIO = "paper-static"
-TABLE_COLUMNS = (
-    ("seed", "seed", "{}"),
-    ("success", "ok", "{}"),
-    ("outcome", "outcome", "{}"),
-    ("steps", "steps", "{}"),
-    ("path_length_m", "path[m]", "{:.3f}"),
-    ("terminal_error_m", "term[m]", "{:.3f}"),
-    ("tracking_error_m", "track[m]", "{:.3f}"),
-    ("min_clearance_m", "clear[m]", "{:.3f}"),
-    ("plans", "plans", "{}"),
-    ("plan_time_s_total", "plan[s]", "{:.3f}"),
-    ("control_time_ms_p50", "ctl50[ms]", "{:.3f}"),
-)
 
 
 def _add_set(parser: argparse.ArgumentParser, help_text: str) -> None:
@@ -138,92 +122,18 @@ def _overrides(args: argparse.Namespace) -> list[str]:
     return out
 
 
-def _fmt(value: Any, spec: str) -> str:
-    if value is None or (isinstance(value, float) and value != value):
-        return "-"
-    return spec.format(value)
-
-
-def print_table(summary: dict[str, Any], stream: Any = None) -> None:
-    stream = stream or sys.stdout
-    rows = [[h for _, h, _ in TABLE_COLUMNS]]
-    for run in summary["runs"]:
-        rows.append([_fmt(run.get(k), spec) for k, _, spec in TABLE_COLUMNS])
-    agg = summary["aggregate"]
-    mean_row = ["mean", f"{agg.get('success_rate', 0):.2f}", ""]
-    for k, _, spec in TABLE_COLUMNS[3:]:
-        mean_row.append(_fmt(agg.get(f"{k}_mean"), "{:.3f}" if spec == "{}" else spec))
-    rows.append(mean_row)
-    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    for k, row in enumerate(rows):
-        if k == len(rows) - 1:
-            print("  ".join("-" * w for w in widths), file=stream)
-        print("  ".join(c.rjust(w) for c, w in zip(row, widths, strict=True)), file=stream)
-
-
-def _video_wanted(flag: bool | None, plant: str) -> bool:
-    """``--video`` / ``--no-video``; neither: video with the MuJoCo plant. Without usable GL,
-    an asked-for video is an error and a default one a one-line warning (the run goes on)."""
-    if not (plant == "mujoco" if flag is None else flag):
-        return False
-    from mjnav.sim.video import gl_problem  # imports MuJoCo, sets MUJOCO_GL first
-
-    problem = gl_problem()
-    if problem is None:
-        return True
-    if flag:
-        raise UserError(f"--video: {problem}")
-    print(f"mjnav: warning: no video: {problem}", file=sys.stderr)
-    return False
-
-
 def cmd_run(args: argparse.Namespace) -> int:
-    from mjnav.batch import run_seeds  # heavy imports only when running
+    from mjnav.study.batch import run_command  # heavy imports only when running
 
-    if args.seeds < 1:
-        raise UserError(f"--seeds {args.seeds}: need at least 1")
-    cfg = load_config(args.scenario, _overrides(args))
-    check_available(cfg)
-    video = _video_wanted(args.video, cfg.plant.kind)
-    out = args.out or Path("runs") / f"{cfg.scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    seeds = list(range(args.seed, args.seed + args.seeds))
-
-    from tqdm import tqdm
-
-    bar = tqdm(total=len(seeds), desc="seeds", unit="run", disable=None, leave=False)
-    steps = tqdm(
-        total=cfg.scenario.time_limit,
-        desc="sim time",
-        unit="s",
-        disable=None,
-        leave=False,
-        bar_format="{l_bar}{bar}| {n:.1f}/{total:.0f} s",
+    return run_command(
+        args.scenario,
+        _overrides(args),
+        seeds=args.seeds,
+        first_seed=args.seed,
+        out=args.out,
+        plot=not args.no_plot,
+        video=args.video,
     )
-
-    def on_step(t: float) -> None:
-        steps.n = t
-        steps.refresh() if int(t * 10) % 20 == 0 else None
-
-    def on_run(_: dict[str, Any]) -> None:
-        bar.update(1)
-        steps.reset()
-
-    try:
-        summary = run_seeds(
-            cfg, seeds, out, plot=not args.no_plot, video=video, on_step=on_step, on_run=on_run
-        )
-    finally:
-        steps.close()
-        bar.close()
-    print(
-        f"{cfg.scenario.name}: plant={cfg.plant.kind} planner={cfg.planner.kind} "
-        f"tracker={cfg.tracker.kind} sensing={cfg.sensing.kind} "
-        f"disturbance={cfg.disturbance.model}"
-    )
-    print_table(summary)
-    videos = " with video" if video else ""
-    print(f"wrote {out / 'summary.json'} and {len(seeds)} run record(s){videos} under {out}")
-    return 0
 
 
 def cmd_scenarios(_: argparse.Namespace) -> int:
@@ -235,25 +145,13 @@ def cmd_scenarios(_: argparse.Namespace) -> int:
 
 
 def cmd_experiment(args: argparse.Namespace) -> int:
-    if args.name == "plants":
-        from mjnav.experiments_plants import main as plants
+    from mjnav.experiments.command import main as experiment
 
-        if args.seeds is None:
-            args.seeds = 5
-        return plants(args)
-    if args.name in ("table2", "table3", "table4", "all"):  # M6
-        from mjnav.experiments_tables import main as tables
-
-        return tables(args)
-    if args.name == "table5":  # M7: simulation vs over the serial link
-        from mjnav.experiments_table5 import main as table5
-
-        return table5(args)
-    raise NotAvailableError(f"experiment {args.name}: not available yet (arrives with M6)")
+    return experiment(args)
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from mjnav.bench import main as bench
+    from mjnav.study.bench import main as bench
 
     if args.repeats < 1 or args.seeds < 1:
         raise UserError("--repeats and --seeds: need at least 1")
@@ -261,7 +159,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from mjnav.sweep import main as sweep
+    from mjnav.study.sweep import main as sweep
 
     return sweep(args)
 

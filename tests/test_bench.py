@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mjnav.bench import format_bench, nmpc_solve_times, sensing_times
+from mjnav.study.bench import format_bench, nmpc_solve_times, sensing_times
 
 
 @pytest.mark.slow

@@ -10,7 +10,11 @@ import numpy as np
 import pytest
 
 from mjnav.cli import main
-from mjnav.experiments_tables import PAPER_TABLE2, PAPER_TABLE3, PAPER_TABLE4
+from mjnav.experiments import paper
+
+PAPER_TABLE2 = paper.rows("table2")
+PAPER_TABLE3 = paper.rows("table3")
+PAPER_TABLE4_COST = paper.series("table4", "cost_s")
 
 # a shorter static world: start (0, 0), target 4 m away, one obstacle near the line
 SHORT = """
@@ -125,8 +129,8 @@ def test_table4_one_row_per_prediction(tmp_path):
     assert main(argv) == 0
     md, result = _read(out, "table4")
     assert "pred. steps" in md and "actual term [m]" in md
-    assert len(result["paper_rows"]) == len(PAPER_TABLE4["cost_s"])
-    assert f"{PAPER_TABLE4['actual_terminal_error_m'][0]:.2f}" in md
+    assert len(result["paper_rows"]) == len(PAPER_TABLE4_COST) == 6
+    assert f"{paper.series('table4', 'actual_terminal_error_m')[0]:.2f}" in md
     run = _run_json(out, "ours")[0]
     assert len(result["rows"]) == run["plans"]
     events = [

@@ -103,7 +103,7 @@ def test_host_records_fault_and_reconnects_to_restarted_emulator(emulators, tmp_
 
 @pytest.mark.slow
 def test_run_record_complete_after_unplug(tmp_path, monkeypatch):
-    import mjnav.batch as batch
+    import mjnav.study.batch as batch
 
     navs = []
 
@@ -180,7 +180,7 @@ def test_bad_port_is_one_line_user_error():
 
 @pytest.mark.slow
 def test_table5_writes_both_columns_with_paper_values(tmp_path):
-    from mjnav.experiments_table5 import run_table5
+    from mjnav.experiments.table5 import run_table5
 
     result = run_table5([0], tmp_path, overrides=["scenario.time_limit=2.0"])
     rows = {(r["row"], r["source"]): r for r in result["rows"]}
@@ -196,8 +196,8 @@ def test_table5_writes_both_columns_with_paper_values(tmp_path):
 
 @pytest.mark.slow
 def test_corrupted_bytes_are_rejected_and_navigation_succeeds(emulators, tmp_path):
-    from mjnav.batch import run_seeds
     from mjnav.link.framelog import read_frame_log
+    from mjnav.study.batch import run_seeds
 
     over = (
         "world.target.position=[2.5, 0.0]",
@@ -247,7 +247,7 @@ def test_corrupted_bytes_are_rejected_and_navigation_succeeds(emulators, tmp_pat
 
 @pytest.mark.slow
 def test_lidar_over_the_link_localises_as_well_as_in_simulation(tmp_path):
-    from mjnav.batch import run_seeds
+    from mjnav.study.batch import run_seeds
 
     over = (
         "world.target.position=[2.5, 0.0]",
@@ -276,7 +276,7 @@ def test_lidar_over_the_link_localises_as_well_as_in_simulation(tmp_path):
 
 @pytest.mark.slow
 def test_motor_fault_is_an_event_and_the_host_commands_nothing(emulators, tmp_path):
-    from mjnav.batch import run_seeds
+    from mjnav.study.batch import run_seeds
 
     over = ("scenario.time_limit=3.0", 'planner.kind="astar"', 'tracker.kind="pid"')
     emu = Emulator(

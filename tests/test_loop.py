@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from mjnav.batch import run_seeds
 from mjnav.build import build_navigator
 from mjnav.config import load_config
 from mjnav.loop import run_episode
 from mjnav.metrics import run_metrics
 from mjnav.record import read_jsonl
+from mjnav.study.batch import run_seeds
 
 # the paper's baseline on the kinematic plant: what these loop tests are about
 BASELINE = ['plant.kind="kinematic"', 'planner.kind="astar"', 'tracker.kind="pid"']

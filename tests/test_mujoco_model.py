@@ -142,7 +142,7 @@ def test_importing_mjnav_sim_sets_mujoco_gl_and_nothing_else_imports_mujoco():
     env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
     code = (
         "import sys, os\n"
-        "import mjnav.batch, mjnav.cli, mjnav.record, mjnav.build, mjnav.metrics\n"
+        "import mjnav.study.batch, mjnav.cli, mjnav.record, mjnav.build, mjnav.metrics\n"
         "from mjnav.record import versions\n"
         "v = versions()\n"
         "print('mujoco' in sys.modules, v['mujoco'])\n"

@@ -14,13 +14,13 @@ import math
 import numpy as np
 import pytest
 
-from mjnav.clutter import solvable_fields
 from mjnav.config import Config, RFNNConfig, RobotConfig, config_from_dict, load_config
 from mjnav.errors import ConfigError, PlannerTimedOut, PlanningFailure
 from mjnav.planning.rfnn import RFNNPlanFailed, RFNNPlanner
 from mjnav.planning.rfnn.ekf import ekf_update, ekf_update_factored
 from mjnav.planning.rfnn.geometry import SceneGeometry
 from mjnav.planning.rfnn.network import RFNN
+from mjnav.scenarios.clutter import solvable_fields
 from mjnav.sensing.truth import scene_at
 from mjnav.types import Scene, wrap_angle
 from mjnav.world import Shape, World

@@ -11,7 +11,7 @@ import pytest
 from mjnav.cli import main
 from mjnav.errors import ConfigError, UserError
 from mjnav.record import MARKER
-from mjnav.sweep import deterministic, load_sweep, mean_ci, run_sweep, seed_list
+from mjnav.study.sweep import deterministic, load_sweep, mean_ci, run_sweep, seed_list
 
 GRID = """
 [sweep]

@@ -13,9 +13,6 @@ Wheel slip is the mean over control steps of the two wheels' |rim speed - ground
 
 from __future__ import annotations
 
-import argparse
-import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -23,14 +20,14 @@ import numpy as np
 
 from mjnav.build import build_navigator, check_available
 from mjnav.config import Config, load_config
-from mjnav.errors import UserError
 from mjnav.loop import Episode, run_episode
 from mjnav.metrics import aggregate, run_metrics
-from mjnav.plotting import draw_shape, pyplot, save_figure
 from mjnav.record import RunRecord, write_json
+from mjnav.study.plotting import draw_shape, pyplot, save_figure
 from mjnav.types import PlantState
 from mjnav.world import World
 
+DEFAULT_SEEDS = 5
 PLANTS = ("kinematic", "mujoco")
 DEFAULT_SCENARIOS = ("paper-static", "paper-dynamic", "paper-indoor")
 COLUMNS = (  # (key in a row, header, format)
@@ -197,20 +194,3 @@ def plot_overlay(
     ax.grid(alpha=0.3)
     save_figure(fig, path)
     return path
-
-
-def main(args: argparse.Namespace) -> int:
-    """The CLI entry: ``mjnav experiment plants [--scenario S ...] [--seeds N] ...``."""
-    if args.seeds < 1:
-        raise UserError(f"--seeds {args.seeds}: need at least 1")
-    scenarios = list(args.scenario or DEFAULT_SCENARIOS)
-    overrides = list(args.overrides)
-    if args.disturbance:
-        overrides.append(f'disturbance.model="{args.disturbance}"')
-    out = args.out or Path("runs") / f"plants-{time.strftime('%Y%m%d-%H%M%S')}"
-    seeds = list(range(args.seed, args.seed + args.seeds))
-    result = run_plants(scenarios, seeds, out, overrides=overrides, plot=not args.no_plot)
-    print(format_table(result["rows"]))
-    plots = "" if args.no_plot else f" and overlay-*.png ({len(scenarios)})"
-    print(f"wrote {out / 'plants.md'}, {out / 'plants.json'}{plots} under {out}", file=sys.stdout)
-    return 0

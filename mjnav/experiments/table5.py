@@ -9,17 +9,17 @@ its other Table 5 values are not in our notes and show as "-".
 
 from __future__ import annotations
 
-import argparse
-import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from mjnav.errors import UserError
-from mjnav.experiments_tables import _config, _finish, _header, _mean, _run_set, markdown_table
+from mjnav.experiments import paper
+from mjnav.experiments.common import finish, header, markdown_table, mean, row_config, run_set
 
-PAPER_TABLE5 = {"simulation": {"computation_s": 0.551}, "link": {"computation_s": 0.539}}
+DEFAULT_SEEDS = 1
+# the paper's average computation cost per step, beside ours (the rest of its Table 5: M13)
+PAPER_TABLE5 = {k: paper.row("table5", k, ("computation_s",)) for k in ("simulation", "link")}
 
 KEYS = (
     "predicted_distance_m",
@@ -84,13 +84,13 @@ def run_table5(
     out.mkdir(parents=True, exist_ok=True)
     base = list(overrides or [])
     cfgs = {
-        "simulation": _config(scenario, base, plant="mujoco", planner="rfnn", tracker="nmpc"),
-        "link": _config(scenario, base, plant="serial", planner="rfnn", tracker="nmpc"),
+        "simulation": row_config(scenario, base, plant="mujoco", planner="rfnn", tracker="nmpc"),
+        "link": row_config(scenario, base, plant="serial", planner="rfnn", tracker="nmpc"),
     }
     labels = {"simulation": "simulation (MuJoCo)", "link": "over the serial link"}
     rows, sets = [], {}
     for key, cfg in cfgs.items():
-        summary, eps = _run_set(cfg, seeds, out / key, False)
+        summary, eps = run_set(cfg, seeds, out / key, False)
         runs = summary["runs"]
         for run, ep in zip(runs, eps, strict=True):
             run["computation_s"] = _computation_s(run, ep)
@@ -102,11 +102,11 @@ def run_table5(
         row: dict[str, Any] = {"row": labels[key], "source": "mjnav", "runs": len(runs)}
         row["success_rate"] = float(np.mean([r["success"] for r in runs]))
         for k in (*KEYS, *LINK_KEYS, "rejects"):
-            row[k] = _mean(runs, k)
+            row[k] = mean(runs, k)
         rows.append(row)
         rows.append({"row": labels[key], "source": "paper", **PAPER_TABLE5[key]})
         sets[key] = runs
-    md = _header("table5", cfgs["link"], seeds, args_text)
+    md = header("table5", cfgs["link"], seeds, args_text)
     md += [markdown_table(rows, COLUMNS), ""]
     md += [
         "- total prediction cost is the number of predictions (plans) in the run; computation "
@@ -118,26 +118,4 @@ def run_table5(
         "(docs/protocol.md), the navigator's sensing is the same as in the other column.",
         "",
     ]
-    return _finish(out, "table5", md, [], {"rows": rows, "runs": sets})
-
-
-def main(args: argparse.Namespace) -> int:
-    """``mjnav experiment table5 [--seeds N] [--seed S] [--scenario S] [--set K=V] [--out D]``"""
-    n = args.seeds if args.seeds is not None else 1
-    if n < 1:
-        raise UserError(f"--seeds {n}: need at least 1")
-    scen = list(args.scenario or [])
-    if len(scen) > 1:
-        raise UserError("experiment table5: one --scenario at most")
-    seeds = list(range(args.seed, args.seed + n))
-    out = args.out or Path("runs") / f"table5-{time.strftime('%Y%m%d-%H%M%S')}"
-    overrides = list(args.overrides)
-    text = " ".join([f"--seeds {n}", f"--seed {args.seed}"] + [f"--set {o}" for o in overrides])
-    tic = time.perf_counter()
-    kw: dict[str, Any] = {"overrides": overrides, "args_text": text}
-    if scen:
-        kw["scenario"] = scen[0]
-    run_table5(seeds, out, **kw)
-    print((out / "table5.md").read_text())
-    print(f"wrote {out / 'table5.md'} and table5.json in {time.perf_counter() - tic:.1f} s")
-    return 0
+    return finish(out, "table5", md, [], {"rows": rows, "runs": sets})

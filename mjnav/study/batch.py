@@ -1,0 +1,219 @@
+"""Run a scenario over several seeds: one run record per seed, one ``summary.json`` (and
+``mjnav run``: progress, the metrics table)."""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import mjnav
+from mjnav.build import build_navigator, check_available
+from mjnav.config import Config, load_config
+from mjnav.errors import UserError
+from mjnav.loop import Episode, run_episode
+from mjnav.metrics import aggregate, run_metrics
+from mjnav.record import RunRecord, write_json
+from mjnav.study.plotting import plot_localization, plot_planner, plot_tracking, plot_trajectory
+
+
+def summary_header(cfg: Config) -> dict[str, Any]:
+    return {
+        "mjnav_version": mjnav.__version__,
+        "scenario": cfg.scenario.name,
+        "plant": cfg.plant.kind,
+        "planner": cfg.planner.kind,
+        "tracker": cfg.tracker.kind,
+        "sensing": cfg.sensing.kind,
+        "disturbance": cfg.disturbance.model,
+    }
+
+
+def run_seeds(
+    cfg: Config,
+    seeds: list[int],
+    out: Path,
+    *,
+    plot: bool = True,
+    video: bool = False,
+    on_step: Callable[[float], None] | None = None,
+    on_run: Callable[[dict[str, Any]], None] | None = None,
+    on_episode: Callable[[int, Episode], None] | None = None,
+) -> dict[str, Any]:
+    """Run ``cfg`` once per seed under ``out``; ``summary.json`` is rewritten after each run,
+    so an interrupted batch keeps the runs it finished. ``video`` writes ``video.mp4`` (or
+    ``.avi``) per run through MuJoCo (`mjnav.sim.video`; check `gl_problem` first).
+    ``on_episode(seed, episode)`` hands each finished in-memory episode to the caller (the
+    experiments' tables and figures)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = {**summary_header(cfg), "runs": [], "aggregate": {}}
+    nmpc_runs = []  # episodes for the NMPC's tracking figure (Figs. 8 and 11)
+    for seed in seeds:
+        run_dir = out / f"seed-{seed}"
+        record = RunRecord(run_dir, cfg, seed)
+        try:
+            nav = build_navigator(cfg, seed)
+            if video and hasattr(nav.plant, "record_frames"):
+                nav.plant.record_frames(cfg.plant.mujoco.video_fps)
+            try:
+                ep = run_episode(cfg, nav, record, on_step=on_step)
+            finally:
+                nav.plant.close()
+            metrics = run_metrics(cfg, ep, seed)
+            if ep.link:
+                metrics["link"] = ep.link
+            if plot and cfg.tracker.kind == "nmpc":
+                nmpc_runs.append(ep)
+            if plot:
+                plot_trajectory(
+                    cfg,
+                    ep,
+                    run_dir / "trajectory.png",
+                    f"{cfg.scenario.name}  {cfg.planner.kind}+{cfg.tracker.kind}  "
+                    f"{cfg.disturbance.model}  seed {seed}: {ep.outcome}",
+                )
+            if plot and cfg.sensing.kind != "truth":
+                plot_localization(cfg, ep, run_dir / "localization.png")
+            if plot and cfg.planner.kind == "rfnn":
+                plot_planner(cfg, ep, run_dir / "planner.png")
+            if video:
+                from mjnav.sim.video import write_episode_video  # imports MuJoCo
+
+                write_episode_video(cfg, ep, nav.plant, run_dir / "video.mp4", nav.sensing)
+            record.finish(metrics)
+        finally:
+            record.close()
+        summary["runs"].append(metrics)
+        summary["aggregate"] = aggregate(summary["runs"])
+        write_json(out / "summary.json", summary)
+        if on_run:
+            on_run(metrics)
+        if on_episode:
+            on_episode(seed, ep)
+    if nmpc_runs:
+        plot_tracking(
+            cfg,
+            nmpc_runs,
+            out / "tracking.png",
+            f"{cfg.scenario.name}  {cfg.planner.kind}+nmpc  {cfg.disturbance.model}  "
+            f"learning {'on' if cfg.tracker.learning.enabled else 'off'}",
+            seeds=list(seeds),
+        )
+    return summary
+
+
+# --------------------------------------------------------------------------- mjnav run
+
+TABLE_COLUMNS = (
+    ("seed", "seed", "{}"),
+    ("success", "ok", "{}"),
+    ("outcome", "outcome", "{}"),
+    ("steps", "steps", "{}"),
+    ("path_length_m", "path[m]", "{:.3f}"),
+    ("terminal_error_m", "term[m]", "{:.3f}"),
+    ("tracking_error_m", "track[m]", "{:.3f}"),
+    ("min_clearance_m", "clear[m]", "{:.3f}"),
+    ("plans", "plans", "{}"),
+    ("plan_time_s_total", "plan[s]", "{:.3f}"),
+    ("control_time_ms_p50", "ctl50[ms]", "{:.3f}"),
+)
+
+
+def _fmt(value: Any, spec: str) -> str:
+    if value is None or (isinstance(value, float) and value != value):
+        return "-"
+    return spec.format(value)
+
+
+def print_table(summary: dict[str, Any], stream: Any = None) -> None:
+    """The runs of a summary, one line each, and their means."""
+    stream = stream or sys.stdout
+    rows = [[h for _, h, _ in TABLE_COLUMNS]]
+    for run in summary["runs"]:
+        rows.append([_fmt(run.get(k), spec) for k, _, spec in TABLE_COLUMNS])
+    agg = summary["aggregate"]
+    mean_row = ["mean", f"{agg.get('success_rate', 0):.2f}", ""]
+    for k, _, spec in TABLE_COLUMNS[3:]:
+        mean_row.append(_fmt(agg.get(f"{k}_mean"), "{:.3f}" if spec == "{}" else spec))
+    rows.append(mean_row)
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    for k, row in enumerate(rows):
+        if k == len(rows) - 1:
+            print("  ".join("-" * w for w in widths), file=stream)
+        print("  ".join(c.rjust(w) for c, w in zip(row, widths, strict=True)), file=stream)
+
+
+def video_wanted(flag: bool | None, plant: str) -> bool:
+    """``--video`` / ``--no-video``; neither: video with the MuJoCo plant. Without usable GL,
+    an asked-for video is an error and a default one a one-line warning (the run goes on)."""
+    if not (plant == "mujoco" if flag is None else flag):
+        return False
+    from mjnav.sim.video import gl_problem  # imports MuJoCo, sets MUJOCO_GL first
+
+    problem = gl_problem()
+    if problem is None:
+        return True
+    if flag:
+        raise UserError(f"--video: {problem}")
+    print(f"mjnav: warning: no video: {problem}", file=sys.stderr)
+    return False
+
+
+def run_command(
+    scenario: str,
+    overrides: list[str],
+    *,
+    seeds: int,
+    first_seed: int,
+    out: Path | None,
+    plot: bool,
+    video: bool | None,
+) -> int:
+    """``mjnav run``: the runs with a progress bar on a terminal, then the metrics table."""
+    if seeds < 1:
+        raise UserError(f"--seeds {seeds}: need at least 1")
+    cfg = load_config(scenario, overrides)
+    check_available(cfg)
+    with_video = video_wanted(video, cfg.plant.kind)
+    out = out or Path("runs") / f"{cfg.scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    seed_list = list(range(first_seed, first_seed + seeds))
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(seed_list), desc="seeds", unit="run", disable=None, leave=False)
+    steps = tqdm(
+        total=cfg.scenario.time_limit,
+        desc="sim time",
+        unit="s",
+        disable=None,
+        leave=False,
+        bar_format="{l_bar}{bar}| {n:.1f}/{total:.0f} s",
+    )
+
+    def on_step(t: float) -> None:
+        steps.n = t
+        steps.refresh() if int(t * 10) % 20 == 0 else None
+
+    def on_run(_: dict[str, Any]) -> None:
+        bar.update(1)
+        steps.reset()
+
+    try:
+        summary = run_seeds(
+            cfg, seed_list, out, plot=plot, video=with_video, on_step=on_step, on_run=on_run
+        )
+    finally:
+        steps.close()
+        bar.close()
+    print(
+        f"{cfg.scenario.name}: plant={cfg.plant.kind} planner={cfg.planner.kind} "
+        f"tracker={cfg.tracker.kind} sensing={cfg.sensing.kind} "
+        f"disturbance={cfg.disturbance.model}"
+    )
+    print_table(summary)
+    videos = " with video" if with_video else ""
+    print(f"wrote {out / 'summary.json'} and {len(seed_list)} run record(s){videos} under {out}")
+    return 0
