@@ -1,8 +1,7 @@
 """Build a `Navigator` from a `Config`: the one place that maps a ``kind`` to a class.
 
-Swapping a planner, tracker, plant or sensing source is one config field (or CLI flag).
-Choices whose part is not built yet raise `NotAvailableError` with the milestone that brings
-them.
+Swapping a planner, tracker, plant or sensing source is one config field (or CLI flag); the
+kinds are those of `mjnav.config.kinds`.
 """
 
 from __future__ import annotations
@@ -10,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from mjnav.config import Config
+from mjnav.config.kinds import PlannerKind, PlantKind, SensingKind, TrackerKind
 from mjnav.control import NMPCTracker, PIDTracker
 from mjnav.disturbance import Disturbance
 from mjnav.errors import NotAvailableError
@@ -20,37 +20,15 @@ from mjnav.plants import KinematicPlant
 from mjnav.sensing import TruthSensing
 from mjnav.world import World
 
-AVAILABLE = {
-    "plant": ("kinematic", "mujoco", "serial"),
-    "planner": ("astar", "rfnn", "opti"),
-    "tracker": ("pid", "nmpc"),
-    "sensing": ("truth", "lidar"),
-}
-COMING = {
-    ("planner", "rfnn"): "M2",
-    ("planner", "opti"): "M6",
-}
-
 
 def check_available(cfg: Config) -> None:
-    for part, kind in (
-        ("plant", cfg.plant.kind),
-        ("planner", cfg.planner.kind),
-        ("tracker", cfg.tracker.kind),
-        ("sensing", cfg.sensing.kind),
-    ):
-        if kind not in AVAILABLE[part]:
-            ms = COMING.get((part, kind), "a later milestone")
-            raise NotAvailableError(
-                f"--{part} {kind}: not available yet (arrives with {ms}); available: "
-                + ", ".join(AVAILABLE[part])
-            )
-    if cfg.sensing.kind == "lidar" and cfg.plant.kind == "kinematic":
+    """Reject, before anything is built, a combination that cannot run (one line, exit 2)."""
+    if cfg.sensing.kind == SensingKind.LIDAR and cfg.plant.kind == PlantKind.KINEMATIC:
         raise NotAvailableError(
             "--sensing lidar: needs --plant mujoco or serial (rays and wheel encoders); got "
             "--plant kinematic"
         )
-    if cfg.plant.kind in ("mujoco", "serial"):  # control period, geometry: fail early
+    if cfg.plant.kind in (PlantKind.MUJOCO, PlantKind.SERIAL):  # control period, geometry
         from mjnav.plants.mujoco import check_config
 
         check_config(cfg)
@@ -71,11 +49,11 @@ def build_navigator(cfg: Config, seed: int) -> Navigator:
     world = World(cfg.world)
     dt = cfg.loop.control_period
     disturbance = Disturbance(cfg.disturbance, rngs["disturbance"])
-    if cfg.plant.kind == "mujoco":
+    if cfg.plant.kind == PlantKind.MUJOCO:
         from mjnav.plants.mujoco import MujocoPlant  # imports MuJoCo only when asked for
 
         plant = MujocoPlant(cfg, disturbance)
-    elif cfg.plant.kind == "serial":
+    elif cfg.plant.kind == PlantKind.SERIAL:
         from mjnav.plants.serial import SerialPlant  # imports pyserial only when asked for
 
         # the emulator's own draws (its LIDAR's noise) come from the run's seed too
@@ -84,24 +62,26 @@ def build_navigator(cfg: Config, seed: int) -> Navigator:
         plant = KinematicPlant(cfg.robot, world, disturbance, dt)
     sensing = TruthSensing(cfg.sensing, world, rngs["sensing"])
     obstacles = world.obstacles_at  # with truth sensing the world is what the robot senses
-    if cfg.sensing.kind == "lidar":  # M5: nothing downstream reads ground truth
+    if cfg.sensing.kind == SensingKind.LIDAR:  # M5: nothing downstream reads ground truth
         sensing = build_lidar_sensing(cfg, world, plant, rngs["sensing"])
         obstacles = sensing.obstacles_at
     astar = AStarPlanner(cfg.planner.astar, cfg.robot, cfg.planner.dt, cfg.sensing.max_range)
     planner, fallback = astar, None
-    if cfg.planner.kind == "rfnn":  # a failed RFNN plan falls back to A* (issue M2)
+    if cfg.planner.kind == PlannerKind.RFNN:  # a failed RFNN plan falls back to A* (issue M2)
         planner = RFNNPlanner(
             cfg.planner.rfnn, cfg.robot, cfg.planner.dt, cfg.sensing.max_range, rngs["planner"]
         )
         fallback = astar
-    elif cfg.planner.kind == "opti":  # a failed OPTI plan falls back to A*, like rfnn (M6)
+    elif (
+        cfg.planner.kind == PlannerKind.OPTI
+    ):  # a failed OPTI plan falls back to A*, like rfnn (M6)
         from mjnav.planning.opti import OptiPlanner  # imports CasADi only when asked for
 
         planner = OptiPlanner(
             cfg.planner.opti, cfg.robot, cfg.planner.dt, cfg.sensing.max_range, astar
         )
         fallback = astar
-    if cfg.tracker.kind == "nmpc":
+    if cfg.tracker.kind == TrackerKind.NMPC:
         tracker = NMPCTracker(
             cfg.tracker.nmpc, cfg.tracker.learning, cfg.robot, dt, obstacles=obstacles
         )
@@ -118,7 +98,7 @@ def build_lidar_sensing(cfg: Config, world: World, plant, rng: np.random.Generat
     from mjnav.sensing.lidar import Beacon, Lidar
     from mjnav.sensing.lidar_sensing import LidarSensing
 
-    if cfg.plant.kind == "serial":
+    if cfg.plant.kind == PlantKind.SERIAL:
         from mjnav.sensing.remote import MapGoal
 
         return LidarSensing(

@@ -7,8 +7,9 @@ import sys
 from pathlib import Path
 
 from mjnav import __version__
-from mjnav.config import builtin_scenarios
+from mjnav.config import PARTS, builtin_scenarios
 from mjnav.errors import UserError
+from mjnav.experiments.command import EXPERIMENTS
 
 DEFAULT_SCENARIO = "paper-static"
 
@@ -36,11 +37,8 @@ def _parser() -> argparse.ArgumentParser:
         default=DEFAULT_SCENARIO,
         help=f"built-in scenario name or a .toml file (default {DEFAULT_SCENARIO})",
     )
-    r.add_argument("--plant", help="kinematic | mujoco | serial")
-    r.add_argument("--planner", help="astar | rfnn | opti")
-    r.add_argument("--tracker", help="pid | nmpc")
-    r.add_argument("--sensing", help="truth | lidar")
-    r.add_argument("--disturbance", help="none | d1 | d2 | custom")
+    for part in PARTS.values():  # --plant, --planner, --tracker, --sensing, --disturbance
+        r.add_argument(f"--{part.name}", metavar="KIND", help=part.describe())
     r.add_argument(
         "--port",
         help="--plant serial: device path or pyserial URL (default: start vehicle-sim on a pty)",
@@ -78,7 +76,7 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--seeds", type=int, default=5, help="loop runs per plant (default 5)")
 
     e = sub.add_parser("experiment", help="reproduce one of the paper's tables")
-    e.add_argument("name", help="table2 | table3 | table4 | all | table5 | plants")
+    e.add_argument("name", help="; ".join(f"{k}: {x.description}" for k, x in EXPERIMENTS.items()))
     e.add_argument(
         "--scenario", action="append", help="scenario name or .toml (repeatable; default: all)"
     )
@@ -108,14 +106,8 @@ def _parser() -> argparse.ArgumentParser:
 
 def _overrides(args: argparse.Namespace) -> list[str]:
     out = list(args.overrides)
-    for flag, key in (
-        ("plant", "plant.kind"),
-        ("planner", "planner.kind"),
-        ("tracker", "tracker.kind"),
-        ("sensing", "sensing.kind"),
-        ("disturbance", "disturbance.model"),
-        ("port", "plant.serial.port"),
-    ):
+    flags = [(part.name, part.key) for part in PARTS.values()]
+    for flag, key in (*flags, ("port", "plant.serial.port")):
         value = getattr(args, flag)
         if value is not None:
             out.append(f'{key}="{value}"')

@@ -9,10 +9,12 @@ sees the same motion.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mjnav.config import ObstacleConfig, PathConfig, WorldConfig
+if TYPE_CHECKING:  # the world is built from its configuration; the loader checks it with it
+    from mjnav.config.schema import ObstacleConfig, PathConfig, WorldConfig
 
 
 def path_position(path: PathConfig, t: float) -> np.ndarray:
