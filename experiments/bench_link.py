@@ -22,10 +22,10 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 
+from mjnav.build import build_plant
 from mjnav.config import load_config
 from mjnav.disturbance import Disturbance
 from mjnav.errors import UserError
-from mjnav.plants.serial import SerialPlant
 
 
 def main() -> None:
@@ -42,7 +42,7 @@ def main() -> None:
             f"plant.serial.emulator_corrupt={a.corrupt}",
         ],
     )
-    plant = SerialPlant(cfg, Disturbance(cfg.disturbance, np.random.default_rng(0)))
+    plant = build_plant(cfg, Disturbance(cfg.disturbance, np.random.default_rng(0)))
     try:
         try:
             plant.reset(np.zeros(3))

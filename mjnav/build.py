@@ -16,8 +16,8 @@ from mjnav.errors import NotAvailableError
 from mjnav.loop import Navigator
 from mjnav.planning import AStarPlanner
 from mjnav.planning.rfnn import RFNNPlanner
-from mjnav.plants import KinematicPlant
-from mjnav.sensing import TruthSensing
+from mjnav.plants import KinematicPlant, Plant
+from mjnav.sensing import Sensing, TruthSensing
 from mjnav.world import World
 
 
@@ -43,28 +43,58 @@ def component_rngs(seed: int) -> dict[str, np.random.Generator]:
     return {n: np.random.default_rng(c) for n, c in zip(names, children, strict=True)}
 
 
+def build_plant(
+    cfg: Config, disturbance: Disturbance, *, seed: int = 0, port: str | None = None
+) -> Plant:
+    """The plant of ``cfg.plant.kind``. ``seed``: of the draws of the emulator the serial plant
+    starts when it has no port (``port`` overrides ``plant.serial.port``)."""
+    if cfg.plant.kind == PlantKind.MUJOCO:
+        from mjnav.plants.mujoco import MujocoPlant, check_config  # imports MuJoCo when asked
+
+        return MujocoPlant(
+            check_config(cfg), cfg.robot, cfg.plant.mujoco, cfg.loop.control_period, disturbance
+        )
+    if cfg.plant.kind == PlantKind.SERIAL:
+        from mjnav.plants.mujoco import check_config
+        from mjnav.plants.serial import Emulator, SerialPlant, diffbot_geometry
+
+        sc = cfg.plant.serial
+        geometry = diffbot_geometry(check_config(cfg))  # the wheels of models/diffbot
+        url = port if port is not None else sc.port
+        emulator = None
+        if not url:  # a vehicle emulator on a pty, stopped with the plant
+            extra = ("--seed", str(seed))
+            if sc.emulator_corrupt:
+                extra += ("--corrupt", f"{sc.emulator_corrupt}")
+            emulator = Emulator(cfg, extra=extra)
+            url = emulator.port
+        return SerialPlant(
+            sc,
+            cfg.robot,
+            cfg.loop.control_period,
+            disturbance,
+            url=url,
+            geometry=geometry,
+            emulator=emulator,
+            needs_truth=cfg.sensing.kind == SensingKind.TRUTH,
+        )
+    return KinematicPlant(cfg.robot, World(cfg.world), disturbance, cfg.loop.control_period)
+
+
 def build_navigator(cfg: Config, seed: int) -> Navigator:
     check_available(cfg)
     rngs = component_rngs(seed)
     world = World(cfg.world)
     dt = cfg.loop.control_period
     disturbance = Disturbance(cfg.disturbance, rngs["disturbance"])
-    if cfg.plant.kind == PlantKind.MUJOCO:
-        from mjnav.plants.mujoco import MujocoPlant  # imports MuJoCo only when asked for
-
-        plant = MujocoPlant(cfg, disturbance)
-    elif cfg.plant.kind == PlantKind.SERIAL:
-        from mjnav.plants.serial import SerialPlant  # imports pyserial only when asked for
-
-        # the emulator's own draws (its LIDAR's noise) come from the run's seed too
-        plant = SerialPlant(cfg, disturbance, seed=int(rngs["vehicle"].integers(2**31)))
-    else:
-        plant = KinematicPlant(cfg.robot, world, disturbance, dt)
-    sensing = TruthSensing(cfg.sensing, world, rngs["sensing"])
+    # the emulator's own draws (its LIDAR's noise) come from the run's seed too
+    vehicle_seed = int(rngs["vehicle"].integers(2**31)) if cfg.plant.kind == "serial" else 0
+    plant = build_plant(cfg, disturbance, seed=vehicle_seed)
+    sensing: Sensing = TruthSensing(cfg.sensing, world, rngs["sensing"])
     obstacles = world.obstacles_at  # with truth sensing the world is what the robot senses
     if cfg.sensing.kind == SensingKind.LIDAR:  # M5: nothing downstream reads ground truth
-        sensing = build_lidar_sensing(cfg, world, plant, rngs["sensing"])
-        obstacles = sensing.obstacles_at
+        lidar = build_lidar_sensing(cfg, world, plant, rngs["sensing"])
+        sensing, obstacles = lidar, lidar.obstacles_at
     astar = AStarPlanner(cfg.planner.astar, cfg.robot, cfg.planner.dt, cfg.sensing.max_range)
     planner, fallback = astar, None
     if cfg.planner.kind == PlannerKind.RFNN:  # a failed RFNN plan falls back to A* (issue M2)
@@ -72,9 +102,7 @@ def build_navigator(cfg: Config, seed: int) -> Navigator:
             cfg.planner.rfnn, cfg.robot, cfg.planner.dt, cfg.sensing.max_range, rngs["planner"]
         )
         fallback = astar
-    elif (
-        cfg.planner.kind == PlannerKind.OPTI
-    ):  # a failed OPTI plan falls back to A*, like rfnn (M6)
+    elif cfg.planner.kind == PlannerKind.OPTI:  # a failed OPTI plan falls back to A*, like rfnn
         from mjnav.planning.opti import OptiPlanner  # imports CasADi only when asked for
 
         planner = OptiPlanner(
@@ -92,32 +120,13 @@ def build_navigator(cfg: Config, seed: int) -> Navigator:
     )
 
 
-def build_lidar_sensing(cfg: Config, world: World, plant, rng: np.random.Generator):
-    """`LidarSensing` on a `MujocoPlant` (LIDAR and beacon share the sensing Generator), or on
-    a `SerialPlant`: the vehicle's scans over the link and the target from the map."""
-    from mjnav.sensing.lidar import Beacon, Lidar
+def build_lidar_sensing(cfg: Config, world: World, plant: Plant, rng: np.random.Generator):
+    """`LidarSensing` on the plant's sensors (`Plant.sensors`: LIDAR, target, wheels); the
+    LIDAR and the beacon share the sensing Generator."""
     from mjnav.sensing.lidar_sensing import LidarSensing
 
-    if cfg.plant.kind == PlantKind.SERIAL:
-        from mjnav.sensing.remote import MapGoal
-
-        return LidarSensing(
-            cfg,
-            world,
-            plant.link_lidar(cfg.sensing.lidar),
-            MapGoal(world),
-            rng,
-            wheel_radius=plant.r,
-            half_track=plant.b,
-        )
-    lidar = Lidar(plant.model, plant.data, cfg.sensing.lidar, rng)
-    beacon = Beacon(plant.model, plant.data, cfg.sensing.localization.beacon_noise, rng)
+    loc = cfg.sensing.localization
+    sensors = plant.sensors(cfg.sensing.lidar, loc.beacon_noise, rng)
     return LidarSensing(
-        cfg,
-        world,
-        lidar,
-        beacon,
-        rng,
-        wheel_radius=plant.wm.wheel_radius,
-        half_track=plant.wm.half_track,
+        cfg.sensing, world, sensors, rng, robot_radius=cfg.robot.radius, start=cfg.world.start
     )

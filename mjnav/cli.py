@@ -158,8 +158,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    if argv[:1] == ["vehicle-sim"]:  # its own parser (mjnav/link/vehicle.py)
-        from mjnav.link.vehicle import main as vehicle_sim
+    if argv[:1] == ["vehicle-sim"]:  # its own parser (mjnav/plants/vehicle_sim.py)
+        from mjnav.plants.vehicle_sim import main as vehicle_sim
 
         return vehicle_sim(argv[1:])
     args = _parser().parse_args(argv)

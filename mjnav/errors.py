@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 
 class MjnavError(Exception):
     """Base of every mjnav exception."""
@@ -52,3 +54,10 @@ class PlannerTimedOut(PlanningFailure):
 
 class LocalizationLost(MjnavError):
     """The particle filter stayed lost (mjnav.sensing.particle_filter) past its time limit."""
+
+
+def strict() -> bool:
+    """``MJNAV_STRICT=1`` (the test suite sets it): a component that would turn an unexpected
+    exception into a logged safe stop (a solver wrapper, a tracker) raises it instead, so that
+    a bug in mjnav fails loudly. Off by default: a robot never drives on after an exception."""
+    return os.environ.get("MJNAV_STRICT", "") not in ("", "0")

@@ -35,7 +35,7 @@ from mjnav.planning.base import Planner
 from mjnav.plants.base import Plant
 from mjnav.record import RunRecord
 from mjnav.sensing.base import Sensing
-from mjnav.types import Control, Perception, Plan, PlantState, wrap_angle
+from mjnav.types import Control, Outcome, Perception, Plan, PlantState, wrap_angle
 
 STOPPED_SPEED = 1e-3  # [m/s, rad/s] "stopped": the brake holds until then; the success test
 
@@ -65,7 +65,7 @@ def blocked_ahead(plan: Plan, seen: Perception, t: float, horizon: float, radius
 class Episode:
     """What one run produced, kept in memory for the metrics (the record has it on disk)."""
 
-    outcome: str = "running"  # reached | collided | timeout | plan_failed | lost
+    outcome: Outcome = Outcome.RUNNING
     times: list[float] = field(default_factory=list)  # [s] after each step
     poses: list[np.ndarray] = field(default_factory=list)
     estimates: list[np.ndarray] = field(default_factory=list)  # sensing's pose after each step
@@ -149,8 +149,8 @@ def _brake(nav: Navigator, state: PlantState, limit: float) -> PlantState:
 
 def _sense(nav: Navigator, state: PlantState, log: _Log) -> Perception | None:
     """Sensor + Location of Algorithm 1; None when the localiser gave up (logged)."""
-    for ev in state.info.pop("events", ()):  # the plant's own (serial link: faults, stale)
-        log.event(ev.pop("event"), state.t, **ev)
+    for ev in state.events:  # the plant's own (serial link: faults, stale)
+        log.event(ev["event"], state.t, **{k: v for k, v in ev.items() if k != "event"})
     try:
         return nav.sensing.sense(state)
     except LocalizationLost as exc:
@@ -209,7 +209,7 @@ def _remember(
             "control_ms": control_ms,
             **{f"tracker_{key}": v for key, v in control.info.items()},
             **{f"sensing_{key}": v for key, v in seen.info.items()},
-            **{key: v for key, v in state.info.items() if key.startswith("link_")},
+            **state.record,
         }
     )
 
@@ -222,7 +222,7 @@ def run_episode(
 ) -> Episode:
     """Run Algorithm 1 once; returns the in-memory episode (the record is written as it goes).
 
-    The outcome is ``reached``, ``collided``, ``timeout``, ``plan_failed`` or ``lost``.
+    The outcome is an `Outcome`: reached, collided, timeout, plan_failed or lost.
     """
     loop, limit = cfg.loop, cfg.scenario.time_limit
     ep, wall0 = Episode(), time.perf_counter()
@@ -236,11 +236,11 @@ def run_episode(
         if (reason is not None or loop.brake_on_entry) and seen.y[0] <= loop.beta:
             log.event("brake", state.t, d_g=float(seen.y[0]))  # inside beta: brake
             state = _brake(nav, state, limit)
-            ep.outcome = "collided" if state.collided else "reached"
+            ep.outcome = Outcome.COLLIDED if state.collided else Outcome.REACHED
             break
         if state.t >= limit - 1e-9:
             log.event("timeout", state.t, time_limit=limit)
-            ep.outcome = "timeout"
+            ep.outcome = Outcome.TIMEOUT
             break
         if reason is not None:  # Prediction (eqs. 4-19), A* if the planner fails
             plan = _plan(nav, seen, state.t, log, reason)
@@ -248,12 +248,12 @@ def run_episode(
                 failures += 1
                 if failures >= loop.max_plan_failures:
                     log.event("gave_up", state.t, failures=failures)
-                    ep.outcome = "plan_failed"
+                    ep.outcome = Outcome.PLAN_FAILED
                     break
                 state = nav.plant.step(np.zeros(2), brake=True)  # never drive blind
                 seen = _sense(nav, state, log)
                 if state.collided:  # a moving obstacle can still run into a stopped robot
-                    ep.outcome = "collided"
+                    ep.outcome = Outcome.COLLIDED
                     break
                 continue
             failures, reason = 0, None
@@ -278,19 +278,19 @@ def run_episode(
         if on_step:
             on_step(state.t)
         if state.collided:
-            ep.outcome = "collided"
+            ep.outcome = Outcome.COLLIDED
             break
         reason = _why_replan(cfg, control, plan, seen, delta, state.t)
         if reason is not None:
             log.event("replan", state.t, reason=reason, delta=delta)
     if seen is None:
-        ep.outcome = "lost"
-    if ep.outcome == "collided":
+        ep.outcome = Outcome.LOST
+    if ep.outcome == Outcome.COLLIDED:
         log.event("collision", state.t, pose=state.pose)
     ep.final_pose, ep.final_t = state.pose, state.t
     ep.final_speed = float(np.abs(state.velocity).max())
     ep.wall_time_s = time.perf_counter() - wall0
-    if hasattr(nav.plant, "link_summary"):  # the serial link: both ends' timing, counters
-        ep.link = nav.plant.link_summary()
+    ep.link = nav.plant.link_summary()  # the serial link: both ends' timing, counters
+    if ep.link:
         log.event("link_summary", state.t, **ep.link)
     return ep

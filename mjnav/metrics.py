@@ -8,6 +8,7 @@ import numpy as np
 
 from mjnav.config import Config
 from mjnav.loop import STOPPED_SPEED, Episode
+from mjnav.types import Outcome
 from mjnav.world import World
 
 
@@ -25,9 +26,9 @@ def run_metrics(cfg: Config, ep: Episode, seed: int) -> dict[str, Any]:
     ]
     clear.insert(0, world.clearance(start[:2], 0.0)[0] - cfg.robot.radius)
     track = _tracking_errors(ep)
-    collided = ep.outcome == "collided"
+    collided = ep.outcome == Outcome.COLLIDED
     success = (
-        ep.outcome == "reached"
+        ep.outcome == Outcome.REACHED
         and not collided
         and terminal <= cfg.loop.beta
         and ep.final_speed <= STOPPED_SPEED

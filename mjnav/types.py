@@ -6,7 +6,8 @@ body frame [m/s, rad/s]; measurements are ``y = [d_g, theta_g, d_o, theta_o]`` (
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import KW_ONLY, dataclass, field
+from enum import StrEnum
 from typing import Any
 
 import numpy as np
@@ -20,14 +21,36 @@ def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
     return float(w) if np.ndim(w) == 0 else w
 
 
+class Outcome(StrEnum):
+    """How an episode ended (`mjnav.loop.run_episode`)."""
+
+    RUNNING = "running"  # not ended yet
+    REACHED = "reached"  # braked within beta of the target
+    COLLIDED = "collided"
+    TIMEOUT = "timeout"  # scenario.time_limit passed
+    PLAN_FAILED = "plan_failed"  # loop.max_plan_failures plans failed in a row
+    LOST = "lost"  # the localiser gave up
+
+
 @dataclass(frozen=True)
 class PlantState:
-    """What a plant reports after a step (ground truth: the loop only logs it)."""
+    """What a plant reports after a step (ground truth: the loop only logs it).
+
+    What other parts consume is a field: the wheel encoders (LIDAR sensing's odometry), the
+    wheel slip (the plants experiment), the plant's own events and the fields it adds to the
+    step record. ``info`` is diagnostics only (set-points, torques, contacts): nothing in the
+    navigator reads it.
+    """
 
     t: float  # [s] simulated time
     pose: np.ndarray  # [m, m, rad] true pose
     velocity: np.ndarray  # [m/s, rad/s] body velocity actually applied (with disturbance)
     collided: bool = False
+    _: KW_ONLY
+    wheel_angle: np.ndarray | None = None  # [rad] (left, right) encoders; None: none
+    wheel_slip: np.ndarray | None = None  # [m/s] (left, right) rim minus ground speed
+    events: tuple[dict[str, Any], ...] = ()  # the plant's events, ``{"event": name, ...}``
+    record: dict[str, Any] = field(default_factory=dict)  # added to the step record (link_*)
     info: dict[str, Any] = field(default_factory=dict)
 
 

@@ -15,3 +15,7 @@ def write_toml(tmp_path):
         return path
 
     return _write
+
+
+# a bug in mjnav raises in the tests instead of ending in a logged safe stop (mjnav.errors.strict)
+os.environ.setdefault("MJNAV_STRICT", "1")

@@ -4,9 +4,9 @@ beam, the robot never sees itself, noise, dropout, no-return flag, fov, max rang
 import numpy as np
 import pytest
 
+from mjnav.build import build_plant
 from mjnav.config import config_from_dict
 from mjnav.disturbance import Disturbance
-from mjnav.plants.mujoco import MujocoPlant
 from mjnav.sensing.lidar import Beacon, Lidar, beam_angles
 from mjnav.sim import mujoco
 
@@ -28,7 +28,7 @@ def setup(lidar=None, obstacles=True, pose=POSE):
         "sensing": {"lidar": {"noise": 0.0, "dropout": 0.0, **(lidar or {})}},
     }
     cfg = config_from_dict(raw)
-    plant = MujocoPlant(cfg, Disturbance(cfg.disturbance, np.random.default_rng(0)))
+    plant = build_plant(cfg, Disturbance(cfg.disturbance, np.random.default_rng(0)))
     plant.reset(np.asarray(pose, float))
     lid = Lidar(plant.model, plant.data, cfg.sensing.lidar, np.random.default_rng(1))
     return plant, lid, cfg

@@ -7,21 +7,20 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from mjnav.build import build_lidar_sensing, build_navigator, component_rngs
+from mjnav.build import build_lidar_sensing, build_navigator, build_plant, component_rngs
 from mjnav.cli import main
 from mjnav.config import load_config
 from mjnav.disturbance import Disturbance
 from mjnav.errors import LocalizationLost
 from mjnav.loop import run_episode
 from mjnav.metrics import run_metrics
-from mjnav.plants.mujoco import MujocoPlant
 from mjnav.sensing.obstacles import cluster, fit_circle
 from mjnav.world import World
 
 
 def sensing_on(scenario="paper-indoor", overrides=(), seed=0):
     cfg = load_config(scenario, ["sensing.kind=lidar", *overrides])
-    plant = MujocoPlant(cfg, Disturbance(cfg.disturbance, np.random.default_rng(seed)))
+    plant = build_plant(cfg, Disturbance(cfg.disturbance, np.random.default_rng(seed)))
     world = World(cfg.world)
     return (
         cfg,

@@ -12,10 +12,11 @@ import numpy as np
 import pytest
 import serial
 
+from mjnav.build import build_plant
 from mjnav.config import load_config
 from mjnav.disturbance import Disturbance
 from mjnav.link import protocol as p
-from mjnav.plants.serial import Emulator, SerialPlant
+from mjnav.plants.serial import Emulator
 
 
 def _cfg(*extra: str):
@@ -23,7 +24,7 @@ def _cfg(*extra: str):
 
 
 def _plant(cfg, port=None):
-    return SerialPlant(cfg, Disturbance(cfg.disturbance, np.random.default_rng(0)), port=port)
+    return build_plant(cfg, Disturbance(cfg.disturbance, np.random.default_rng(0)), port=port)
 
 
 @pytest.fixture
@@ -74,27 +75,27 @@ def test_host_records_fault_and_reconnects_to_restarted_emulator(emulators, tmp_
         s = plant.reset(np.zeros(3))
         for _ in range(10):
             s = plant.step(np.array([0.3, 0.0]))
-        assert s.info["link_ok"] and s.pose[0] > 0.05
+        assert s.record["link_ok"] and s.pose[0] > 0.05
         emulators[0].stop()  # closes the pty master: an unplug
         events = []
         for _ in range(20):
             s = plant.step(np.array([0.3, 0.0]))
-            events += [e["event"] for e in s.info["events"]]
+            events += [e["event"] for e in s.events]
             if "link_fault" in events:
                 break
-        assert "link_fault" in events and not s.info["link_ok"]
+        assert "link_fault" in events and not s.record["link_ok"]
         emulators.append(Emulator(cfg, link=link))
         t0 = time.monotonic()
         while time.monotonic() - t0 < 8.0:
             s = plant.step(np.array([0.3, 0.0]))
-            events += [e["event"] for e in s.info["events"]]
-            if s.info["link_ok"]:
+            events += [e["event"] for e in s.events]
+            if s.record["link_ok"]:
                 break
-        assert "link_reconnected" in events and s.info["link_ok"]
-        frames = s.info["link_frames"]
+        assert "link_reconnected" in events and s.record["link_ok"]
+        frames = s.record["link_frames"]
         for _ in range(5):
             s = plant.step(np.array([0.3, 0.0]))
-        assert s.info["link_frames"] >= frames + 20  # telemetry and truth flow again
+        assert s.record["link_frames"] >= frames + 20  # telemetry and truth flow again
         summary = plant.link_summary()
         assert summary["faults"] >= 1 and summary["reconnects"] >= 1
     finally:
@@ -336,7 +337,7 @@ def test_a_real_vehicle_is_never_steered_by_truth_it_does_not_send():
     import threading
 
     from mjnav.errors import UserError
-    from mjnav.link.vehicle import open_pty
+    from mjnav.plants.vehicle_sim import open_pty
 
     master, slave, name = open_pty(None)
     stop = threading.Event()

@@ -129,7 +129,8 @@ def test_world_compiles_and_steps_10_s_of_random_commands_without_warnings(scena
         assert m.geom_group[g] == 0 and m.geom_conaffinity[g] == BIT_OBSTACLE
     assert all(m.geom_group[g] == 3 for g in wm.robot_collision_geoms)
     assert m.geom(robot_name("footprint")).id in wm.robot_collision_geoms
-    plant = MujocoPlant(cfg, Disturbance(cfg.disturbance, np.random.default_rng(1)), world_model=wm)
+    dist = Disturbance(cfg.disturbance, np.random.default_rng(1))
+    plant = MujocoPlant(wm, cfg.robot, cfg.plant.mujoco, cfg.loop.control_period, dist)
     plant.reset(np.asarray(cfg.world.start))
     rng = np.random.default_rng(0)
     for _ in range(100):  # random (v, omega) for 10 s, through the firmware

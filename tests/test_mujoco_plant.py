@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from helpers import TINY
 
-from mjnav.build import build_navigator, check_available
+from mjnav.build import build_navigator, build_plant, check_available
 from mjnav.cli import main
 from mjnav.config import load_config
 from mjnav.disturbance import Disturbance
@@ -13,7 +13,6 @@ from mjnav.errors import ConfigError
 from mjnav.loop import STOPPED_SPEED, run_episode
 from mjnav.metrics import run_metrics
 from mjnav.plants.kinematic import KinematicPlant
-from mjnav.plants.mujoco import MujocoPlant
 from mjnav.world import World
 
 OPEN = [  # a large empty arena: nothing to hit
@@ -25,7 +24,7 @@ OPEN = [  # a large empty arena: nothing to hit
 
 def plant_for(overrides=(), scenario="paper-static", seed=0):
     cfg = load_config(scenario, [*OPEN, *overrides] if scenario == "paper-static" else overrides)
-    return MujocoPlant(cfg, Disturbance(cfg.disturbance, np.random.default_rng(seed))), cfg
+    return build_plant(cfg, Disturbance(cfg.disturbance, np.random.default_rng(seed))), cfg
 
 
 def test_straight_command_drifts_less_than_a_tenth_of_a_degree_over_2_m():
@@ -115,7 +114,7 @@ def test_collision_comes_from_contacts_and_agrees_with_the_footprint_check():
         "paper-static",
         ["world.start=[0.0, 2.2, 0.0]", "world.target.position=[4.0, 2.2]", 'plant.kind="mujoco"'],
     )
-    plant = MujocoPlant(cfg, Disturbance(cfg.disturbance, np.random.default_rng(0)))
+    plant = build_plant(cfg, Disturbance(cfg.disturbance, np.random.default_rng(0)))
     world = World(cfg.world)
     plant.reset(np.asarray(cfg.world.start))
     contact_k = footprint_k = None
@@ -144,7 +143,7 @@ def test_collision_with_a_wall_ends_the_run():
             "tracker.pid.kd_heading=0.0",
         ],
     )
-    plant = MujocoPlant(cfg, Disturbance(cfg.disturbance, np.random.default_rng(0)))
+    plant = build_plant(cfg, Disturbance(cfg.disturbance, np.random.default_rng(0)))
     plant.reset(np.asarray(cfg.world.start))
     for _ in range(30):
         st = plant.step(np.array([0.5, 0.0]))

@@ -7,7 +7,8 @@ import pytest
 
 from mjnav.build import build_navigator
 from mjnav.config import LearningConfig, NMPCConfig, RobotConfig, load_config
-from mjnav.control.nmpc import N_DIST, NMPCProblem, NMPCTracker, terminal_matrix
+from mjnav.control.nmpc import NMPCProblem, NMPCTracker, terminal_matrix
+from mjnav.control.nmpc.problem import N_DIST
 from mjnav.disturbance import Disturbance
 from mjnav.loop import run_episode
 from mjnav.metrics import run_metrics
@@ -280,7 +281,9 @@ def test_starved_from_the_start_stops_at_once():
 
 
 def test_solver_exception_never_leaves_track(monkeypatch):
+    """CasADi's own error is a failed solve (the ladder), strict or not."""
     tracker = NMPCTracker(NMPCConfig(), NO_LEARNING, ROBOT, DT)
+    assert tracker.strict  # the suite runs with MJNAV_STRICT=1 (conftest.py)
 
     def boom(**kwargs):
         raise RuntimeError("Error in Function::call for 'nmpc' [FatropInterface]: boom")
@@ -289,14 +292,30 @@ def test_solver_exception_never_leaves_track(monkeypatch):
     c = tracker.track(np.zeros(3), 0.0, straight_plan())
     assert c.brake and c.replan and c.info["status"] == "exception"
     assert c.events[0]["event"] == "nmpc_safe_stop"
+    assert c.events[0]["verdict"] == "error"
     assert "boom" in c.events[0]["error"]
 
+
+def test_a_bug_raises_when_strict_and_is_a_safe_stop_otherwise(monkeypatch):
     def crash(*args, **kwargs):
         raise ValueError("a bug outside the solver")
 
+    monkeypatch.setenv("MJNAV_STRICT", "1")
+    tracker = NMPCTracker(NMPCConfig(), NO_LEARNING, ROBOT, DT)
+    monkeypatch.setattr(tracker, "_track", crash)
+    with pytest.raises(ValueError, match=r"^a bug outside the solver$"):
+        tracker.track(np.zeros(3), 0.1, straight_plan())
+
+    monkeypatch.setenv("MJNAV_STRICT", "0")
+    tracker = NMPCTracker(NMPCConfig(), NO_LEARNING, ROBOT, DT)
     monkeypatch.setattr(tracker, "_track", crash)
     c = tracker.track(np.zeros(3), 0.1, straight_plan())
-    assert c.brake and c.events[0]["reason"] == "exception"
+    assert c.brake and c.replan and c.info["rung"] == "safe_stop"
+    assert c.events[0] == {
+        "event": "nmpc_safe_stop",
+        "reason": "exception",
+        "error": "ValueError: a bug outside the solver",
+    }
 
 
 # ------------------------------------------------------------------ closed loop

@@ -71,18 +71,20 @@ def test_no_scans_stop_the_run_after_the_scan_timeout():
     """A LIDAR that stops sending (dead sensor, scans lost on the link) is a LocalizationLost
     after sensing.localization.scan_timeout, not a robot driving on odometry alone."""
     from mjnav.errors import LocalizationLost
+    from mjnav.sensing.base import Sensors
     from mjnav.sensing.lidar_sensing import LidarSensing
     from mjnav.types import PlantState
 
     cfg = load_config("paper-indoor", ['plant.kind="serial"', 'sensing.kind="lidar"'])
     world = World(cfg.world)
     lidar = LinkLidar(cfg.sensing.lidar, lambda: None, (0.0, 0.0))
+    sensors = Sensors(lidar, MapGoal(world), wheel_radius=0.05, half_track=0.2)
     sensing = LidarSensing(
-        cfg, world, lidar, MapGoal(world), np.random.default_rng(0),
-        wheel_radius=0.05, half_track=0.2,
+        cfg.sensing, world, sensors, np.random.default_rng(0),
+        robot_radius=cfg.robot.radius, start=cfg.world.start,
     )  # fmt: skip
-    info = {"wheel_angle": [0.0, 0.0]}
+    enc = np.zeros(2)
     for k in range(11):  # 0 .. 1.0 s: within the timeout
-        sensing.sense(PlantState(0.1 * k, np.full(3, np.nan), np.zeros(2), False, dict(info)))
+        sensing.sense(PlantState(0.1 * k, np.full(3, np.nan), np.zeros(2), wheel_angle=enc))
     with pytest.raises(LocalizationLost, match=r"^no new LIDAR scan for 1\.10 s \(sensing\.loc"):
-        sensing.sense(PlantState(1.1, np.full(3, np.nan), np.zeros(2), False, dict(info)))
+        sensing.sense(PlantState(1.1, np.full(3, np.nan), np.zeros(2), wheel_angle=enc))

@@ -46,12 +46,16 @@ COLUMNS = (  # (key in a row, header, format)
 
 
 class SlipMeter:
-    """Wraps a plant and keeps the mean |wheel slip| of its steps (the plant is unchanged)."""
+    """Wraps a plant and keeps the mean |wheel slip| of its steps (the plant is unchanged;
+    everything else is the plant's own: sensors, link, name)."""
 
     def __init__(self, plant: Any) -> None:
         self.plant = plant
         self.dt = plant.dt
         self.slips: list[float] = []
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.plant, name)
 
     def reset(self, pose: np.ndarray) -> PlantState:
         self.slips = []
@@ -59,7 +63,8 @@ class SlipMeter:
 
     def step(self, u: np.ndarray, brake: bool = False) -> PlantState:
         state = self.plant.step(u, brake)
-        self.slips.append(float(np.mean(np.abs(state.info.get("slip", [0.0, 0.0])))))
+        slip = state.wheel_slip if state.wheel_slip is not None else np.zeros(2)
+        self.slips.append(float(np.mean(np.abs(slip))))
         return state
 
     def close(self) -> None:

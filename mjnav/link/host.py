@@ -29,7 +29,7 @@ import numpy as np
 from mjnav.config import SerialConfig
 from mjnav.link import protocol as p
 from mjnav.link.framelog import FrameLog
-from mjnav.link.vehicle import PERIOD, WARMUP, period_stats, realtime_priority
+from mjnav.link.timing import PERIOD, WARMUP, period_stats, realtime_priority
 
 BACKOFF = (0.1, 2.0)  # [s] first and largest reconnection delay
 DECODE_GUARD = 0.005  # [s] bytes read closer than this to a send deadline wait until after it

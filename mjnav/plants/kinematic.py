@@ -6,6 +6,7 @@ import numpy as np
 
 from mjnav.config import RobotConfig
 from mjnav.disturbance import Disturbance
+from mjnav.plants.base import Plant
 from mjnav.types import PlantState, wrap_angle
 from mjnav.world import World
 
@@ -45,8 +46,11 @@ def wheel_setpoints(body: np.ndarray, half_track: float, wheel_radius: float) ->
     return np.array([v - half_track * w, v + half_track * w]) / wheel_radius
 
 
-class KinematicPlant:
-    """Explicit-Euler unicycle (eq. 52) stepped at the control period ``dt`` [s]."""
+class KinematicPlant(Plant):
+    """Explicit-Euler unicycle (eq. 52) stepped at the control period ``dt`` [s]; it has no
+    wheels to encode (``wheel_angle`` None) and no sensors for localisation."""
+
+    name = "kinematic"
 
     def __init__(
         self, robot: RobotConfig, world: World, disturbance: Disturbance, dt: float
@@ -82,7 +86,7 @@ class KinematicPlant:
         )
         self._t = round(self._t + self.dt, 9)
         return PlantState(
-            self._t, self._pose.copy(), vel, self._collided(), {"disturbance": noise.tolist()}
+            self._t, self._pose.copy(), vel, self._collided(), info={"disturbance": noise.tolist()}
         )
 
     def close(self) -> None:

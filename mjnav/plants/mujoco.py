@@ -31,10 +31,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjnav.config import Config
+from mjnav.config import Config, LidarConfig, MujocoConfig, RobotConfig
 from mjnav.disturbance import Disturbance
 from mjnav.errors import ConfigError
+from mjnav.plants.base import Plant
 from mjnav.plants.kinematic import applied_command, wheel_setpoints
+from mjnav.sensing.base import Sensors
 from mjnav.sim import mujoco
 from mjnav.sim.world_model import WorldModel, build_world, robot_name
 from mjnav.types import PlantState
@@ -104,23 +106,32 @@ class FrameLog:
             self.next_t = len(self.times) / self.fps
 
 
-class MujocoPlant:
-    """The diffbot in the scenario's MuJoCo world, behind the `Plant` interface."""
+class MujocoPlant(Plant):
+    """The diffbot in the scenario's MuJoCo world, behind the `Plant` interface.
 
+    ``world_model`` is the compiled world (`mjnav.sim.world_model.build_world`), checked
+    against the configuration by `check_config`; ``mujoco`` the firmware's wheel loop.
+    """
+
+    name = "mujoco"
     HELD_TICKS = 25  # wheel periods (0.5 s at 50 Hz) out of the integral band clear it
 
     def __init__(
-        self, cfg: Config, disturbance: Disturbance, *, world_model: WorldModel | None = None
+        self,
+        world_model: WorldModel,
+        robot: RobotConfig,
+        mujoco_cfg: MujocoConfig,
+        control_period: float,
+        disturbance: Disturbance,
     ) -> None:
-        self.cfg = cfg
-        self.robot = cfg.robot
+        self.robot = robot
         self.disturbance = disturbance
-        self.wm = check_config(cfg, world_model)
+        self.wm = world_model
         self.world = self.wm.world
         self.model = self.wm.model
         self.data = mujoco.MjData(self.model)
-        self.dt = cfg.loop.control_period
-        m, mj = self.model, cfg.plant.mujoco
+        self.dt = control_period
+        m, mj = self.model, mujoco_cfg
         self.timestep = float(m.opt.timestep)
         self.substeps = _whole_multiple(mj.wheel_loop_period, self.timestep)
         self.ticks = _whole_multiple(self.dt, mj.wheel_loop_period)
@@ -198,6 +209,20 @@ class MujocoPlant:
 
     def close(self) -> None:
         pass
+
+    def sensors(
+        self, lidar: LidarConfig, beacon_noise: tuple[float, float], rng: np.random.Generator
+    ) -> Sensors:
+        """The raycast LIDAR on the diffbot's ``lidar`` site and the target beacon, sharing
+        ``rng`` (the sensing stream)."""
+        from mjnav.sensing.lidar import Beacon, Lidar
+
+        return Sensors(
+            Lidar(self.model, self.data, lidar, rng),
+            Beacon(self.model, self.data, beacon_noise, rng),
+            wheel_radius=self.wm.wheel_radius,
+            half_track=self.wm.half_track,
+        )
 
     # ------------------------------------------------------------------ internals
 
@@ -288,12 +313,18 @@ class MujocoPlant:
             "setpoint": body_setpoint.tolist(),  # [m/s, rad/s] incl. velocity disturbance
             "wheel_setpoint": setpoint.tolist(),  # [rad/s] (left, right)
             "wheel_speed": self._wheel_meas.tolist(),  # [rad/s] encoder-measured
-            "wheel_angle": d.sensordata[self._enc].tolist(),  # [rad] encoders (odometry)
             "wheel_torque": d.ctrl[self._act].tolist(),  # [N m]
-            "slip": (wheel * self.r - ground).tolist(),  # [m/s] rim minus ground, per wheel
             "lateral_speed": lateral,  # [m/s] sideways skid of the base
             "gyro_z": float(d.sensordata[self._gyro + 2]),  # [rad/s]
             "contacts": [self.wm.geom_label(g) for g in contacts],
             "footprint_collided": bool(clearance < self.robot.radius),
         }
-        return PlantState(self.t, pose, np.array([v, w]), collided, out)
+        return PlantState(
+            self.t,
+            pose,
+            np.array([v, w]),
+            collided,
+            wheel_angle=d.sensordata[self._enc].copy(),  # [rad] encoders (odometry)
+            wheel_slip=wheel * self.r - ground,  # [m/s] rim minus ground, per wheel
+            info=out,
+        )

@@ -34,21 +34,24 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from mjnav.config import Config, LidarConfig, config_to_dict
+from mjnav.config import Config, LidarConfig, RobotConfig, SerialConfig, config_to_dict
 from mjnav.disturbance import Disturbance
 from mjnav.errors import UserError
 from mjnav.link import protocol as p
 from mjnav.link.host import run_link
-from mjnav.link.vehicle import PERIOD
+from mjnav.link.timing import PERIOD
+from mjnav.plants.base import Plant
 from mjnav.plants.kinematic import applied_command, wheel_setpoints
+from mjnav.sensing.base import Sensors
 from mjnav.sensing.lidar import SITE as LIDAR_SITE
 from mjnav.sensing.remote import LinkLidar
-from mjnav.sim.world_model import robot_name
+from mjnav.sim.world_model import WorldModel, robot_name
 from mjnav.types import PlantState
 
 
@@ -67,7 +70,7 @@ class Emulator:
         cfg_file = self.dir / "config.json"
         cfg_file.write_text(json.dumps(config_to_dict(cfg)))
         self.log = log or self.dir / "vehicle.log"
-        cmd = [sys.executable, "-m", "mjnav.link.vehicle", "--pty", "--config", str(cfg_file)]
+        cmd = [sys.executable, "-m", "mjnav.plants.vehicle_sim", "--pty", "--config", str(cfg_file)]
         cmd += ["--log", str(self.log), "--exit-with-parent", *extra]
         if link is not None:
             cmd += ["--link", str(link)]
@@ -97,38 +100,58 @@ class Emulator:
         return [json.loads(line) for line in self.log.read_text().splitlines() if line]
 
 
-class SerialPlant:
-    """The vehicle at the other end of a serial link."""
+@dataclass(frozen=True)
+class VehicleGeometry:
+    """What the host needs of the vehicle's build: eqs. 49-50 and where its LIDAR sits."""
+
+    wheel_radius: float  # [m]
+    half_track: float  # [m] b
+    lidar_offset: tuple[float, float]  # [m] LIDAR in the base frame (x forward, y left)
+
+
+def diffbot_geometry(wm: WorldModel) -> VehicleGeometry:
+    """The geometry of models/diffbot, as the emulator's vehicle has it."""
+    site = wm.model.site(robot_name(LIDAR_SITE)).id  # the vehicle's LIDAR mount
+    offset = (float(wm.model.site_pos[site][0]), float(wm.model.site_pos[site][1]))
+    return VehicleGeometry(wm.wheel_radius, wm.half_track, offset)
+
+
+class SerialPlant(Plant):
+    """The vehicle at the other end of a serial link (``url``); ``emulator``, if given, is the
+    `Emulator` behind it, which the plant stops on `close`. ``needs_truth``: the navigator
+    steers by ground truth, which only the emulator sends (a real vehicle is refused)."""
+
+    name = "serial"
 
     def __init__(
-        self, cfg: Config, disturbance: Disturbance, *, port: str | None = None, seed: int = 0
+        self,
+        serial_cfg: SerialConfig,
+        robot: RobotConfig,
+        control_period: float,
+        disturbance: Disturbance,
+        *,
+        url: str,
+        geometry: VehicleGeometry,
+        emulator: Emulator | None = None,
+        needs_truth: bool = True,
     ) -> None:
-        """``seed``: of the draws in the emulator the plant starts when no port is given."""
-        from mjnav.plants.mujoco import check_config  # geometry: the diffbot's wheels
-
+        self.emulator = emulator
+        self._running = False
         if disturbance.active and disturbance.enters == "state":
+            self.close()
             raise UserError(
                 "disturbance.enters = state: not possible over the link (the vehicle is real); "
                 "use velocity"
             )
-        wm = check_config(cfg)
-        self.cfg, self.robot, self.disturbance = cfg, cfg.robot, disturbance
-        self.b, self.r = wm.half_track, wm.wheel_radius
-        site = wm.model.site(robot_name(LIDAR_SITE)).id  # the vehicle's LIDAR mount
-        self.lidar_offset = (float(wm.model.site_pos[site][0]), float(wm.model.site_pos[site][1]))
+        self.serial_cfg, self.robot, self.disturbance = serial_cfg, robot, disturbance
+        self.needs_truth = needs_truth
+        self.b, self.r = geometry.half_track, geometry.wheel_radius
+        self.lidar_offset = geometry.lidar_offset
         self._scan: tuple[float, p.Scan, np.ndarray] | None = None
         self._motor_fault = False
-        self.dt = cfg.loop.control_period
-        sc = cfg.plant.serial
+        self.dt = control_period
+        sc = serial_cfg
         self.timeout = sc.timeout
-        url = port if port is not None else sc.port
-        self.emulator: Emulator | None = None
-        if not url:
-            extra = ("--seed", str(seed))
-            if sc.emulator_corrupt:
-                extra += ("--corrupt", f"{sc.emulator_corrupt}")
-            self.emulator = Emulator(cfg, extra=extra)
-            url = self.emulator.port
         self.url = url
         ctx = mp.get_context("spawn")
         self._setpoint = ctx.Array("d", 2, lock=False)
@@ -189,7 +212,7 @@ class SerialPlant:
             rejects = s.get("crc_rejects", 0) + s.get("framing_rejects", 0)
             hint = (
                 f" ({rejects} frames rejected: a damaged line, or a vehicle that does not use "
-                f"plant.serial.fec = {self.cfg.plant.serial.fec})"
+                f"plant.serial.fec = {self.serial_cfg.fec})"
                 if rejects > 1  # the first piece after opening is always a partial frame
                 else ""
             )
@@ -197,7 +220,7 @@ class SerialPlant:
                 f"--port {self.url}: no telemetry from the vehicle within {4 * self.timeout:g} s"
                 + hint
             )
-        if not self._tel.status & p.SIM_ONLY and self.cfg.sensing.kind == "truth":
+        if not self._tel.status & p.SIM_ONLY and self.needs_truth:
             self._end_link()  # a real vehicle: there is no ground truth to steer by
             raise UserError(
                 f"--sensing truth: the vehicle at --port {self.url} is not the emulator and sends "
@@ -208,10 +231,18 @@ class SerialPlant:
         self._scan = None  # scans from before the run are not this run's
         return self._state(np.zeros(2), np.zeros(2))
 
-    def link_lidar(self, cfg: LidarConfig) -> LinkLidar:
-        """The vehicle's LIDAR as its scans arrive over the link (``sensing.kind = lidar``;
-        the emulator sends them when its configuration asks for LIDAR sensing)."""
-        return LinkLidar(cfg, lambda: self._scan, self.lidar_offset)
+    def sensors(
+        self, lidar: LidarConfig, beacon_noise: tuple[float, float], rng: np.random.Generator
+    ) -> Sensors:
+        """The vehicle's LIDAR as its scans arrive over the link (``sensing.kind = lidar``; the
+        emulator sends them when its configuration asks for LIDAR sensing); no target sensor
+        (no beacon at the far end of a cable: the target is where the map puts it)."""
+        return Sensors(
+            LinkLidar(lidar, lambda: self._scan, self.lidar_offset),
+            None,
+            wheel_radius=self.r,
+            half_track=self.b,
+        )
 
     def step(self, u: np.ndarray, brake: bool = False) -> PlantState:
         noise = self.disturbance.sample()
@@ -341,9 +372,10 @@ class SerialPlant:
             **(info or {}),
             "setpoint": body.tolist(),
             "wheel_setpoint": setpoint.tolist(),
-            "wheel_angle": self._angle.tolist(),
             "wheel_speed": [tel.speed_left, tel.speed_right] if tel else [0.0, 0.0],
             "gyro_z": tel.gyro_z if tel else 0.0,
+        }
+        record = {
             "link_ok": self._healthy,
             "link_watchdog": bool(tel and tel.status & p.WATCHDOG_TRIPPED),
             "link_motor_fault": self._motor_fault,
@@ -351,11 +383,19 @@ class SerialPlant:
             "link_frames": self._frames,
             "link_time": time.monotonic() - self._t0,
             "link_overruns": self._overruns,
-            "events": events,
         }
         if truth is not None:  # SimTruth: the emulator's ground truth, for the record only
             pose = np.array([truth.x, truth.y, truth.theta], dtype=float)
             vel = np.array([truth.v, truth.omega], dtype=float)
         else:
             pose, vel = np.full(3, np.nan), np.zeros(2)
-        return PlantState(round(self._k * self.dt, 9), pose, vel, self._collided, out)
+        return PlantState(
+            round(self._k * self.dt, 9),
+            pose,
+            vel,
+            self._collided,
+            wheel_angle=self._angle.copy(),
+            events=tuple(events),
+            record=record,
+            info=out,
+        )

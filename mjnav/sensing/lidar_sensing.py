@@ -1,11 +1,13 @@
 """LIDAR sensing: wheel odometry + LIDAR scan -> particle filter -> pose estimate, scene, y.
 
 Behind the `Sensing` verb: from the plant's state it reads only the time and the wheel
-encoders (``PlantState.info["wheel_angle"]``); the scan and the beacon come from their sensor
-models (`mjnav.sensing.lidar`). The scene is the map's static obstacles (known in advance, as
-the map is) plus the circles detected in the scan; the target is where the beacon's range and
-bearing put it from the estimated pose; y of eq. 53 is measured from the estimate against that
-scene. Nothing here reads the simulator's pose or its moving obstacles.
+encoders (``PlantState.wheel_angle``); the scan and the target come from the plant's sensors
+(`Plant.sensors`: the raycast LIDAR and the beacon of `mjnav.sensing.lidar`, or the vehicle's
+scans over the link, with the target where the map puts it, `mjnav.sensing.remote`). The
+scene is the map's static obstacles (known in advance, as the map is) plus the circles
+detected in the scan; the target is where the beacon's range and bearing put it from the
+estimated pose; y of eq. 53 is measured from the estimate against that scene. Nothing here
+reads the simulator's pose or its moving obstacles.
 
 ``info`` (logged as ``sensing_*`` in every step record) carries the filter's health: effective
 sample size, particle count, mean beam likelihood, the "lost" flag, and the time taken.
@@ -19,14 +21,15 @@ from typing import Any
 
 import numpy as np
 
-from mjnav.config import Config
+from mjnav.config import SensingConfig
 from mjnav.errors import LocalizationLost
 from mjnav.measurement import measure
-from mjnav.sensing.lidar import Beacon, Lidar, Scan
+from mjnav.sensing.base import Sensors
+from mjnav.sensing.lidar import Scan
 from mjnav.sensing.obstacles import CircleTracker, detect_circles
 from mjnav.sensing.occupancy import build_occupancy
 from mjnav.sensing.particle_filter import ParticleFilter
-from mjnav.sensing.remote import LinkLidar, MapGoal
+from mjnav.sensing.remote import MapGoal
 from mjnav.types import Perception, PlantState, Scene
 from mjnav.world import Shape, World
 
@@ -48,24 +51,29 @@ class LidarSensing:
 
     def __init__(
         self,
-        cfg: Config,
+        sensing: SensingConfig,
         world: World,
-        lidar: Lidar | LinkLidar,
-        beacon: Beacon | MapGoal,
+        sensors: Sensors,
         rng: np.random.Generator,
         *,
-        wheel_radius: float,
-        half_track: float,
+        robot_radius: float,
+        start: tuple[float, float, float],
     ) -> None:
-        loc = cfg.sensing.localization
-        self.cfg, self.loc, self.lidar, self.beacon, self.rng = cfg, loc, lidar, beacon, rng
-        self.max_range = cfg.sensing.max_range
-        self.r, self.b = wheel_radius, half_track
+        """``sensors``: the plant's (`Plant.sensors`); without a target sensor the target is
+        where the map (``world``) puts it. ``start``: the user's guess of the initial pose,
+        known to +- ``localization.initial_xy`` / ``initial_theta``."""
+        loc = sensing.localization
+        lidar = sensors.lidar
+        self.loc, self.lidar, self.rng = loc, lidar, rng
+        self.beacon = sensors.goal if sensors.goal is not None else MapGoal(world)
+        self.start = np.asarray(start, dtype=float)
+        self.max_range = sensing.max_range
+        self.r, self.b = sensors.wheel_radius, sensors.half_track
         self.static: tuple[Shape, ...] = tuple(world.static_obstacles())  # the map
         self.bounds = world.bounds
         self.grid = build_occupancy(self.bounds, self.static, loc.resolution)
         self.pf = ParticleFilter(
-            loc, self.grid, rng, max_range=lidar.cfg.max_range, free_clearance=cfg.robot.radius
+            loc, self.grid, rng, max_range=lidar.cfg.max_range, free_clearance=robot_radius
         )
         self.full_circle = lidar.cfg.fov >= 2 * np.pi - 1e-9
         self.tracker = CircleTracker()
@@ -173,17 +181,16 @@ class LidarSensing:
     def _start(self) -> None:
         loc = self.loc
         err = np.array([loc.initial_xy, loc.initial_xy, loc.initial_theta])
-        start = np.asarray(self.cfg.world.start, dtype=float)
-        prior = start + self.rng.uniform(-1.0, 1.0, 3) * err  # the user's imprecise guess
+        prior = self.start + self.rng.uniform(-1.0, 1.0, 3) * err  # the user's imprecise guess
         self.pf.init_gaussian(prior, tuple(np.maximum(err, 1e-3)))
         self.lidar.reset()
         self._scan_t = -np.inf
         self._t_start: float | None = None
 
     def _encoders(self, state: PlantState) -> np.ndarray:
-        if "wheel_angle" not in state.info:
-            raise ValueError("sensing.kind = lidar needs wheel encoders (plant.kind = mujoco)")
-        return np.asarray(state.info["wheel_angle"], dtype=float)  # (left, right) [rad]
+        if state.wheel_angle is None:  # a plant whose sensors() promised encoders it lacks
+            raise TypeError("LidarSensing: the plant's state has no wheel_angle (encoders)")
+        return np.asarray(state.wheel_angle, dtype=float)  # (left, right) [rad]
 
     def _odometry(self, enc: np.ndarray) -> tuple[float, float]:
         """Arc length [m] and turn [rad] from the last encoder reading to ``enc`` [rad] (left,

@@ -328,9 +328,8 @@ def sensing_times(
     """LIDAR scan (``mj_multiRay``) and one particle-filter step (prediction, likelihood-field
     weighting of ``beams`` beams, resampling forced every repeat) from the scenario's start,
     and the same scan as a Python loop of ``mj_ray`` (the baseline) [ms per repeat]."""
-    from mjnav.build import build_lidar_sensing, component_rngs
+    from mjnav.build import build_lidar_sensing, build_plant, component_rngs
     from mjnav.disturbance import Disturbance
-    from mjnav.plants.mujoco import MujocoPlant
 
     cfg = load_config(
         scenario,
@@ -343,7 +342,7 @@ def sensing_times(
         ],
     )
     rngs = component_rngs(0)
-    plant = MujocoPlant(cfg, Disturbance(cfg.disturbance, rngs["disturbance"]))
+    plant = build_plant(cfg, Disturbance(cfg.disturbance, rngs["disturbance"]))
     sensing = build_lidar_sensing(cfg, World(cfg.world), plant, rngs["sensing"])
     plant.reset(np.asarray(cfg.world.start, float))
     scan_ms, filter_ms, loop_ms = [], [], []

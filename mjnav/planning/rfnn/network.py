@@ -34,6 +34,7 @@ import numpy as np
 from mjnav.config import RFNNConfig
 
 N_IN, N_OUT, N_RULES = 4, 2, 16
+N_W = N_RULES * N_OUT  # 32 weights (eq. 9's a)
 # rule r takes membership rule[r, i] (0 = first centre, 1 = second) of input i
 RULES = np.array([[(r >> (N_IN - 1 - i)) & 1 for i in range(N_IN)] for r in range(N_RULES)])
 # eq. 53 input index of each column of Table 1 under the two readings

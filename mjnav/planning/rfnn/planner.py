@@ -58,10 +58,9 @@ from mjnav.config import RFNNConfig, RobotConfig
 from mjnav.errors import NoValidPath, PlannerTimedOut
 from mjnav.planning.rfnn.ekf import ekf_update_factored
 from mjnav.planning.rfnn.geometry import SceneGeometry
-from mjnav.planning.rfnn.network import N_OUT, N_RULES, RFNN, RULES
+from mjnav.planning.rfnn.network import N_OUT, N_RULES, N_W, RFNN
 from mjnav.types import Plan, Scene, wrap_angle
 
-N_W = N_RULES * N_OUT  # 32 weights
 N_OBS = 3  # observation rows (masked when inactive)
 
 
@@ -130,9 +129,7 @@ class RFNNPlanner:
         self.out_scale = np.asarray(cfg.eta) * np.array([self.v_max, self.w_max])
         self.R = robot.radius + cfg.safe_clearance
         if cfg.backend == "numba":
-            from mjnav.planning.rfnn import fast
-
-            fast.warm_up()  # compile (or load from numba's cache) before the first plan
+            warm_up()  # compile (or load from numba's cache) before the first plan
 
     # ------------------------------------------------------------------ measurement
     def measure(
@@ -328,57 +325,43 @@ class RFNNPlanner:
         return self._rollout_numpy(pose, scene, target, a0, coins, K)
 
     def _rollout_numba(self, pose, scene, target, a0, coins, K) -> Rollout:
-        from mjnav.planning.rfnn import fast
+        from mjnav.planning.rfnn.kernels.geometry import scene_arrays
+        from mjnav.planning.rfnn.kernels.network import network_arrays
+        from mjnav.planning.rfnn.kernels.rollout import RolloutParams, rollout_all, set_threads
 
         cfg, S = self.cfg, self.cfg.starts
         geo = SceneGeometry(scene, cfg.predict_moving, cfg.sweep_lead, cfg.sweep)
-        G = (
-            geo.c.astype(float),
-            geo.v.astype(float),
-            geo.is_box,
-            geo.r.astype(float),
-            geo.h.astype(float),
-            geo.cos,
-            geo.sin,
-            float(cfg.predict_moving),
-            float(geo.lead),
-            bool(geo.sweep),
+        params = RolloutParams(
+            dt=self.dt,
+            speed=self.speed,
+            w_ref=self.w_max,
+            R=self.R,
+            radius=self.robot.radius,
+            threat_distance=cfg.threat_distance,
+            terminal_radius=cfg.terminal_radius,
+            max_range=self.max_range,
+            gamma=self.net.gamma,
+            p0=cfg.p0,
+            q=cfg.q_ekf,
+            v_max=self.v_max,
+            w_max=self.w_max,
+            scale_v=float(self.out_scale[0]),
+            scale_w=float(self.out_scale[1]),
+            updates=int(cfg.updates_per_step),
         )
-        params = (
-            self.dt,
-            self.speed,
-            self.w_max,
-            self.R,
-            self.robot.radius,
-            cfg.threat_distance,
-            cfg.terminal_radius,
-            self.max_range,
-            self.net.gamma,
-            cfg.p0,
-            cfg.q_ekf,
-            self.v_max,
-            self.w_max,
-            float(self.out_scale[0]),
-            float(self.out_scale[1]),
-            int(cfg.updates_per_step),
-        )
-        consequent = {"sum": 0, "sum_abs": 1, "constant": 2}[self.net.consequent]
         bounds = np.asarray(scene.bounds, dtype=float)
-        args = (
-            G,
+        set_threads()  # fewer threads on a busy machine: the same result, sooner
+        st, cm, yy, ww, steps, reached, collided = rollout_all(
+            pose,
+            target,
+            a0,
+            coins,
+            (S + 1) // 2,
+            scene_arrays(geo),
             bounds,
             params,
-            self.net.centers,
-            self.net.sigma,
-            self.net.lo,
-            self.net.hi,
-            self.net.eta,
-            RULES,
-            consequent,
-        )
-        fast.set_threads()  # fewer threads on a busy machine: the same result, sooner
-        st, cm, yy, ww, steps, reached, collided = fast.rollout_all(
-            pose, target, a0, coins, (S + 1) // 2, *args, K
+            network_arrays(self.net),
+            K,
         )
         n = int(steps.max())
         return Rollout(
@@ -499,3 +482,28 @@ class RFNNPlanner:
                 "weights": ro.weights[: n + 1, best],
             },
         )
+
+
+_WARM = [False]
+
+
+def warm_up() -> None:
+    """Compile the numba rollout once per process (numba caches it on disk after the first
+    time), so that no plan pays for compilation inside its time budget (eq. 17)."""
+    if _WARM[0]:
+        return
+    from mjnav.config import RobotConfig
+    from mjnav.world import Shape
+
+    cfg = RFNNConfig(starts=2, max_steps=3, backend="numpy")
+    planner = RFNNPlanner(cfg, RobotConfig(), 0.2, 10.0, np.random.default_rng(0))
+    planner.cfg = RFNNConfig(starts=2, max_steps=3, backend="numba")
+    scene = Scene(
+        0.0,
+        np.array([3.0, 0.0]),
+        (Shape("circle", 1.5, 0.5, radius=0.3), Shape("box", 1.5, -1.0, hx=0.2, hy=0.2)),
+        (-2.0, 5.0, -2.0, 2.0),
+        np.zeros((2, 2)),
+    )
+    planner.rollout(np.zeros(3), scene)
+    _WARM[0] = True

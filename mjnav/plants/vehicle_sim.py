@@ -31,24 +31,8 @@ from mjnav.config import Config, config_from_dict, load_config
 from mjnav.errors import UserError
 from mjnav.link import protocol as p
 from mjnav.link.framelog import FrameLog
+from mjnav.link.timing import NOMINAL, PERIOD, WARMUP, WATCHDOG, period_stats, realtime_priority
 from mjnav.sensing.remote import message_from_scan
-
-PERIOD = 0.02  # [s] wheel loop and telemetry (50 Hz)
-WATCHDOG = 0.2  # [s] motors stop this long after the last valid Command
-NOMINAL = 0.02  # [s] the host's command period, for the jitter statistic
-WARMUP = 50  # [-] intervals left out of the period statistics (the first second of a link)
-
-
-def period_stats(times: list[float], nominal: float = NOMINAL) -> dict[str, float]:
-    """Mean period and the 99th percentile of |period - nominal| [s] of arrival/send times."""
-    if len(times) < 2:
-        return {"period_mean": math.nan, "period_p99_jitter": math.nan, "period_count": 0}
-    dt = np.diff(np.asarray(times))
-    return {
-        "period_mean": float(dt.mean()),
-        "period_p99_jitter": float(np.percentile(np.abs(dt - nominal), 99)),
-        "period_count": int(dt.size),
-    }
 
 
 class _FdPort:
@@ -99,14 +83,16 @@ class VehicleEmulator:
         seed: int | np.random.SeedSequence = 0,
     ) -> None:
         from mjnav.disturbance import Disturbance
-        from mjnav.plants.mujoco import MujocoPlant
+        from mjnav.plants.mujoco import MujocoPlant, check_config
 
         self.cfg = cfg
         # the disturbance enters on the host (the set-point it sends), never here
         nodist = Disturbance(
             type(cfg.disturbance)(model="none"), np.random.default_rng(0)
         )  # draws nothing
-        self.plant = MujocoPlant(cfg, nodist)
+        self.plant = MujocoPlant(
+            check_config(cfg), cfg.robot, cfg.plant.mujoco, cfg.loop.control_period, nodist
+        )
         self.plant.reset(np.asarray(cfg.world.start, dtype=float))
         self.lidar = None  # the vehicle's LIDAR, streamed when the host localises from scans
         if cfg.sensing.kind == "lidar":
@@ -278,26 +264,6 @@ class VehicleEmulator:
             **period_stats(self.arrivals),
             off_by_1ms=[[int(i), float(dt[i])] for i in late[:50]],
         )
-
-
-def realtime_priority() -> str:
-    """Ask for SCHED_FIFO (what ros2_control asks for its loops), else a higher nice, and keep
-    the garbage collector out of the 20 ms loop. Returns what was granted."""
-    import gc
-
-    gc.collect()
-    gc.freeze()
-    gc.disable()  # the loops allocate little; a full collection would cost a deadline
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
-        return "SCHED_FIFO"
-    except (OSError, AttributeError):
-        pass
-    try:
-        os.nice(-10)
-        return "nice -10"
-    except OSError:
-        return "normal"
 
 
 def _int32(n: int) -> int:

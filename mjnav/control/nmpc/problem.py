@@ -1,11 +1,5 @@
-"""Tube NMPC tracker (section 3.2.1, eqs. 20-25; section 4.2, eqs. 43-48) with the learned
-disturbance of `mjnav.control.ilc` in its prediction model.
-
-The optimal control problem is stated once (`NMPCProblem`, a CasADi ``nlpsol``) and re-solved
-every control step with new parameters: the initial state, the previous input, the reference
-states and commands over the horizon (the plan interpolated at the NMPC step with
-`Plan.state_at` / `Plan.command_at`, the "tightened Z, V" of section 3.2.1), the disturbance
-estimate and the nearest obstacles.
+"""The tube NMPC's optimal control problem (eqs. 20-25), stated once in CasADi (`NMPCProblem`,
+a ``nlpsol``) and re-solved every control step with new parameters.
 
 Model (eq. 52 plus the estimate, eq. 26): with ``A(theta) = [[cos, 0], [sin, 0], [0, 1]]``,
 
@@ -51,42 +45,35 @@ is ``e_r' P e_r`` for a lateral offset ``e_r = [0, tube_radius, 0]``: the J_min 
 displaced laterally by ``tube_radius`` from a straight reference at ``design_speed`` (exactly,
 for the linearised unconstrained problem), so "in the tube" reads as "no worse than a
 tube_radius offset". Steps with J_min > d count as tube exits (``tube_exits``).
-
-Obstacles: the ``obstacles`` nearest circles (centre and radius plus the robot radius and
-``obstacle_margin``) constrain x_1..x_N; unused slots sit 100 m away. Boxes are skipped by
-default (the plan's inflation keeps the robot clear of them) or replaced by their bounding
-circle (``boxes = "bounding_circle"``). Moving obstacles are extrapolated along their
-velocity (measured from the last two looks) over the horizon (``predict_obstacles``), or
-taken where they are now.
-
-Failure ladder (never raises out of `track`): a solution is applied only if the solver
-reports success AND the largest violation of g and of the input bounds, computed here from the
-returned point, is within ``violation_tol``; otherwise the last feasible solution's input for
-this time is applied (event ``nmpc_fallback``); when that runs out, or after ``max_failures``
-consecutive failures, the robot stops (``Control.brake``) and asks for a new plan
-(``Control.replan``, event ``nmpc_safe_stop``).
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import Any
 
 import numpy as np
 
-from mjnav.config import LearningConfig, NMPCConfig, RobotConfig
-from mjnav.control.ilc import IterativeLearner
-from mjnav.types import Control, Plan, wrap_angle
-from mjnav.world import Shape
+from mjnav.config import NMPCConfig, RobotConfig
 
 NX = 5  # [x, y, theta, v_prev, omega_prev]
 NU = 2  # [v, omega]
 N_DIST = 5  # [w_v, w_omega, w_x, w_y, w_theta]
 FAR = 100.0  # [m] where unused obstacle slots are put, relative to the robot
 OBS_ROW = 5  # obstacle parameter row: cx, cy, keep-out radius, vx, vy
+
+
+class SolveStatus(StrEnum):
+    """mjnav's verdict on a solve (the solvers' own return statuses differ)."""
+
+    SOLVED = "solved"  # converged, constraints within violation_tol: applied
+    VIOLATION = "violation"  # converged, but a constraint is violated by more: not applied
+    NOT_CONVERGED = "not_converged"  # the solver reports failure (iterations, infeasible)
+    ERROR = "error"  # the solver raised
 
 
 def resolve_solver(name: str) -> str:
@@ -126,7 +113,8 @@ def terminal_matrix(
 
 @dataclass(frozen=True)
 class Solution:
-    """One solve: ``ok`` = solver success and violation within tolerance."""
+    """One solve: ``ok`` = solver success and violation within tolerance; ``status`` is the
+    solver's own return status (fatrop: an integer, ipopt: a word), ``verdict`` mjnav's."""
 
     ok: bool
     success: bool
@@ -138,6 +126,14 @@ class Solution:
     states: np.ndarray  # (N+1, 3)
     inputs: np.ndarray  # (N, 2)
     error: str = ""
+
+    @property
+    def verdict(self) -> SolveStatus:
+        if self.error:
+            return SolveStatus.ERROR
+        if not self.success:
+            return SolveStatus.NOT_CONVERGED
+        return SolveStatus.SOLVED if self.ok else SolveStatus.VIOLATION
 
 
 @dataclass
@@ -353,7 +349,7 @@ class NMPCProblem:
             )
             ms = 1e3 * (time.perf_counter() - tic)
             stats = self._solver.stats()
-        except Exception as exc:  # casadi raises RuntimeError; anything else must not escape
+        except RuntimeError as exc:  # CasADi's own errors; anything else is a bug (tracker)
             ms = 1e3 * (time.perf_counter() - tic)
             return Solution(
                 False,
@@ -399,211 +395,3 @@ class NMPCProblem:
         a straight reference at ``design_speed`` (tests compare it with the NMPC's J_min)."""
         e_r = np.array([0.0, self.cfg.tube_radius, 0.0])
         return float(e_r @ self.P @ e_r)
-
-
-def obstacle_rows(
-    shapes: Sequence[Shape],
-    pose: np.ndarray,
-    count: int,
-    keep_out: float,
-    boxes: str,
-    velocities: np.ndarray | None = None,
-) -> np.ndarray:
-    """(M, 5) rows (cx, cy, radius + keep_out, vx, vy) of the ``count`` obstacles nearest
-    ``pose``; the velocity is zero unless ``velocities`` (one row per shape) is given."""
-    vel = np.zeros((len(shapes), 2)) if velocities is None else np.asarray(velocities, float)
-    rows = []
-    for sh, (vx, vy) in zip(shapes, vel, strict=True):
-        if sh.kind == "circle":
-            r = sh.radius
-        elif boxes == "bounding_circle":
-            r = math.hypot(sh.hx, sh.hy)
-        else:
-            continue
-        gap = math.hypot(pose[0] - sh.cx, pose[1] - sh.cy) - r
-        rows.append((gap, sh.cx, sh.cy, r + keep_out, vx, vy))
-    rows.sort()
-    return np.array([r[1:] for r in rows[:count]], dtype=float).reshape(-1, OBS_ROW)
-
-
-class NMPCTracker:
-    """Tube NMPC + iterative learning behind the `Tracker` verb.
-
-    ``obstacles(t)`` gives the obstacle shapes the constraints are built from (the loop hands a
-    tracker only the pose and the plan); with truth sensing that is the world itself.
-    """
-
-    name = "nmpc"
-
-    def __init__(
-        self,
-        cfg: NMPCConfig,
-        learning: LearningConfig,
-        robot: RobotConfig,
-        control_period: float,
-        obstacles: Callable[[float], Sequence[Shape]] | None = None,
-    ) -> None:
-        self.cfg, self.robot = cfg, robot
-        self.period = control_period
-        self.dt = cfg.dt if cfg.dt > 0 else control_period
-        self.problem = NMPCProblem(cfg, robot, self.dt)
-        # the learner sees one transition per control period, whatever the NMPC step
-        self.learner = IterativeLearner(learning, control_period) if learning.enabled else None
-        self.obstacles = obstacles if cfg.obstacles > 0 else None
-        self._keep_out = robot.radius + cfg.obstacle_margin
-        self._last: Solution | None = None  # last applied (feasible) solution
-        self._last_t = -math.inf  # [s] when it was computed
-        self._guess: Solution | None = None
-        self._failures = 0
-        self._u_prev = np.zeros(2)  # [m/s, rad/s] last command the plant applied
-        self._t_prev: float | None = None
-        self._pose_prev: np.ndarray | None = None
-        self._braked = False  # the last period was a brake: no disturbance acted, skip it
-
-    def reset(self, plan: Plan) -> None:
-        self._failures = 0
-
-    # ------------------------------------------------------------------ helpers
-    def _reference(self, t: float, plan: Plan) -> tuple[np.ndarray, np.ndarray]:
-        ts = t + self.dt * np.arange(self.cfg.horizon + 1)
-        z = np.array([plan.state_at(s) for s in ts])
-        v = np.array([plan.command_at(s) for s in ts[:-1]])
-        return z, v
-
-    def _shifted(self, sol: Solution, t_sol: float, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """``sol``'s trajectories re-timed to start at ``t`` (held at their ends)."""
-        n = self.cfg.horizon
-        s = (t - t_sol) / self.dt + np.arange(n + 1)
-        grid = np.arange(n + 1)
-        states = np.column_stack([np.interp(s, grid, sol.states[:, i]) for i in range(3)])
-        idx = np.clip(np.floor(s[:-1] + 1e-9).astype(int), 0, n - 1)
-        return states, sol.inputs[idx]
-
-    def _guess_vector(self, pose: np.ndarray, t: float, z: np.ndarray, v: np.ndarray) -> np.ndarray:
-        if self.cfg.warm_start and self._guess is not None:
-            states, inputs = self._shifted(self._guess, self._last_t, t)
-            # the measured heading is wrapped; keep the guess on the same branch
-            states[:, 2] += pose[2] - states[0, 2] - wrap_angle(pose[2] - states[0, 2])
-        else:
-            states, inputs = z.copy(), v.copy()
-            states[:, 2] = pose[2] + np.unwrap(wrap_angle(z[:, 2] - pose[2]))
-        return self.problem.initial_guess(pose, self._u_prev, states, inputs)
-
-    def _observe(self, pose: np.ndarray, t: float, z_now: np.ndarray) -> list[dict[str, Any]]:
-        """Feed the learner the transition that ended at ``pose``."""
-        if self.learner is None:
-            return []
-        contiguous = (
-            self._t_prev is not None
-            and self._pose_prev is not None
-            and not self._braked
-            and abs(t - self._t_prev - self.period) <= 1e-6
-        )
-        if not contiguous or self._pose_prev is None:
-            self.learner.interrupt()
-            return []
-        return self.learner.observe(self._pose_prev, self._u_prev, pose, z_now)
-
-    # ------------------------------------------------------------------ the verb
-    def track(self, pose: np.ndarray, t: float, plan: Plan) -> Control:
-        try:
-            return self._track(np.asarray(pose, dtype=float), float(t), plan)
-        except Exception as exc:  # the loop must never see a tracker exception
-            self._failures += 1
-            self._last = None
-            self._remember(pose, t, np.zeros(2), braked=True)
-            return Control(
-                np.zeros(2),
-                {"status": "exception", "rung": "safe_stop", "error": str(exc)[:200]},
-                brake=True,
-                replan=True,
-                events=(
-                    {"event": "nmpc_safe_stop", "reason": "exception", "error": str(exc)[:200]},
-                ),
-            )
-
-    def _remember(
-        self, pose: np.ndarray, t: float, u_applied: np.ndarray, braked: bool = False
-    ) -> None:
-        self._pose_prev = np.asarray(pose, dtype=float).copy()
-        self._t_prev = float(t)
-        self._u_prev = np.asarray(u_applied, dtype=float).copy()
-        self._braked = braked
-
-    def _track(self, pose: np.ndarray, t: float, plan: Plan) -> Control:
-        if self._t_prev is not None and abs(t - self._t_prev - self.period) > 1e-6:
-            self._u_prev = np.zeros(2)  # the loop stopped the robot in between
-        z, v = self._reference(t, plan)
-        events = self._observe(pose, t, z[0])
-        dist = self.learner.model_disturbance() if self.learner else np.zeros(N_DIST)
-        obs = np.zeros((0, OBS_ROW))
-        if self.obstacles is not None:
-            shapes = self.obstacles(t)
-            vel = None
-            if self.cfg.predict_obstacles and t > 0:  # velocity from the last two looks
-                before = self.obstacles(max(t - self.period, 0.0))
-                span = t - max(t - self.period, 0.0)
-                if len(before) == len(shapes):  # else the scene changed: no velocity yet
-                    vel = np.array(
-                        [
-                            [(a.cx - b.cx) / span, (a.cy - b.cy) / span]
-                            for a, b in zip(shapes, before, strict=True)
-                        ]
-                    ).reshape(-1, 2)
-            obs = obstacle_rows(
-                shapes, pose, self.cfg.obstacles, self._keep_out, self.cfg.boxes, vel
-            )
-        p = self.problem.params(pose, self._u_prev, z, v, dist, obs)
-        sol = self.problem.solve(p, self._guess_vector(pose, t, z, v))
-        info: dict[str, Any] = {
-            "solve_ms": sol.solve_ms,
-            "status": sol.status,
-            "success": sol.success,
-            "iterations": sol.iterations,
-            "violation": sol.violation if math.isfinite(sol.violation) else None,
-            "J_min": sol.cost if math.isfinite(sol.cost) else None,
-            "tube_level": self.problem.tube_level,
-            # eq. 24; unknown (None) when no solution was accepted
-            "in_tube": bool(sol.cost <= self.problem.tube_level) if sol.ok else None,
-            "estimate": dist[:2].tolist() if self._space() == "velocity" else dist[2:].tolist(),
-        }
-        if self.learner is not None:
-            info.update(self.learner.info())
-        brake = replan = False
-        if sol.ok:
-            self._failures = 0
-            self._last, self._guess, self._last_t = sol, sol, t
-            u = sol.inputs[0].copy()
-            info["rung"] = "solution"
-        else:
-            self._failures += 1
-            fallback = self._fallback_input(t)
-            ev = {
-                "status": sol.status,
-                "violation": info["violation"],
-                "failures": self._failures,
-                "error": sol.error,
-            }
-            if fallback is None or self._failures >= self.cfg.max_failures:
-                u, brake, replan = np.zeros(2), True, True
-                self._last = None  # it assumed motion: no fallback once the robot stopped
-                info["rung"] = "safe_stop"
-                events.append({"event": "nmpc_safe_stop", **ev})
-            else:
-                u = fallback
-                info["rung"] = "fallback"
-                events.append({"event": "nmpc_fallback", **ev})
-        self._remember(pose, t, np.zeros(2) if brake else u, braked=brake)
-        return Control(u, info, brake=brake, replan=replan, events=tuple(events))
-
-    def _space(self) -> str:
-        return self.learner.cfg.space if self.learner is not None else "velocity"
-
-    def _fallback_input(self, t: float) -> np.ndarray | None:
-        """The last feasible solution's input for time ``t``, None once it has run out."""
-        if self._last is None:
-            return None
-        j = math.floor((t - self._last_t) / self.dt + 1e-9)
-        if j >= self.cfg.horizon:
-            return None
-        return self._last.inputs[j].copy()

@@ -1,0 +1,261 @@
+"""The tube NMPC tracker (section 3.2.1; section 4.2, eqs. 43-48) behind the `Tracker` verb:
+each control step it builds the parameters of `mjnav.control.nmpc.problem.NMPCProblem` (the
+initial state, the previous input, the reference states and commands over the horizon: the
+plan interpolated at the NMPC step with `Plan.state_at` / `Plan.command_at`, the "tightened
+Z, V" of section 3.2.1; the learned disturbance of `mjnav.control.ilc`; the nearest
+obstacles), solves, and decides what is applied.
+
+Obstacles: the ``obstacles`` nearest circles (centre and radius plus the robot radius and
+``obstacle_margin``) constrain x_1..x_N; unused slots sit 100 m away. Boxes are skipped by
+default (the plan's inflation keeps the robot clear of them) or replaced by their bounding
+circle (``boxes = "bounding_circle"``). Moving obstacles are extrapolated along their
+velocity (measured from the last two looks) over the horizon (``predict_obstacles``), or
+taken where they are now.
+
+Failure ladder (never raises out of `track`): a solution is applied only if the solver
+reports success AND the largest violation of g and of the input bounds, computed here from the
+returned point, is within ``violation_tol``; otherwise the last feasible solution's input for
+this time is applied (event ``nmpc_fallback``); when that runs out, or after ``max_failures``
+consecutive failures, the robot stops (``Control.brake``) and asks for a new plan
+(``Control.replan``, event ``nmpc_safe_stop``).
+
+Errors: the solver's own (CasADi raises ``RuntimeError``) are a failed solve and take the
+ladder. Anything else is a bug in mjnav: by default it still ends in a logged safe stop (the
+robot never drives on after an exception), and with ``MJNAV_STRICT=1`` (`mjnav.errors.strict`,
+set by the test suite) it is raised, so that a bug fails loudly instead of braking quietly.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from enum import StrEnum
+from typing import Any
+
+import numpy as np
+
+from mjnav.config import LearningConfig, NMPCConfig, RobotConfig
+from mjnav.control.ilc import IterativeLearner
+from mjnav.control.nmpc.problem import N_DIST, OBS_ROW, NMPCProblem, Solution
+from mjnav.errors import strict
+from mjnav.types import Control, Plan, wrap_angle
+from mjnav.world import Shape
+
+
+class Rung(StrEnum):
+    """What the tracker applied this step: the rungs of the failure ladder."""
+
+    SOLUTION = "solution"  # this step's solution
+    FALLBACK = "fallback"  # the last feasible solution's input for this time
+    SAFE_STOP = "safe_stop"  # zero command, brake, replan
+
+
+def obstacle_rows(
+    shapes: Sequence[Shape],
+    pose: np.ndarray,
+    count: int,
+    keep_out: float,
+    boxes: str,
+    velocities: np.ndarray | None = None,
+) -> np.ndarray:
+    """(M, 5) rows (cx, cy, radius + keep_out, vx, vy) of the ``count`` obstacles nearest
+    ``pose``; the velocity is zero unless ``velocities`` (one row per shape) is given."""
+    vel = np.zeros((len(shapes), 2)) if velocities is None else np.asarray(velocities, float)
+    rows = []
+    for sh, (vx, vy) in zip(shapes, vel, strict=True):
+        if sh.kind == "circle":
+            r = sh.radius
+        elif boxes == "bounding_circle":
+            r = math.hypot(sh.hx, sh.hy)
+        else:
+            continue
+        gap = math.hypot(pose[0] - sh.cx, pose[1] - sh.cy) - r
+        rows.append((gap, sh.cx, sh.cy, r + keep_out, vx, vy))
+    rows.sort()
+    return np.array([r[1:] for r in rows[:count]], dtype=float).reshape(-1, OBS_ROW)
+
+
+class NMPCTracker:
+    """Tube NMPC + iterative learning behind the `Tracker` verb.
+
+    ``obstacles(t)`` gives the obstacle shapes the constraints are built from (the loop hands a
+    tracker only the pose and the plan); with truth sensing that is the world itself.
+    """
+
+    name = "nmpc"
+
+    def __init__(
+        self,
+        cfg: NMPCConfig,
+        learning: LearningConfig,
+        robot: RobotConfig,
+        control_period: float,
+        obstacles: Callable[[float], Sequence[Shape]] | None = None,
+    ) -> None:
+        self.cfg, self.robot = cfg, robot
+        self.period = control_period
+        self.dt = cfg.dt if cfg.dt > 0 else control_period
+        self.problem = NMPCProblem(cfg, robot, self.dt)
+        # the learner sees one transition per control period, whatever the NMPC step
+        self.learner = IterativeLearner(learning, control_period) if learning.enabled else None
+        self.obstacles = obstacles if cfg.obstacles > 0 else None
+        self._keep_out = robot.radius + cfg.obstacle_margin
+        self._last: Solution | None = None  # last applied (feasible) solution
+        self._last_t = -math.inf  # [s] when it was computed
+        self._guess: Solution | None = None
+        self._failures = 0
+        self._u_prev = np.zeros(2)  # [m/s, rad/s] last command the plant applied
+        self._t_prev: float | None = None
+        self._pose_prev: np.ndarray | None = None
+        self._braked = False  # the last period was a brake: no disturbance acted, skip it
+        self.strict = strict()  # errors that are not the solver's raise (tests)
+
+    def reset(self, plan: Plan) -> None:
+        self._failures = 0
+
+    # ------------------------------------------------------------------ helpers
+    def _reference(self, t: float, plan: Plan) -> tuple[np.ndarray, np.ndarray]:
+        ts = t + self.dt * np.arange(self.cfg.horizon + 1)
+        z = np.array([plan.state_at(s) for s in ts])
+        v = np.array([plan.command_at(s) for s in ts[:-1]])
+        return z, v
+
+    def _shifted(self, sol: Solution, t_sol: float, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """``sol``'s trajectories re-timed to start at ``t`` (held at their ends)."""
+        n = self.cfg.horizon
+        s = (t - t_sol) / self.dt + np.arange(n + 1)
+        grid = np.arange(n + 1)
+        states = np.column_stack([np.interp(s, grid, sol.states[:, i]) for i in range(3)])
+        idx = np.clip(np.floor(s[:-1] + 1e-9).astype(int), 0, n - 1)
+        return states, sol.inputs[idx]
+
+    def _guess_vector(self, pose: np.ndarray, t: float, z: np.ndarray, v: np.ndarray) -> np.ndarray:
+        if self.cfg.warm_start and self._guess is not None:
+            states, inputs = self._shifted(self._guess, self._last_t, t)
+            # the measured heading is wrapped; keep the guess on the same branch
+            states[:, 2] += pose[2] - states[0, 2] - wrap_angle(pose[2] - states[0, 2])
+        else:
+            states, inputs = z.copy(), v.copy()
+            states[:, 2] = pose[2] + np.unwrap(wrap_angle(z[:, 2] - pose[2]))
+        return self.problem.initial_guess(pose, self._u_prev, states, inputs)
+
+    def _observe(self, pose: np.ndarray, t: float, z_now: np.ndarray) -> list[dict[str, Any]]:
+        """Feed the learner the transition that ended at ``pose``."""
+        if self.learner is None:
+            return []
+        contiguous = (
+            self._t_prev is not None
+            and self._pose_prev is not None
+            and not self._braked
+            and abs(t - self._t_prev - self.period) <= 1e-6
+        )
+        if not contiguous or self._pose_prev is None:
+            self.learner.interrupt()
+            return []
+        return self.learner.observe(self._pose_prev, self._u_prev, pose, z_now)
+
+    # ------------------------------------------------------------------ the verb
+    def track(self, pose: np.ndarray, t: float, plan: Plan) -> Control:
+        try:
+            return self._track(np.asarray(pose, dtype=float), float(t), plan)
+        except Exception as exc:  # a bug: loud under MJNAV_STRICT, else a logged safe stop
+            if self.strict:
+                raise
+            error = f"{type(exc).__name__}: {exc}"[:200]
+            self._failures += 1
+            self._last = None
+            self._remember(pose, t, np.zeros(2), braked=True)
+            return Control(
+                np.zeros(2),
+                {"status": "exception", "rung": Rung.SAFE_STOP, "error": error},
+                brake=True,
+                replan=True,
+                events=({"event": "nmpc_safe_stop", "reason": "exception", "error": error},),
+            )
+
+    def _remember(
+        self, pose: np.ndarray, t: float, u_applied: np.ndarray, braked: bool = False
+    ) -> None:
+        self._pose_prev = np.asarray(pose, dtype=float).copy()
+        self._t_prev = float(t)
+        self._u_prev = np.asarray(u_applied, dtype=float).copy()
+        self._braked = braked
+
+    def _track(self, pose: np.ndarray, t: float, plan: Plan) -> Control:
+        if self._t_prev is not None and abs(t - self._t_prev - self.period) > 1e-6:
+            self._u_prev = np.zeros(2)  # the loop stopped the robot in between
+        z, v = self._reference(t, plan)
+        events = self._observe(pose, t, z[0])
+        dist = self.learner.model_disturbance() if self.learner else np.zeros(N_DIST)
+        obs = np.zeros((0, OBS_ROW))
+        if self.obstacles is not None:
+            shapes = self.obstacles(t)
+            vel = None
+            if self.cfg.predict_obstacles and t > 0:  # velocity from the last two looks
+                before = self.obstacles(max(t - self.period, 0.0))
+                span = t - max(t - self.period, 0.0)
+                if len(before) == len(shapes):  # else the scene changed: no velocity yet
+                    vel = np.array(
+                        [
+                            [(a.cx - b.cx) / span, (a.cy - b.cy) / span]
+                            for a, b in zip(shapes, before, strict=True)
+                        ]
+                    ).reshape(-1, 2)
+            obs = obstacle_rows(
+                shapes, pose, self.cfg.obstacles, self._keep_out, self.cfg.boxes, vel
+            )
+        p = self.problem.params(pose, self._u_prev, z, v, dist, obs)
+        sol = self.problem.solve(p, self._guess_vector(pose, t, z, v))
+        info: dict[str, Any] = {
+            "solve_ms": sol.solve_ms,
+            "status": sol.status,
+            "success": sol.success,
+            "iterations": sol.iterations,
+            "violation": sol.violation if math.isfinite(sol.violation) else None,
+            "J_min": sol.cost if math.isfinite(sol.cost) else None,
+            "tube_level": self.problem.tube_level,
+            # eq. 24; unknown (None) when no solution was accepted
+            "in_tube": bool(sol.cost <= self.problem.tube_level) if sol.ok else None,
+            "estimate": dist[:2].tolist() if self._space() == "velocity" else dist[2:].tolist(),
+        }
+        if self.learner is not None:
+            info.update(self.learner.info())
+        brake = replan = False
+        if sol.ok:
+            self._failures = 0
+            self._last, self._guess, self._last_t = sol, sol, t
+            u = sol.inputs[0].copy()
+            info["rung"] = Rung.SOLUTION
+        else:
+            self._failures += 1
+            fallback = self._fallback_input(t)
+            ev = {
+                "verdict": sol.verdict,
+                "status": sol.status,
+                "violation": info["violation"],
+                "failures": self._failures,
+                "error": sol.error,
+            }
+            if fallback is None or self._failures >= self.cfg.max_failures:
+                u, brake, replan = np.zeros(2), True, True
+                self._last = None  # it assumed motion: no fallback once the robot stopped
+                info["rung"] = Rung.SAFE_STOP
+                events.append({"event": "nmpc_safe_stop", **ev})
+            else:
+                u = fallback
+                info["rung"] = Rung.FALLBACK
+                events.append({"event": "nmpc_fallback", **ev})
+        self._remember(pose, t, np.zeros(2) if brake else u, braked=brake)
+        return Control(u, info, brake=brake, replan=replan, events=tuple(events))
+
+    def _space(self) -> str:
+        return self.learner.cfg.space if self.learner is not None else "velocity"
+
+    def _fallback_input(self, t: float) -> np.ndarray | None:
+        """The last feasible solution's input for time ``t``, None once it has run out."""
+        if self._last is None:
+            return None
+        j = math.floor((t - self._last_t) / self.dt + 1e-9)
+        if j >= self.cfg.horizon:
+            return None
+        return self._last.inputs[j].copy()

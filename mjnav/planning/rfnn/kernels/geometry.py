@@ -1,0 +1,186 @@
+"""The RFNN planner's scene queries compiled with numba: the scalar twin of
+`mjnav.planning.rfnn.geometry` (surface distance, normal and anchor of each obstacle, moving
+ones extrapolated or swept; the nearest obstacle; the first obstacle on a segment; eq. 53's y;
+the clearance with the arena walls).
+
+A scene crosses into numba as a `SceneArrays` named tuple (arrays and three scalars), built by
+`scene_arrays` from the NumPy `SceneGeometry`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+PI = math.pi
+TWO_PI = 2.0 * math.pi
+
+
+class SceneArrays(NamedTuple):
+    """Obstacles of one plan's scene (n rows each), as the kernels read them."""
+
+    c: np.ndarray  # [m] (n, 2) centres at the scene's time
+    v: np.ndarray  # [m/s] (n, 2) velocities
+    is_box: np.ndarray  # (n,) bool
+    r: np.ndarray  # [m] (n,) circle radii
+    h: np.ndarray  # [m] (n, 2) box half extents
+    cos: np.ndarray  # (n,) cos of each box's yaw
+    sin: np.ndarray  # (n,) sin of each box's yaw
+    horizon: float  # [s] moving obstacles are extrapolated this long at most
+    lead: float  # [s] a moving obstacle sweeps its capsule until this long after tau
+    sweep: bool  # keep clear of the swept capsule (else of the extrapolated position)
+
+
+def scene_arrays(geo) -> SceneArrays:
+    """`SceneArrays` of a `mjnav.planning.rfnn.geometry.SceneGeometry`."""
+    return SceneArrays(
+        geo.c.astype(float),
+        geo.v.astype(float),
+        geo.is_box,
+        geo.r.astype(float),
+        geo.h.astype(float),
+        geo.cos,
+        geo.sin,
+        float(geo.horizon),
+        float(geo.lead),
+        bool(geo.sweep),
+    )
+
+
+@njit(cache=True, fastmath=False)
+def wrap(a):
+    return PI - ((PI - a) % TWO_PI)
+
+
+@njit(cache=True)
+def _surface(
+    px, py, j, tau, geo_c, geo_v, geo_box, geo_r, geo_h, geo_cos, geo_sin, horizon, lead, swept
+):
+    """(d, nx, ny, ax, ay, anchored) of obstacle j seen from (px, py) (see geometry.py)."""
+    s = min(max(tau, 0.0), horizon)
+    cx = geo_c[j, 0] + s * geo_v[j, 0]
+    cy = geo_c[j, 1] + s * geo_v[j, 1]
+    anchored = True
+    if swept and not geo_box[j]:
+        span = min(max(tau, 0.0) + lead, horizon)
+        segx, segy = geo_v[j, 0] * span, geo_v[j, 1] * span
+        L2 = segx * segx + segy * segy
+        if L2 > 1e-12:
+            t = ((px - geo_c[j, 0]) * segx + (py - geo_c[j, 1]) * segy) / max(L2, 1e-12)
+            t = min(max(t, 0.0), 1.0)
+            cx, cy = geo_c[j, 0] + t * segx, geo_c[j, 1] + t * segy
+            anchored = not (0.0 < t < 1.0)
+    dx, dy = px - cx, py - cy
+    if not geo_box[j]:
+        dist = math.hypot(dx, dy)
+        sd = max(dist, 1e-12)
+        return dist - geo_r[j], dx / sd, dy / sd, cx, cy, anchored
+    c, sn = geo_cos[j], geo_sin[j]
+    lx, ly = c * dx + sn * dy, -sn * dx + c * dy
+    qx, qy = abs(lx) - geo_h[j, 0], abs(ly) - geo_h[j, 1]
+    ox, oy = max(qx, 0.0), max(qy, 0.0)
+    out = math.hypot(ox, oy)
+    d = out + min(max(qx, qy), 0.0)
+    sx = 1.0 if lx >= 0 else -1.0
+    sy = 1.0 if ly >= 0 else -1.0
+    if out <= 1e-12:
+        if qx >= qy:
+            nlx, nly = sx, 0.0
+        else:
+            nlx, nly = 0.0, sy
+    else:
+        so = max(out, 1e-12)
+        nlx, nly = sx * ox / so, sy * oy / so
+    nx, ny = c * nlx - sn * nly, sn * nlx + c * nly
+    axl, ayl = sx * geo_h[j, 0], sy * geo_h[j, 1]
+    ax, ay = cx + c * axl - sn * ayl, cy + sn * axl + c * ayl
+    return d, nx, ny, ax, ay, (ox > 0) and (oy > 0)
+
+
+@njit(cache=True)
+def surface(px, py, j, tau, G, swept=True):
+    """(d, nx, ny, ax, ay, anchored) of obstacle j of the scene ``G`` (`SceneArrays`)."""
+    return _surface(
+        px,
+        py,
+        j,
+        tau,
+        G.c,
+        G.v,
+        G.is_box,
+        G.r,
+        G.h,
+        G.cos,
+        G.sin,
+        G.horizon,
+        G.lead,
+        swept and G.sweep,
+    )
+
+
+@njit(cache=True)
+def nearest(px, py, tau, G, swept=True):
+    best, bj = np.inf, -1
+    for j in range(G.c.shape[0]):
+        d = surface(px, py, j, tau, G, swept)[0]
+        if d < best:
+            best, bj = d, j
+    return bj
+
+
+@njit(cache=True)
+def first_blocking(px, py, gx, gy, reach, R, tau, exclude, G):
+    n = G.c.shape[0]
+    if n == 0:
+        return -1
+    ux, uy = gx - px, gy - py
+    L = max(math.hypot(ux, uy), 1e-9)
+    ux, uy = ux / L, uy / L
+    length = min(reach, L)
+    samples = 16
+    for k in range(1, samples):
+        f = k / (samples - 1)
+        qx, qy = px + f * length * ux, py + f * length * uy
+        best, bj = np.inf, -1
+        for j in range(n):
+            if j == exclude:
+                continue
+            d = surface(qx, qy, j, tau, G)[0]
+            if d < R and d < best:
+                best, bj = d, j
+        if bj >= 0:
+            return bj
+    return -1
+
+
+@njit(cache=True)
+def measure(z, tx, ty, tau, max_range, G):
+    px, py, th = z[0], z[1], z[2]
+    gx, gy = tx - px, ty - py
+    y = np.empty(4)
+    y[0] = math.hypot(gx, gy)
+    y[1] = wrap(math.atan2(gy, gx) - th)
+    j = nearest(px, py, tau, G, False)
+    if j < 0:
+        y[2], y[3] = max_range, 0.0
+        return y
+    d, nx, ny, _, _, _ = surface(px, py, j, tau, G, False)
+    if not d <= max_range:
+        y[2], y[3] = max_range, 0.0
+    else:
+        y[2] = max(d, 0.0)
+        y[3] = wrap(math.atan2(-ny, -nx) - th)
+    return y
+
+
+@njit(cache=True)
+def clearance(px, py, tau, bounds, G):
+    wall = min(px - bounds[0], bounds[1] - px, py - bounds[2], bounds[3] - py)
+    for j in range(G.c.shape[0]):
+        d = surface(px, py, j, tau, G)[0]
+        if d < wall:
+            wall = d
+    return wall

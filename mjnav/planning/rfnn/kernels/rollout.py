@@ -1,0 +1,287 @@
+"""The RFNN rollout compiled with numba: the same arithmetic as
+`mjnav.planning.rfnn.planner.RFNNPlanner.rollout` (the NumPy reference), one start at a time,
+in scalar loops, the starts spread over the cores.
+
+The NumPy reference is batched over the starts and spends its time in the overhead of many
+small array operations (about 1 ms per rollout step); this kernel does the same work in tens
+of microseconds. `tests/test_rfnn.py` checks that both give the same rollouts. What crosses
+the boundary is three named tuples: the scene (`SceneArrays`), the planner's scalars
+(`RolloutParams`) and the network (`NetworkArrays`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit, prange
+
+from mjnav.planning.rfnn.kernels.geometry import (
+    clearance,
+    first_blocking,
+    measure,
+    nearest,
+    surface,
+    wrap,
+)
+from mjnav.planning.rfnn.kernels.network import ekf_update, forward
+from mjnav.planning.rfnn.network import N_OUT, N_RULES, N_W
+
+
+class RolloutParams(NamedTuple):
+    """The planner's scalars for one plan (units as in `mjnav.config.RFNNConfig`)."""
+
+    dt: float  # [s] plan step
+    speed: float  # [m/s] reference speed V of the progress observation
+    w_ref: float  # [rad/s] reference turn rate W of the heading observations
+    R: float  # [m] robot radius + safe clearance (the safety circle)
+    radius: float  # [m] robot radius (collision)
+    threat_distance: float  # [m]
+    terminal_radius: float  # [m] a plan ends this close to the target
+    max_range: float  # [m] d_o saturates here
+    gamma: float  # recurrent weight of eq. 8
+    p0: float  # initial EKF covariance
+    q: float  # EKF process noise (eq. 15)
+    v_max: float  # [m/s] plan's command box
+    w_max: float  # [rad/s]
+    scale_v: float  # network output -> command (eq. 11's bound mapped onto the box)
+    scale_w: float
+    updates: int  # EKF updates per rollout step
+
+
+@njit(cache=True)
+def rollout_one(
+    pose,
+    target,
+    a0,
+    coins,
+    explore,
+    G,
+    bounds,
+    params,
+    net,
+    max_steps,
+):
+    """One start's rollout (``G``: `SceneArrays`, ``params``: `RolloutParams`, ``net``:
+    `NetworkArrays`). Returns (states (K+1,3), commands (K,2), ys (K+1,4), weights (K+1,32),
+    n_steps, reached, collided)."""
+    (dt, speed, W, R, radius, threat_d, term_r, max_range) = (
+        params.dt,
+        params.speed,
+        params.w_ref,
+        params.R,
+        params.radius,
+        params.threat_distance,
+        params.terminal_radius,
+        params.max_range,
+    )
+    (gamma, p0, q, v_max, w_max) = (params.gamma, params.p0, params.q, params.v_max, params.w_max)
+    scale_v, scale_w, updates = params.scale_v, params.scale_w, params.updates
+    tx, ty = target[0], target[1]
+    states = np.zeros((max_steps + 1, 3))
+    commands = np.zeros((max_steps, 2))
+    ys = np.zeros((max_steps + 1, 4))
+    weights = np.zeros((max_steps + 1, N_W))
+    a = a0.copy()
+    P = np.zeros((N_W, N_W))
+    for i in range(N_W):
+        P[i, i] = p0
+    z = pose.copy()
+    y = measure(z, tx, ty, 0.0, max_range, G)
+    s3 = np.zeros(N_RULES)
+    out = np.zeros(2)
+    gain = np.zeros(2)
+    zero16 = np.zeros(N_RULES)
+    forward(y, a, zero16, net, 0.0, s3, out, gain)
+    states[0], ys[0], weights[0] = z, y, a
+    side, side_of = 0.0, -1
+    tau = 0.0
+    k = 0
+    reached, collided = False, False
+    desired = np.zeros(3)
+    s3_new = np.zeros(N_RULES)
+    Gm = np.zeros((2, N_W))
+    Jv = np.zeros((3, 2))
+    o = np.zeros(3)
+    mask = np.zeros(3, dtype=np.bool_)
+    reach = threat_d + radius + R
+    while k < max_steps:
+        if y[0] <= term_r:
+            reached = True
+            break
+        # ---- context: threat test, side, desired observations
+        px, py, th = z[0], z[1], z[2]
+        dg, thg, do = y[0], y[1], y[2]
+        V = min(speed, 0.5 * W * dg)
+        avoid = first_blocking(px, py, tx, ty, min(dg, reach + R), R, tau, -1, G)
+        tha, da = 0.0, np.inf
+        if avoid >= 0:
+            d, nx, ny, _, _, _ = surface(px, py, avoid, tau, G)
+            if d - radius < threat_d:
+                tha = wrap(math.atan2(-ny, -nx) - th)
+                da = d
+            else:
+                avoid = -1
+        if avoid >= 0 and side_of != avoid:
+            if explore:
+                side = -1.0 if coins[k] < 0.5 else 1.0
+            else:
+                side = -1.0 if wrap(thg - tha) > 0 else 1.0
+        side_of = avoid
+        if avoid < 0:
+            side = 0.0
+        t_star = side * math.asin(min(max(R / max(da, 1e-9), 0.0), 1.0))
+        for _ in range(3):
+            if avoid < 0:
+                break
+            hd = th + tha - t_star
+            ax_, ay_ = px + reach * math.cos(hd), py + reach * math.sin(hd)
+            other = first_blocking(px, py, ax_, ay_, reach, R, tau, avoid, G)
+            if other < 0:
+                break
+            d, nx, ny, _, _, _ = surface(px, py, other, tau, G)
+            tha = wrap(math.atan2(-ny, -nx) - th)
+            da = d
+            avoid = other
+            t_star = side * math.asin(min(max(R / max(da, 1e-9), 0.0), 1.0))
+        err = wrap(tha - t_star) if avoid >= 0 else thg
+        desired[0] = min(V * dt, dg) * max(math.cos(err), 0.0)
+        if avoid >= 0:
+            desired[1] = tha + min(max(wrap(t_star - tha), -W * dt), W * dt)
+        else:
+            desired[1] = thg - min(max(thg, -W * dt), W * dt)
+        desired[2] = min(R, do + speed * dt)
+        tau1 = tau + dt
+        c0, s0 = math.cos(th), math.sin(th)
+        # ---- EKF training of the weights (updates per step)
+        for _ in range(updates):
+            forward(y, a, s3, net, gamma, s3_new, out, gain)
+            v0, w0 = scale_v * out[0], scale_w * out[1]
+            x1 = px + dt * v0 * c0
+            y1 = py + dt * v0 * s0
+            t1 = wrap(th + dt * w0)
+            # observation rows and d o / d z1
+            o[0] = (x1 - px) * c0 + (y1 - py) * s0
+            j0 = (c0, s0, 0.0)
+            if avoid >= 0:
+                d, nx, ny, ax_, ay_, anch = surface(x1, y1, avoid, tau1, G)
+                o[1] = math.atan2(-ny, -nx) - t1
+                if anch:
+                    ddx, ddy = ax_ - x1, ay_ - y1
+                    r2 = max(ddx * ddx + ddy * ddy, 1e-12)
+                    j1 = (ddy / r2, -ddx / r2, -1.0)
+                else:
+                    j1 = (0.0, 0.0, -1.0)
+            else:
+                gx, gy = tx - x1, ty - y1
+                o[1] = math.atan2(gy, gx) - t1
+                r2 = max(gx * gx + gy * gy, 1e-12)
+                j1 = (gy / r2, -gx / r2, -1.0)
+            o[1] = desired[1] + wrap(o[1] - desired[1])
+            jn = nearest(x1, y1, tau1, G)
+            if jn >= 0:
+                d, nx, ny, _, _, _ = surface(x1, y1, jn, tau1, G)
+                o[2] = d
+                mask[2] = d < R
+            else:
+                nx, ny = 1.0, 0.0
+                o[2] = np.inf
+                mask[2] = False
+            mask[0], mask[1] = True, True
+            j2 = (nx, ny, 0.0)
+            # Jv = (d o / d z1) B, B = d z1 / d v
+            for i, jr in enumerate((j0, j1, j2)):
+                Jv[i, 0] = dt * (jr[0] * c0 + jr[1] * s0)
+                Jv[i, 1] = dt * jr[2]
+            for r_ in range(N_RULES):
+                Gm[0, r_ * N_OUT] = scale_v * gain[0] * s3_new[r_]
+                Gm[0, r_ * N_OUT + 1] = 0.0
+                Gm[1, r_ * N_OUT] = 0.0
+                Gm[1, r_ * N_OUT + 1] = scale_w * gain[1] * s3_new[r_]
+            e = np.empty(3)
+            for i in range(3):
+                e[i] = (o[i] - desired[i]) if mask[i] else 0.0
+            ekf_update(a, P, Gm, Jv, e, mask, q)
+        # ---- take the step with the trained network
+        forward(y, a, s3, net, gamma, s3_new, out, gain)
+        v = min(max(scale_v * out[0], 0.0), v_max)
+        w = min(max(scale_w * out[1], -w_max), w_max)
+        z = np.array([px + dt * v * c0, py + dt * v * s0, wrap(th + dt * w)])
+        s3[:] = s3_new
+        tau = tau1
+        commands[k, 0], commands[k, 1] = v, w
+        k += 1
+        y = measure(z, tx, ty, tau, max_range, G)
+        states[k], ys[k], weights[k] = z, y, a
+        if clearance(z[0], z[1], tau, bounds, G) < radius:
+            collided = True
+            break
+    if not collided and y[0] <= term_r:
+        reached = True
+    return states[: k + 1], commands[:k], ys[: k + 1], weights[: k + 1], k, reached, collided
+
+
+@njit(cache=True, parallel=True)
+def rollout_all(
+    pose,
+    target,
+    a0,
+    coins,
+    n_explore_from,
+    G,
+    bounds,
+    params,
+    net,
+    max_steps,
+):
+    """Every start's rollout, the starts spread over the cores (``prange``); no start is cut
+    short, so this is exactly the batched NumPy reference. Arrays are padded to max_steps:
+    (S, K+1, 3) states, (S, K, 2) commands, (S, K+1, 4) ys, (S, K+1, 32) weights, then
+    steps (S,), reached (S,), collided (S,)."""
+    S = a0.shape[0]
+    states = np.zeros((S, max_steps + 1, 3))
+    commands = np.zeros((S, max_steps, 2))
+    ys = np.zeros((S, max_steps + 1, 4))
+    weights = np.zeros((S, max_steps + 1, N_W))
+    steps = np.zeros(S, dtype=np.int64)
+    reached = np.zeros(S, dtype=np.bool_)
+    collided = np.zeros(S, dtype=np.bool_)
+    for s in prange(S):
+        st, cm, yy, ww, k, rr, cc = rollout_one(
+            pose,
+            target,
+            a0[s],
+            np.ascontiguousarray(coins[:, s]),
+            s >= n_explore_from,
+            G,
+            bounds,
+            params,
+            net,
+            max_steps,
+        )
+        states[s, : k + 1] = st
+        commands[s, :k] = cm
+        ys[s, : k + 1] = yy
+        weights[s, : k + 1] = ww
+        for j in range(k + 1, max_steps + 1):  # hold the last row, as the reference does
+            states[s, j] = st[k]
+            ys[s, j] = yy[k]
+            weights[s, j] = ww[k]
+        steps[s], reached[s], collided[s] = k, rr, cc
+    return states, commands, ys, weights, steps, reached, collided
+
+
+def set_threads() -> int:
+    """Threads for `rollout_all`: every core this process may use, less the ones the last
+    minute's load says are busy (a prange thread that waits for a busy core makes the whole
+    rollout wait; the result does not depend on the thread count)."""
+    import os
+
+    import numba
+
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    busy = int(os.getloadavg()[0]) if hasattr(os, "getloadavg") else 0
+    n = int(max(1, min(cores or 1, numba.config.NUMBA_NUM_THREADS, (cores or 1) - busy + 1)))
+    numba.set_num_threads(n)
+    return n
