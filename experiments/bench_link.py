@@ -7,8 +7,9 @@ Starts the vehicle emulator (``mjnav vehicle-sim``) on a pty, drives the vehicle
 slowly turning command, and prints what both ends measured (the same numbers a run writes to
 ``result.json["link"]``): the mean command period and the 99th percentile of
 |period - 20 ms| at the host (send times) and at the vehicle (arrival times, over the last
-minute), the round trip, frames, rejects and what the FEC repaired. ``--corrupt P`` replaces
-each byte with probability P in both directions (at the emulator).
+minute), the round trip, frames, rejects and what the FEC repaired, then each timing figure
+beside its goal (period 20 +- 0.2 ms, p99 jitter under 2 ms at both ends, no watchdog trip).
+``--corrupt P`` replaces each byte with probability P in both directions (at the emulator).
 """
 
 from __future__ import annotations
@@ -68,6 +69,21 @@ def main() -> None:
         f"{s['fec_recovered']}; faults {s['faults']}",
     ]
     print("\n".join(lines))
+    # the tight figures the test suite leaves to this bench (its real-time tests check them
+    # on an idle machine; the default suite only that the period is met on average)
+    goals = [
+        ("host period", s["host_period_mean_ms"], 19.8, 20.2, "ms"),
+        ("host p99 jitter", s["host_period_p99_jitter_ms"], 0.0, 2.0, "ms"),
+        ("vehicle period", s["vehicle_period_mean_ms"], 19.8, 20.2, "ms"),
+        ("vehicle p99 jitter", s["vehicle_period_p99_jitter_ms"], 0.0, 2.0, "ms"),
+        ("watchdog trips", s["vehicle_watchdog_trips"], 0, 0, ""),
+    ]
+    print("goals:")
+    for name, value, lo, hi, unit in goals:
+        ok = lo <= value <= hi
+        span = f"{lo:g}-{hi:g} {unit}" if lo != hi else f"{hi:g}"
+        shown = f"{value:.3f} {unit}" if unit else f"{value:g}"
+        print(f"  {name}: {shown} (goal {span}): {'met' if ok else 'MISSED'}")
 
 
 if __name__ == "__main__":

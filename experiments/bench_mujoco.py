@@ -17,7 +17,7 @@ import os
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from mjnav.study.bench import loop_rtf
+from mjnav.study.measure import loop_rtf
 
 
 def bench(scenario, plant, seeds, disturbance, planner, tracker):

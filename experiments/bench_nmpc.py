@@ -23,7 +23,7 @@ import os
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from mjnav.study.bench import nmpc_solve_times, stats
+from mjnav.study.measure import nmpc_solve_times, stats
 
 
 def main() -> None:

@@ -17,7 +17,7 @@ import numpy as np
 
 from mjnav.config import load_config
 from mjnav.scenarios.clutter import solvable_fields
-from mjnav.study.bench import plan_stats, planners
+from mjnav.study.measure import plan_stats, planners
 
 
 def main() -> None:

@@ -19,7 +19,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 
-from mjnav.study.bench import sensing_times
+from mjnav.study.measure import sensing_times
 
 
 def main() -> None:

@@ -19,3 +19,15 @@ def write_toml(tmp_path):
 
 # a bug in mjnav raises in the tests instead of ending in a logged safe stop (mjnav.errors.strict)
 os.environ.setdefault("MJNAV_STRICT", "1")
+
+
+def pytest_collection_modifyitems(config, items):
+    """``realtime`` tests measure the machine as much as the code: they run only when asked
+    for by name (``pytest -m realtime``), never in the default or the quick (-m "not slow")
+    suite, so the README's test command passes on a busy machine."""
+    if "realtime" in (config.getoption("markexpr") or ""):
+        return
+    keep = [item for item in items if item.get_closest_marker("realtime") is None]
+    if len(keep) < len(items):
+        config.hook.pytest_deselected(items=[i for i in items if i not in keep])
+        items[:] = keep

@@ -1,11 +1,12 @@
-"""M8 ``mjnav bench``: the shared measuring code (mjnav/bench.py)."""
+"""M8 ``mjnav bench``: the shared measuring code (mjnav/study/measure.py, mjnav/study/bench.py)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from mjnav.study.bench import format_bench, nmpc_solve_times, sensing_times
+from mjnav.study.bench import bench_row, format_bench
+from mjnav.study.measure import nmpc_solve_times, sensing_times
 
 
 @pytest.mark.slow
@@ -28,18 +29,14 @@ def test_sensing_times_shapes():
     assert s["rays"] > 0 and all(np.isfinite(s["scan_ms"]))
 
 
-def test_format_bench_prints_every_row():
+def test_format_bench_prints_every_row_with_its_goal():
     rows = [
-        {
-            "row": "NMPC solve",
-            "unit": "ms",
-            "median": 1.5,
-            "baseline": "plain Opti + ipopt",
-            "baseline_median": 9.0,
-            "ratio": 6.0,
-            "paper": "0.551 s/step",
-        }
+        bench_row("NMPC solve", "ms", 1.5, "plain Opti + ipopt", 9.0, 6.0, "0.551 s/step", "nmpc"),
+        bench_row("PF update", "ms", 2.5, "control period", 100.0, 40.0, goal="filter"),
+        bench_row("LIDAR", "ms", 0.1, "mj_ray loop", 0.5, 5.0),
     ]
+    assert rows[0]["goal_met"] is True and rows[1]["goal_met"] is False
+    assert rows[2]["goal"] is None
     text = format_bench(
         {
             "machine": {"cpu": "X", "cores": 2, "load_average": [1.0, 0.5, 0.25], "python": "3"},
@@ -48,5 +45,11 @@ def test_format_bench_prints_every_row():
             "rows": rows,
         }
     )
-    assert "| NMPC solve | 1.500 ms | plain Opti + ipopt | 9.000 ms | 6.0x | 0.551 s/step |" in text
+    assert (
+        "| NMPC solve | 1.500 ms | plain Opti + ipopt | 9.000 ms | 6.0x | 0.551 s/step | "
+        "<= 2 ms (a tenth of the 50 Hz control period): met |" in text
+    )
+    assert "| PF update | 2.500 ms | control period | 100.000 ms | 40.0x |  | <= 2 ms" in text
+    assert text.count("MISSED") == 1
+    assert "| LIDAR | 0.100 ms | mj_ray loop | 0.500 ms | 5.0x |  | - |" in text
     assert "load average 1.00 0.50 0.25" in text and "took 12 s" in text

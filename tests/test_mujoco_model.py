@@ -29,11 +29,31 @@ def _warnings(data: mujoco.MjData) -> dict[str, int]:
     }
 
 
+MODEL_FILES = ("diffbot.xml", "scene.xml", "README.md", "CHANGELOG.md", "LICENSE")
+
+
 def test_shipped_models_are_the_repository_files():
-    for name in ("diffbot.xml", "scene.xml", "README.md"):
+    for name in MODEL_FILES:
         assert model_path("diffbot", name).read_bytes() == (DIFFBOT / name).read_bytes()
     pyproject = (REPO / "pyproject.toml").read_text()
-    assert '"mjnav.sim" = ["models/diffbot/*.xml", "models/diffbot/*.md"]' in pyproject
+    assert (
+        '"mjnav.sim" = ["models/diffbot/*.xml", "models/diffbot/*.md", "models/diffbot/LICENSE"]'
+        in pyproject
+    )
+
+
+@pytest.mark.parametrize("model", sorted(p.name for p in (REPO / "models").iterdir()))
+def test_every_model_directory_has_what_menagerie_asks(model):
+    """Menagerie's model-directory convention: the robot file named after the directory, a
+    scene that includes it, and a README, a CHANGELOG and a LICENSE beside them."""
+    here = REPO / "models" / model
+    assert sorted(p.name for p in here.iterdir() if p.is_file()) == sorted(
+        [f"{model}.xml", "scene.xml", "README.md", "CHANGELOG.md", "LICENSE"]
+    )
+    include = ET.parse(here / "scene.xml").getroot().find("include")
+    assert include is not None and include.get("file") == f"{model}.xml"
+    assert (here / "LICENSE").read_text().startswith("MIT License\n\nCopyright (c) ")
+    assert "\n## " in (here / "CHANGELOG.md").read_text()  # at least one dated entry
 
 
 def test_robot_file_holds_only_the_robot_and_everything_is_named():

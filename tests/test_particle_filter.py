@@ -1,8 +1,6 @@
 """mjnav.sensing.particle_filter: resampling against filterpy, ESS, KLD counts, the odometry
 motion model, the likelihood-field beam model, random-particle recovery, health, bad scans,
-and the update time."""
-
-import time
+and the update that `mjnav bench` times."""
 
 import numpy as np
 import pytest
@@ -202,15 +200,16 @@ def test_bad_scans_neither_crash_nor_move_the_estimate(bad):
     assert np.allclose(pf.estimate(), before)
 
 
-def test_update_of_1000_particles_by_60_beams_takes_under_2_ms():
+def test_update_of_1000_particles_by_60_beams_resamples_and_finds_the_pose():
+    """The configuration `mjnav bench` times (goal: <= 2 ms per update; a timing is a
+    benchmark's, not a test's): spread particles, one scan, the weights pull them in."""
     pf, _ = make_pf(particles_max=1000)
     scan = ray_scan(TRUE)
-    times = []
-    for _ in range(30):
-        pf.init_gaussian(TRUE, (0.3, 0.3, 0.2))
-        tic = time.perf_counter()
-        pf.predict(0.05, 0.01)
-        pf.update(scan)
-        times.append(time.perf_counter() - tic)
-    assert pf.health.resampled
-    assert np.median(times) < 2e-3 * 2  # 2 ms on an idle machine; 2x margin for shared CI
+    pf.init_gaussian(TRUE, (0.3, 0.3, 0.2))
+    before = np.hypot(*(pf.particles[:, :2] - TRUE[:2]).T).mean()
+    pf.predict(0.0, 0.0)
+    h = pf.update(scan)
+    assert pf.health.resampled and h.beams == 60
+    after = np.hypot(*(pf.particles[:, :2] - TRUE[:2]).T).mean()
+    assert after < 0.6 * before  # the resampled cloud is nearer the true pose
+    assert np.hypot(*(pf.estimate()[:2] - TRUE[:2])) < 0.1

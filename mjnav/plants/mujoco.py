@@ -20,9 +20,10 @@ Ground truth comes from the simulation by name (``robot/base``, ``robot/root``, 
 ``PlantState.velocity`` is the body's true (v, omega) at the end of the period (the kinematic
 plant's is the applied one; the set-point with the disturbance is ``info["setpoint"]``). A
 collision is a contact between the robot's collision geoms and an obstacle or wall geom,
-checked every wheel-loop period; ``info`` also carries the geometric footprint check of the
-kinematic plant (``footprint_collided``) for comparison, wheel set-points and encoder speeds
-[rad/s], torques [N m], per-wheel slip (rim minus ground speed) [m/s] and the gyro.
+checked every wheel-loop period. The state's ``wheel_angle`` is the encoders [rad] (LIDAR
+odometry) and ``wheel_slip`` the per-wheel slip (rim minus ground speed) [m/s]; ``info`` also
+carries the geometric footprint check of the kinematic plant (``footprint_collided``) for
+comparison, wheel set-points and encoder speeds [rad/s], torques [N m] and the gyro.
 """
 
 from __future__ import annotations
@@ -197,13 +198,13 @@ class MujocoPlant(Plant):
         setpoint = wheel_setpoints(body, self.b, self.r)  # (left, right) rad/s
         touched: set[int] = set()
         for _ in range(self.ticks):
-            self._wheel_tick(setpoint)
-            touched |= self._obstacle_contacts()
+            self.wheel_tick(setpoint)
+            touched |= self.obstacle_contacts()
         if self.disturbance.enters == "state" and not brake:
             q = self._root_q
             self.data.qpos[q : q + 2] += noise * self.dt
             mujoco.mj_forward(self.model, self.data)
-            touched |= self._obstacle_contacts()
+            touched |= self.obstacle_contacts()
         info = {"disturbance": noise.tolist()}
         return self._state(setpoint, body, bool(touched), sorted(touched), info)
 
@@ -226,7 +227,7 @@ class MujocoPlant(Plant):
 
     # ------------------------------------------------------------------ internals
 
-    def _wheel_tick(self, setpoint: np.ndarray) -> None:
+    def wheel_tick(self, setpoint: np.ndarray) -> None:
         """One period of the firmware: encoders -> speeds -> PI -> torque, then physics."""
         m, d = self.model, self.data
         enc = d.sensordata[self._enc].copy()
@@ -268,7 +269,8 @@ class MujocoPlant(Plant):
             if self.frames is not None:
                 self.frames.capture(self._n * self.timestep, d)
 
-    def _obstacle_contacts(self) -> set[int]:
+    def obstacle_contacts(self) -> set[int]:
+        """Obstacle and wall geoms the robot touches now."""
         d = self.data
         if d.ncon == 0:
             return set()
@@ -277,6 +279,19 @@ class MujocoPlant(Plant):
         obs = np.isin(pairs, self._obstacle_geoms)
         hit = (rob[:, 0] & obs[:, 1]) | (rob[:, 1] & obs[:, 0])
         return {int(g) for g in pairs[hit][obs[hit]]}
+
+    @property
+    def wheel_speed(self) -> np.ndarray:
+        """[rad/s] (left, right) wheel speeds the firmware measured in its last period."""
+        return self._wheel_meas.copy()
+
+    def encoder_angles(self) -> np.ndarray:
+        """[rad] (left, right) wheel encoder angles now."""
+        return self.data.sensordata[self._enc].copy()
+
+    def gyro_z(self) -> float:
+        """[rad/s] the gyro's yaw rate now."""
+        return float(self.data.sensordata[self._gyro + 2])
 
     def body_velocity(self) -> tuple[float, float, float]:
         """[m/s, m/s, rad/s] forward, lateral and yaw rate of the base frame (ground truth)."""

@@ -24,7 +24,6 @@ without it (a real vehicle) the pose is NaN and the navigator must localise: wit
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import multiprocessing as mp
@@ -284,8 +283,10 @@ class SerialPlant(Plant):
             self._proc.join()
 
     def __del__(self) -> None:  # pragma: no cover - a forgotten close still stops the child
-        with contextlib.suppress(Exception):
+        try:  # noqa: SIM105 - not contextlib: at interpreter exit module globals may be gone
             self.close()
+        except Exception:
+            pass
 
     def link_summary(self) -> dict[str, Any]:
         """Both ends' timing and the link counters, for the run record. Ends the link (zero

@@ -2,7 +2,7 @@
 
 ``mjnav vehicle-sim --pty`` (prints ``pty PATH``) or ``--port PATH``. Every wheel-loop period
 (20 ms, absolute deadlines) it runs the firmware's PI wheel loop one period on the latest
-Command's wheel set-points (`MujocoPlant._wheel_tick`: the same code as ``--plant mujoco``) and
+Command's wheel set-points (`MujocoPlant.wheel_tick`: the same code as ``--plant mujoco``) and
 sends Telemetry and the simulation-only SimTruth; LinkStats once a second. Between deadlines
 it waits on the port and timestamps Commands as they arrive (the vehicle end of the period and
 jitter numbers). Watchdog: the motors' set-points are zero from the first tick after which the
@@ -121,7 +121,7 @@ class VehicleEmulator:
         self.running = True
         self.parent: int | None = None  # --exit-with-parent: stop when this process is gone
 
-    def _log(self, event: str, **kw: Any) -> None:
+    def log_event(self, event: str, **kw: Any) -> None:
         self.log.write(json.dumps({"t": time.monotonic(), "event": event, **kw}) + "\n")
         self.log.flush()
 
@@ -146,7 +146,7 @@ class VehicleEmulator:
                 self.arrivals.append(now)
                 self.echo_seq, self.echo_t = msg.seq, msg.t_host
                 if self.tripped and self.trips:
-                    self._log("watchdog_cleared", seq=msg.seq)
+                    self.log_event("watchdog_cleared", seq=msg.seq)
                 self.tripped = False
             elif isinstance(msg, p.SimReset):  # simulation only: a run starts
                 self.plant.reset(np.array([msg.x, msg.y, msg.theta], dtype=float))
@@ -155,7 +155,7 @@ class VehicleEmulator:
                 if self.lidar is not None:
                     self.lidar.reset()
                     self._scan_t = -math.inf
-                self._log("sim_reset", pose=[msg.x, msg.y, msg.theta])
+                self.log_event("sim_reset", pose=[msg.x, msg.y, msg.theta])
 
     def tick(self, now: float) -> None:
         if (
@@ -165,25 +165,24 @@ class VehicleEmulator:
         ):  # the next tick would come more than 200 ms after the last valid Command
             self.tripped = True
             self.trips += 1
-            self._log(
+            self.log_event(
                 "watchdog_tripped",
                 last_valid_frame=self.last_valid,
                 after=now - self.last_valid,
-                wheel_speed=self.plant._wheel_meas.tolist(),
+                wheel_speed=self.plant.wheel_speed.tolist(),
             )
         pl = self.plant
         if not self.motor_fault and pl.t >= self.fault_at - 1e-9:
             self.motor_fault = True  # a driver fault: the firmware cuts the motors and says so
-            self._log("motor_fault", sim_time=pl.t)
+            self.log_event("motor_fault", sim_time=pl.t)
         stopped = self.tripped or self.motor_fault
-        pl._wheel_tick(np.zeros(2) if stopped else self.setpoint)
-        collided = bool(pl._obstacle_contacts())
-        d = pl.data
-        enc = d.sensordata[pl._enc]
+        pl.wheel_tick(np.zeros(2) if stopped else self.setpoint)
+        collided = bool(pl.obstacle_contacts())
+        enc = pl.encoder_angles()
         counts = [_int32(round(a / (2 * math.pi) * p.ENCODER_CPR)) for a in enc]
         status = p.SIM_ONLY | (p.WATCHDOG_TRIPPED if self.tripped else 0)
         status |= p.MOTOR_FAULT if self.motor_fault else 0
-        wl, wr = pl._wheel_meas
+        wl, wr = pl.wheel_speed
         self._send(
             p.Telemetry,
             pl.t,
@@ -193,7 +192,7 @@ class VehicleEmulator:
             counts[1],
             float(wl),
             float(wr),
-            float(d.sensordata[pl._gyro + 2]),
+            pl.gyro_z(),
             status,
         )
         x, y, th = pl.pose()
@@ -224,7 +223,7 @@ class VehicleEmulator:
         self.port.write(b"\x00")
         t0 = next_t = time.monotonic()
         k = 0
-        self._log("started", period=PERIOD, watchdog=WATCHDOG, fec=self.fec)
+        self.log_event("started", period=PERIOD, watchdog=WATCHDOG, fec=self.fec)
         while self.running and (duration is None or next_t - t0 < duration):
             now = time.monotonic()
             remaining = next_t - now
@@ -241,7 +240,7 @@ class VehicleEmulator:
             if k % 50 == 0:
                 self.send_stats()
                 if self.parent is not None and os.getppid() != self.parent:
-                    self._log("parent_gone", parent=self.parent)  # never outlive the host
+                    self.log_event("parent_gone", parent=self.parent)  # never outlive the host
                     break
             next_t += PERIOD
             if time.monotonic() - next_t > PERIOD:  # more than a period late: skip, no burst
@@ -249,7 +248,7 @@ class VehicleEmulator:
                 next_t = time.monotonic() + PERIOD
         dt = np.diff(np.asarray(self.arrivals)) if len(self.arrivals) > 1 else np.zeros(0)
         late = np.flatnonzero(np.abs(dt - NOMINAL) > 1e-3)
-        self._log(
+        self.log_event(
             "stopped",
             ticks=k,
             overruns=self.overruns,
@@ -380,7 +379,7 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
-    emu._log("priority", granted=realtime_priority())
+    emu.log_event("priority", granted=realtime_priority())
     print(f"pty {name}" if args.pty else f"port {name}", flush=True)
     try:
         emu.run(args.duration)

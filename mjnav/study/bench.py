@@ -22,377 +22,10 @@ import os
 import time
 from typing import Any
 
-os.environ.setdefault("OMP_NUM_THREADS", "1")
-
 import numpy as np
 
-from mjnav.build import build_navigator
-from mjnav.config import NMPCConfig, RobotConfig, load_config
-from mjnav.errors import PlanningFailure
-from mjnav.loop import run_episode
-from mjnav.planning.astar import AStarPlanner
-from mjnav.planning.rfnn import RFNNPlanner
-from mjnav.planning.rfnn.geometry import SceneGeometry
-from mjnav.sensing.truth import scene_at
-from mjnav.world import World
-
-
-class OptiNMPC:
-    """The OCP of `NMPCProblem` (eqs. 22-25), stated with ``casadi.Opti``."""
-
-    def __init__(self, cfg: NMPCConfig, robot: RobotConfig, dt: float, p_mat: np.ndarray):
-        import casadi as ca  # only when asked for
-
-        n, m = cfg.horizon, max(cfg.obstacles, 1)
-        opti = ca.Opti()
-        x = opti.variable(3, n + 1)
-        u = opti.variable(2, n)
-        self.x0, self.u_prev = opti.parameter(3), opti.parameter(2)
-        self.z, self.v = opti.parameter(3, n + 1), opti.parameter(2, n)
-        self.dist, self.obs = opti.parameter(5), opti.parameter(5, m)  # cx, cy, r, vx, vy
-        d = self.dist
-        opti.subject_to(x[:, 0] == self.x0)
-        cost = 0
-        b, wmax = robot.half_track, robot.wheel_speed_max
-        v_lo = -robot.v_max if cfg.allow_reverse else 0.0
-        for k in range(n):
-            th = x[2, k]
-            vel = u[0, k] + d[0]
-            nxt = ca.vertcat(
-                x[0, k] + dt * (vel * ca.cos(th) + d[2]),
-                x[1, k] + dt * (vel * ca.sin(th) + d[3]),
-                x[2, k] + dt * (u[1, k] + d[1] + d[4]),
-            )
-            opti.subject_to(x[:, k + 1] == nxt)
-            opti.subject_to(opti.bounded(v_lo, u[0, k], robot.v_max))
-            opti.subject_to(opti.bounded(-robot.omega_max, u[1, k], robot.omega_max))
-            opti.subject_to(opti.bounded(-wmax, u[0, k] + b * u[1, k], wmax))
-            opti.subject_to(opti.bounded(-wmax, u[0, k] - b * u[1, k], wmax))
-            prev = self.u_prev if k == 0 else u[:, k - 1]
-            opti.subject_to(
-                opti.bounded(-cfg.accel_max * dt, u[0, k] - prev[0], cfg.accel_max * dt)
-            )
-            opti.subject_to(
-                opti.bounded(-cfg.alpha_max * dt, u[1, k] - prev[1], cfg.alpha_max * dt)
-            )
-            cost += cfg.q_position * ca.sumsqr(x[0:2, k] - self.z[0:2, k])
-            cost += cfg.q_heading * 2 * (1 - ca.cos(x[2, k] - self.z[2, k]))
-            du = u[:, k] + d[0:2] - self.v[:, k]
-            cost += cfg.r_linear * du[0] ** 2 + cfg.r_angular * du[1] ** 2
-        for k in range(1, n + 1):
-            for j in range(cfg.obstacles):
-                ob = self.obs  # a moving obstacle extrapolated along its velocity (stage k)
-                cx, cy = ob[0, j] + k * dt * ob[3, j], ob[1, j] + k * dt * ob[4, j]
-                gap = (x[0, k] - cx) ** 2 + (x[1, k] - cy) ** 2
-                opti.subject_to(gap >= self.obs[2, j] ** 2)
-        th_f = self.z[2, n]
-        dx, dy = x[0, n] - self.z[0, n], x[1, n] - self.z[1, n]
-        e_f = ca.vertcat(
-            ca.cos(th_f) * dx + ca.sin(th_f) * dy,
-            -ca.sin(th_f) * dx + ca.cos(th_f) * dy,
-            ca.sin(x[2, n] - th_f),
-        )
-        cost += cfg.terminal_scale * ca.bilin(ca.DM(p_mat), e_f, e_f)
-        opti.minimize(cost)
-        opti.solver(
-            "ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "tol": cfg.tolerance}
-        )
-        self.opti, self.x, self.u, self.n = opti, x, u, n
-        self._prev: tuple[np.ndarray, np.ndarray] | None = None
-
-    def solve(self, par: dict[str, np.ndarray]) -> tuple[float, bool, np.ndarray]:
-        """(wall ms, success, first input)."""
-        o = self.opti
-        o.set_value(self.x0, par["x0"])
-        o.set_value(self.u_prev, par["u_prev"])
-        o.set_value(self.z, par["z"].T)
-        o.set_value(self.v, par["v"].T)
-        o.set_value(self.dist, par["dist"])
-        o.set_value(self.obs, par["obs"].T)
-        if self._prev is not None:  # warm start: the previous solution shifted by one step
-            xs, us = self._prev
-            o.set_initial(self.x, np.hstack([xs[:, 1:], xs[:, -1:]]))
-            o.set_initial(self.u, np.hstack([us[:, 1:], us[:, -1:]]))
-        else:
-            o.set_initial(self.x, par["z"].T)
-            o.set_initial(self.u, par["v"].T)
-        tic = time.perf_counter()
-        try:
-            sol = o.solve()
-            ms = 1e3 * (time.perf_counter() - tic)
-        except RuntimeError:  # opti.solve() raises on failure
-            ms = 1e3 * (time.perf_counter() - tic)
-            self._prev = None
-            return ms, False, np.full(2, np.nan)
-        xs, us = np.atleast_2d(sol.value(self.x)), np.atleast_2d(sol.value(self.u))
-        self._prev = (xs, us)
-        return ms, True, us[:, 0]
-
-
-def stats(ms: list[float]) -> tuple[float, float, float]:
-    a = np.asarray(ms)
-    return float(np.median(a)), float(np.percentile(a, 99)), float(a.max())
-
-
-def plan_stats(planner, cfg, repeat: int) -> dict:
-    world = World(cfg.world)
-    scene = scene_at(world, 0.0)
-    pose = np.asarray(cfg.world.start, dtype=float)
-    times, plan, error = [], None, ""
-    for _ in range(repeat):
-        tic = time.perf_counter()
-        try:
-            plan = planner.plan(pose, 0.0, scene)
-        except PlanningFailure as exc:
-            error = type(exc).__name__
-            plan = None
-        times.append(time.perf_counter() - tic)
-    if plan is None:
-        return {"ok": False, "time": float(np.median(times)), "error": error}
-    # clearance against the planner's own model of the scene (the snapshot, moving obstacles
-    # extrapolated: a plan's success), and against the obstacles' true motion at each state's
-    # own time (they move on while the plan runs: the moving horizon replans for that)
-    rf = cfg.planner.rfnn
-    model = SceneGeometry(scene, rf.predict_moving, rf.sweep_lead, rf.sweep)
-    tau = plan.times - plan.times[0]
-    clear = min(
-        float(model.clearance(s[None, :2], t)[0]) for s, t in zip(plan.states, tau, strict=True)
-    )
-    clear -= cfg.robot.radius
-    clear_true = (
-        min(world.clearance(s[:2], t)[0] for s, t in zip(plan.states, plan.times, strict=True))
-        - cfg.robot.radius
-    )
-    end = float(np.hypot(*(plan.states[-1, :2] - scene.target)))
-    ok = clear > 0 and end <= max(cfg.planner.rfnn.terminal_radius, 1e-6) + 1e-9
-    return {
-        "ok": bool(ok),
-        "time": float(np.median(times)),
-        "clear": float(clear),
-        "clear_true": float(clear_true),
-        "length": plan.length_m,
-        "steps": plan.steps,
-    }
-
-
-def planners(cfg, seed: int):
-    return (
-        RFNNPlanner(
-            cfg.planner.rfnn,
-            cfg.robot,
-            cfg.planner.dt,
-            cfg.sensing.max_range,
-            np.random.default_rng(seed),
-        ),
-        AStarPlanner(cfg.planner.astar, cfg.robot, cfg.planner.dt, cfg.sensing.max_range),
-    )
-
-
-class TimedPlant:
-    """A plant wrapper that adds up the wall time spent in ``step``."""
-
-    def __getattr__(self, name: str) -> Any:  # model, data, ... for sensing and video
-        return getattr(self.plant, name)
-
-    def __init__(self, plant) -> None:
-        self.plant, self.dt, self.seconds, self.steps = plant, plant.dt, 0.0, 0
-
-    def reset(self, pose):
-        return self.plant.reset(pose)
-
-    def step(self, u, brake=False):
-        tic = time.perf_counter()
-        state = self.plant.step(u, brake)
-        self.seconds += time.perf_counter() - tic
-        self.steps += 1
-        return state
-
-    def close(self) -> None:
-        self.plant.close()
-
-
-def loop_rtf(
-    scenario: str,
-    plant: str,
-    seeds: list[int],
-    disturbance: str,
-    planner: str,
-    tracker: str,
-    sensing: str = "truth",
-    overrides: tuple[str, ...] = (),
-) -> dict[str, Any]:
-    """The whole loop, no run record, per seed: simulated / wall time and the plant's share."""
-    cfg = load_config(
-        scenario,
-        [
-            f'plant.kind="{plant}"',
-            f'disturbance.model="{disturbance}"',
-            f'planner.kind="{planner}"',
-            f'tracker.kind="{tracker}"',
-            f'sensing.kind="{sensing}"',
-            *overrides,
-        ],
-    )
-    sim = wall = in_plant = 0.0
-    outcomes, rtfs, step_ms = [], [], []
-    for seed in seeds:
-        nav = build_navigator(cfg, seed)  # building the world is not timed
-        timed = TimedPlant(nav.plant)
-        nav.plant = timed
-        tic = time.perf_counter()
-        ep = run_episode(cfg, nav)
-        w = time.perf_counter() - tic
-        wall += w
-        rtfs.append(ep.final_t / w)
-        step_ms.append(1e3 * timed.seconds / max(timed.steps, 1))
-        sim += ep.final_t
-        in_plant += timed.seconds
-        outcomes.append(ep.outcome)
-    return {
-        "sim_s": sim,
-        "wall_s": wall,
-        "rtf": sim / wall,
-        "plant_share": in_plant / wall,
-        "plant_rtf": sim / in_plant,
-        "reached": outcomes.count("reached") / len(outcomes),
-        "rtf_runs": rtfs,
-        "step_ms_runs": step_ms,
-    }
-
-
-def nmpc_solve_times(
-    scenario: str = "paper-static",
-    disturbance: str = "d1",
-    seed: int = 0,
-    overrides: tuple[str, ...] = (),
-) -> dict[str, Any]:
-    """Track the scenario's A* plan (kinematic plant) with the NMPC; at every control step the
-    very problem the tracker just solved is solved again by plain Opti + ipopt (`OptiNMPC`) and
-    by the tracker's own ``nlpsol`` with ipopt. Only the tracker's solution drives the robot.
-    Returns the per-solve wall times [ms], failures and the largest first-input differences."""
-    from dataclasses import replace
-
-    from mjnav.control.nmpc import NMPCProblem
-
-    cfg = load_config(
-        scenario,
-        [
-            'tracker.kind="nmpc"',
-            'planner.kind="astar"',
-            'plant.kind="kinematic"',
-            f'disturbance.model="{disturbance}"',
-            *overrides,
-        ],
-    )
-    nav = build_navigator(cfg, seed)
-    problem = nav.tracker.problem  # type: ignore[attr-defined]
-    dt = nav.tracker.dt  # type: ignore[attr-defined]
-    opti = OptiNMPC(cfg.tracker.nmpc, cfg.robot, dt, problem.P)
-    ipopt = NMPCProblem(replace(cfg.tracker.nmpc, solver="ipopt"), cfg.robot, dt)
-    rec: dict[str, list] = {"nmpc": [], "opti": [], "ipopt": [], "du_opti": [], "du_ipopt": []}
-    fails = {"nmpc": 0, "opti": 0, "ipopt": 0}
-    solve = problem.solve
-
-    def solve_and_compare(p, guess):
-        sol = solve(p, guess)  # the tracker's solve: it drives the robot
-        rec["nmpc"].append(sol.solve_ms)
-        fails["nmpc"] += not sol.ok
-        ms, ok, u0 = opti.solve(problem.unpack(p))
-        rec["opti"].append(ms)
-        fails["opti"] += not ok
-        if ok and sol.ok:
-            rec["du_opti"].append(float(np.max(np.abs(u0 - sol.inputs[0]))))
-        other = ipopt.solve(p, guess)
-        rec["ipopt"].append(other.solve_ms)
-        fails["ipopt"] += not other.ok
-        if other.ok and sol.ok:
-            rec["du_ipopt"].append(float(np.max(np.abs(other.inputs[0] - sol.inputs[0]))))
-        return sol
-
-    problem.solve = solve_and_compare  # type: ignore[method-assign]
-    ep = run_episode(cfg, nav)
-    return {
-        "cfg": cfg,
-        "episode": ep,
-        "horizon": problem.n,
-        "dt": dt,
-        "solver": problem.solver_name,
-        "ms": rec,
-        "failures": fails,
-    }
-
-
-def sensing_times(
-    scenario: str = "paper-indoor", particles: int = 1000, beams: int = 60, repeats: int = 200
-) -> dict[str, Any]:
-    """LIDAR scan (``mj_multiRay``) and one particle-filter step (prediction, likelihood-field
-    weighting of ``beams`` beams, resampling forced every repeat) from the scenario's start,
-    and the same scan as a Python loop of ``mj_ray`` (the baseline) [ms per repeat]."""
-    from mjnav.build import build_lidar_sensing, build_plant, component_rngs
-    from mjnav.disturbance import Disturbance
-
-    cfg = load_config(
-        scenario,
-        [
-            "sensing.kind=lidar",
-            "plant.kind=mujoco",
-            f"sensing.localization.particles_max={particles}",
-            f"sensing.localization.particles_min={min(particles, 200)}",
-            f"sensing.localization.beams={beams}",
-        ],
-    )
-    rngs = component_rngs(0)
-    plant = build_plant(cfg, Disturbance(cfg.disturbance, rngs["disturbance"]))
-    sensing = build_lidar_sensing(cfg, World(cfg.world), plant, rngs["sensing"])
-    plant.reset(np.asarray(cfg.world.start, float))
-    scan_ms, filter_ms, loop_ms = [], [], []
-    for k in range(repeats):
-        sensing.lidar.reset()
-        tic = time.perf_counter()
-        scan = sensing.lidar.scan(0.0)
-        scan_ms.append(1e3 * (time.perf_counter() - tic))
-        if k < max(10, repeats // 10):
-            loop_ms.append(_mj_ray_loop_ms(sensing.lidar))
-        pf = sensing.pf
-        pf.init_gaussian(np.asarray(cfg.world.start, float), (0.3, 0.3, 0.2))
-        pf.weights = np.full(len(pf.weights), 1.0 / len(pf.weights))
-        tic = time.perf_counter()
-        pf.predict(0.05, 0.01)
-        pf.update(scan)
-        filter_ms.append(1e3 * (time.perf_counter() - tic))
-        if k == 0 and not pf.health.resampled:
-            raise RuntimeError("the benchmark expects a resampling every repeat")
-    plant.close()
-    return {
-        "cfg": cfg,
-        "rays": cfg.sensing.lidar.beams,
-        "scan_ms": scan_ms,
-        "ray_loop_ms": loop_ms,
-        "filter_ms": filter_ms,
-    }
-
-
-def _mj_ray_loop_ms(lidar: Any) -> float:
-    """The same rays as ``lidar.cast()``, one ``mj_ray`` call each from Python [ms]."""
-    import mujoco
-
-    vec = lidar.directions()
-    pnt = lidar.data.site_xpos[lidar.site].copy()
-    gid = np.zeros(1, dtype=np.int32)
-    tic = time.perf_counter()
-    for v in vec:
-        mujoco.mj_ray(
-            m=lidar.model,
-            d=lidar.data,
-            pnt=pnt,
-            vec=v,
-            geomgroup=lidar.mask,
-            flg_static=1,
-            bodyexclude=-1,
-            geomid=gid,
-        )
-    return 1e3 * (time.perf_counter() - tic)
-
+from mjnav.config import load_config
+from mjnav.study.measure import loop_rtf, nmpc_solve_times, plan_stats, planners, sensing_times
 
 # --------------------------------------------------------------------------- mjnav bench
 
@@ -404,8 +37,27 @@ PAPER = {
 }
 
 
-def _row(name: str, unit: str, value: float, base_name: str, base: float, ratio: float, paper=""):
-    return {
+# Goals of the figures that unit tests must not assert (a timing measures the machine too):
+# (row key, bound, the bound's reason); the table says whether this run met each.
+GOALS = {
+    "nmpc": ("<=", 2.0, "a tenth of the 50 Hz control period"),
+    "plan": ("<=", 500.0, "planner.rfnn.time_budget, eq. 17"),
+    "filter": ("<=", 2.0, "a tenth of the 50 Hz control period"),
+    "rtf": (">=", 1.0, "real time"),
+}
+
+
+def bench_row(
+    name: str,
+    unit: str,
+    value: float,
+    base_name: str,
+    base: float,
+    ratio: float,
+    paper: str = "",
+    goal: str | None = None,
+) -> dict[str, Any]:
+    row = {
         "row": name,
         "unit": unit,
         "median": float(value),
@@ -413,7 +65,14 @@ def _row(name: str, unit: str, value: float, base_name: str, base: float, ratio:
         "baseline_median": float(base),
         "ratio": float(ratio),
         "paper": paper,
+        "goal": None,
+        "goal_met": None,
     }
+    if goal is not None:
+        op, bound, why = GOALS[goal]
+        row["goal"] = f"{op} {bound:g} {unit} ({why})"
+        row["goal_met"] = bool(value <= bound if op == "<=" else value >= bound)
+    return row
 
 
 def run_bench(
@@ -439,7 +98,7 @@ def run_bench(
     n = nmpc_solve_times()
     med = {k: float(np.median(n["ms"][k])) for k in ("nmpc", "opti", "ipopt")}
     rows.append(
-        _row(
+        bench_row(
             f"NMPC solve (nlpsol+{n['solver']}, N={n['horizon']})",
             "ms",
             med["nmpc"],
@@ -447,10 +106,11 @@ def run_bench(
             med["opti"],
             med["opti"] / med["nmpc"],
             PAPER["nmpc"],
+            goal="nmpc",
         )
     )
     rows.append(
-        _row(
+        bench_row(
             "  same nlpsol with ipopt",
             "ms",
             med["ipopt"],
@@ -475,7 +135,7 @@ def run_bench(
         a = plan_stats(astar, cfg, repeats)
         paper = PAPER["plan"] if name == "paper-static" else ""
         rows.append(
-            _row(
+            bench_row(
                 f"RFNN plan, {name}",
                 "ms",
                 1e3 * r["time"],
@@ -483,10 +143,11 @@ def run_bench(
                 1e3 * o["time"],
                 o["time"] / r["time"],
                 paper,
+                goal="plan",
             )
         )
         rows.append(
-            _row(
+            bench_row(
                 f"  RFNN plan, {name}",
                 "ms",
                 1e3 * r["time"],
@@ -500,7 +161,7 @@ def run_bench(
     s = sensing_times(repeats=sensing_repeats)
     scan, loop, pf = (float(np.median(s[k])) for k in ("scan_ms", "ray_loop_ms", "filter_ms"))
     rows.append(
-        _row(
+        bench_row(
             f"LIDAR scan ({s['rays']} rays, mj_multiRay)",
             "ms",
             scan,
@@ -511,13 +172,14 @@ def run_bench(
     )
     period_ms = 1e3 * s["cfg"].loop.control_period
     rows.append(
-        _row(
+        bench_row(
             "particle filter update (1000 x 60 beams)",
             "ms",
             pf,
             "control period",
             period_ms,
             period_ms / pf,
+            goal="filter",
         )
     )
 
@@ -543,7 +205,7 @@ def run_bench(
     step_kin = float(np.median(loops["kinematic", "truth"]["step_ms_runs"]))
     for label, step in (("MuJoCo", step_mj), ("  kinematic", step_kin)):
         rows.append(
-            _row(
+            bench_row(
                 f"{label} plant step (one {period_ms / 1e3:g} s control period)",
                 "ms",
                 step,
@@ -555,7 +217,7 @@ def run_bench(
     for (plant, sensing), r in loops.items():
         rtf = float(np.median(r["rtf_runs"]))
         rows.append(
-            _row(
+            bench_row(
                 f"loop RTF, {plant} + {sensing} (RFNN + NMPC)",
                 "x",
                 rtf,
@@ -563,6 +225,7 @@ def run_bench(
                 1.0,
                 rtf,
                 PAPER["loop"] if plant == "kinematic" else "",
+                goal="rtf",
             )
         )
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
@@ -608,15 +271,19 @@ def format_bench(result: dict[str, Any]) -> str:
         f"mjnav bench on {m['cpu']}, {m['cores']} cores, Python {m['python']}, "
         f"load average {la[0]:.2f} {la[1]:.2f} {la[2]:.2f}",
         f"medians over repeats ({result['repeats']}); ratio = baseline / mjnav "
-        "(x times faster; RTF rows: x real time)",
+        "(x times faster; RTF rows: x real time); goals: what the tests leave to this bench",
         "",
-        "| row | mjnav | baseline | baseline value | ratio | paper |",
-        "|---|---|---|---|---|---|",
+        "| row | mjnav | baseline | baseline value | ratio | paper | goal |",
+        "|---|---|---|---|---|---|---|",
     ]
     for r in result["rows"]:
+        goal = "-"
+        if r.get("goal"):
+            goal = f"{r['goal']}: {'met' if r['goal_met'] else 'MISSED'}"
         lines.append(
             f"| {r['row'].strip()} | {r['median']:.3f} {r['unit']} | {r['baseline']} | "
-            f"{r['baseline_median']:.3f} {r['unit']} | {r['ratio']:.1f}x | {r['paper']} |"
+            f"{r['baseline_median']:.3f} {r['unit']} | {r['ratio']:.1f}x | {r['paper']} | "
+            f"{goal} |"
         )
     lines.append("")
     lines.append(f"took {result['seconds']:.0f} s")
