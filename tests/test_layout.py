@@ -165,3 +165,17 @@ def test_no_private_name_is_imported_from_another_module(name):
         if a.name.startswith("_") and not a.name.startswith("__")  # __version__ is public
     ]
     assert private == []
+
+
+def test_only_mjnav_sim_imports_mujoco_itself():
+    """MUJOCO_GL is read once, at ``import mujoco``: everything else takes MuJoCo from
+    `mjnav.sim`, which sets it first."""
+    direct = sorted(
+        name
+        for name, path in MODULES.items()
+        if not name.startswith("mjnav.sim")
+        for node in _runtime_imports(ast.parse(path.read_text()))
+        if (isinstance(node, ast.Import) and any(a.name == "mujoco" for a in node.names))
+        or (isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] == "mujoco")
+    )
+    assert direct == []

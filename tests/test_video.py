@@ -8,7 +8,7 @@ import pytest
 
 from mjnav.cli import main
 from mjnav.sim import mujoco
-from mjnav.sim import video as video_mod
+from mjnav.study import video as video_mod
 
 GL = video_mod.gl_problem() if hasattr(mujoco, "GLContext") else "mujoco has no GLContext"
 needs_gl = pytest.mark.skipif(GL is not None, reason=f"no off-screen rendering here: {GL}")
@@ -147,7 +147,7 @@ def test_sensing_lines_draw_valid_rays_from_the_pose_and_particle_crosses():
     import numpy as np
 
     from mjnav.sensing.lidar_sensing import SensingTrace
-    from mjnav.sim.video import PARTICLE_SIZE, sensing_lines
+    from mjnav.study.video import PARTICLE_SIZE, sensing_lines
 
     trace = [
         SensingTrace(

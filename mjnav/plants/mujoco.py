@@ -167,7 +167,7 @@ class MujocoPlant(Plant):
     # ------------------------------------------------------------------ interface
 
     def record_frames(self, fps: float) -> None:
-        """Keep a snapshot at every 1/fps [s] of simulated time (for `mjnav.sim.video`)."""
+        """Keep a snapshot at every 1/fps [s] of simulated time (for `mjnav.study.video`)."""
         self.frames = FrameLog(fps, [], [], [])
 
     @property

@@ -1,4 +1,5 @@
-"""MuJoCo side of mjnav: worlds built from scenarios (MjSpec), the diffbot model, video.
+"""MuJoCo side of mjnav: worlds built from scenarios (MjSpec) and the diffbot model (the
+video of a run is `mjnav.study.video`).
 
 Importing this package sets ``MUJOCO_GL=egl`` when the user has not set it, then imports
 ``mujoco`` (the variable is read once, at ``import mujoco``): EGL renders off-screen without a

@@ -44,7 +44,7 @@ def run_seeds(
 ) -> dict[str, Any]:
     """Run ``cfg`` once per seed under ``out``; ``summary.json`` is rewritten after each run,
     so an interrupted batch keeps the runs it finished. ``video`` writes ``video.mp4`` (or
-    ``.avi``) per run through MuJoCo (`mjnav.sim.video`; check `gl_problem` first).
+    ``.avi``) per run through MuJoCo (`mjnav.study.video`; check `gl_problem` first).
     ``on_episode(seed, episode)`` hands each finished in-memory episode to the caller (the
     experiments' tables and figures)."""
     out = Path(out)
@@ -80,7 +80,7 @@ def run_seeds(
             if plot and cfg.planner.kind == "rfnn":
                 plot_planner(cfg, ep, run_dir / "planner.png")
             if video:
-                from mjnav.sim.video import write_episode_video  # imports MuJoCo
+                from mjnav.study.video import write_episode_video  # imports MuJoCo
 
                 write_episode_video(cfg, ep, nav.plant, run_dir / "video.mp4", nav.sensing)
             record.finish(metrics)
@@ -151,7 +151,7 @@ def video_wanted(flag: bool | None, plant: str) -> bool:
     an asked-for video is an error and a default one a one-line warning (the run goes on)."""
     if not (plant == "mujoco" if flag is None else flag):
         return False
-    from mjnav.sim.video import gl_problem  # imports MuJoCo, sets MUJOCO_GL first
+    from mjnav.study.video import gl_problem  # imports MuJoCo, sets MUJOCO_GL first
 
     problem = gl_problem()
     if problem is None:

@@ -370,7 +370,7 @@ def sensing_times(
 
 def _mj_ray_loop_ms(lidar: Any) -> float:
     """The same rays as ``lidar.cast()``, one ``mj_ray`` call each from Python [ms]."""
-    import mujoco
+    from mjnav.sim import mujoco
 
     vec = lidar.directions()
     pnt = lidar.data.site_xpos[lidar.site].copy()

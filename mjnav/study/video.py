@@ -17,12 +17,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import mujoco
 import numpy as np
 
 from mjnav.config import Config
 from mjnav.errors import UserError
 from mjnav.plants.mujoco import FrameLog, MujocoPlant
+from mjnav.sim import mujoco  # sets MUJOCO_GL before MuJoCo loads
 from mjnav.sim.world_model import WorldModel, build_world, robot_name
 
 LINE_Z = 0.012  # [m] overlays float just above the floor
