@@ -63,7 +63,7 @@ def _parser() -> argparse.ArgumentParser:
     )
 
     s = sub.add_parser("sweep", help="run a grid of scenarios x methods x seeds (M8)")
-    s.add_argument("config", type=Path, help="sweep .toml file (see mjnav/sweep.py)")
+    s.add_argument("config", type=Path, help="sweep .toml file (see mjnav/study/sweep.py)")
     s.add_argument("--engine", help="local | ray (default: the file's, else local)")
     s.add_argument("--workers", type=int, help="worker processes (default: every core)")
     s.add_argument("--address", help="ray: the cluster to join (default: RAY_ADDRESS or a new one)")

@@ -85,3 +85,28 @@ def test_collision_ends_the_run():
     assert ep.outcome == "collided" and m["collided"] is True and m["success"] is False
     assert m["min_clearance_m"] < 0
     assert ep.events[-1]["event"] == "collision"
+
+
+def test_a_plant_without_sensors_is_refused_when_built_not_mid_run():
+    """The Plant protocol's default sensors() refuses LIDAR sensing, naming the plant: a new
+    plant that has none fails when the navigator is built, never with a KeyError mid-run."""
+    import numpy as np
+
+    from mjnav.build import build_lidar_sensing
+    from mjnav.config import load_config
+    from mjnav.disturbance import Disturbance
+    from mjnav.errors import NotAvailableError
+    from mjnav.plants import KinematicPlant
+    from mjnav.world import World
+
+    cfg = load_config("paper-static", ['plant.kind="kinematic"'])
+    world = World(cfg.world)
+    dist = Disturbance(cfg.disturbance, np.random.default_rng(0))
+    plant = KinematicPlant(cfg.robot, world, dist, 0.1)
+    with pytest.raises(NotAvailableError) as info:
+        build_lidar_sensing(cfg, world, plant, np.random.default_rng(0))
+    assert str(info.value) == (
+        "--sensing lidar: the kinematic plant has no LIDAR or wheel encoders; use --plant "
+        "mujoco or serial"
+    )
+    assert plant.link_summary() == {}
