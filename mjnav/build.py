@@ -14,6 +14,7 @@ from mjnav.control import NMPCTracker, PIDTracker
 from mjnav.disturbance import Disturbance
 from mjnav.errors import NotAvailableError
 from mjnav.loop import Navigator
+from mjnav.maps import DistanceField, static_field
 from mjnav.planning import AStarPlanner
 from mjnav.planning.rfnn import RFNNPlanner
 from mjnav.plants import KinematicPlant, Plant
@@ -90,10 +91,11 @@ def build_navigator(cfg: Config, seed: int) -> Navigator:
     # the emulator's own draws (its LIDAR's noise) come from the run's seed too
     vehicle_seed = int(rngs["vehicle"].integers(2**31)) if cfg.plant.kind == "serial" else 0
     plant = build_plant(cfg, disturbance, seed=vehicle_seed)
-    sensing: Sensing = TruthSensing(cfg.sensing, world, rngs["sensing"])
+    field = static_field(world, cfg.world.field_resolution)  # the static world, once
+    sensing: Sensing = TruthSensing(cfg.sensing, world, rngs["sensing"], field)
     obstacles = world.obstacles_at  # with truth sensing the world is what the robot senses
     if cfg.sensing.kind == SensingKind.LIDAR:  # M5: nothing downstream reads ground truth
-        lidar = build_lidar_sensing(cfg, world, plant, rngs["sensing"])
+        lidar = build_lidar_sensing(cfg, world, plant, rngs["sensing"], field)
         sensing, obstacles = lidar, lidar.obstacles_at
     astar = AStarPlanner(cfg.planner.astar, cfg.robot, cfg.planner.dt, cfg.sensing.max_range)
     planner, fallback = astar, None
@@ -120,13 +122,25 @@ def build_navigator(cfg: Config, seed: int) -> Navigator:
     )
 
 
-def build_lidar_sensing(cfg: Config, world: World, plant: Plant, rng: np.random.Generator):
+def build_lidar_sensing(
+    cfg: Config,
+    world: World,
+    plant: Plant,
+    rng: np.random.Generator,
+    field: DistanceField | None = None,
+):
     """`LidarSensing` on the plant's sensors (`Plant.sensors`: LIDAR, target, wheels); the
-    LIDAR and the beacon share the sensing Generator."""
+    LIDAR and the beacon share the sensing Generator; ``field``: the map's distance field."""
     from mjnav.sensing.lidar_sensing import LidarSensing
 
     loc = cfg.sensing.localization
     sensors = plant.sensors(cfg.sensing.lidar, loc.beacon_noise, rng)
     return LidarSensing(
-        cfg.sensing, world, sensors, rng, robot_radius=cfg.robot.radius, start=cfg.world.start
+        cfg.sensing,
+        world,
+        sensors,
+        rng,
+        robot_radius=cfg.robot.radius,
+        start=cfg.world.start,
+        field=field,
     )

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mjnav.types import wrap_angle
+from mjnav.types import Scene, wrap_angle
 from mjnav.world import Shape
 
 
@@ -33,8 +33,32 @@ def measure(
     return np.array([dg, thg, do, tho])
 
 
-def measure_along(
-    states: np.ndarray, target: np.ndarray, obstacles: tuple[Shape, ...], max_range: float
-) -> np.ndarray:
-    """eq. 53 at every row of ``states`` (N, 3) against one scene: (N, 4)."""
-    return np.array([measure(s, target, obstacles, max_range) for s in states])
+def measure_along(states: np.ndarray, scene: Scene, max_range: float) -> np.ndarray:
+    """eq. 53 at every row of ``states`` (N, 3) against one scene: (N, 4). With a distance
+    field the static obstacles' d_o and theta_o are its value and its normal's reverse
+    direction (vectorised over the states), the other obstacles' analytic; without, every
+    obstacle's analytic (`measure`)."""
+    states = np.asarray(states, dtype=float).reshape(-1, 3)
+    field = scene.field
+    if field is None:
+        return np.array([measure(s, scene.target, scene.obstacles, max_range) for s in states])
+    x, y, th = states[:, 0], states[:, 1], states[:, 2]
+    gx, gy = scene.target[0] - x, scene.target[1] - y
+    dg = np.hypot(gx, gy)
+    thg = np.where(dg > 0, wrap_angle(np.arctan2(gy, gx) - th), 0.0)
+    d = field.obstacle_distance(x, y)
+    n = field.obstacle_normal(x, y)
+    bearing = np.arctan2(-n[:, 1], -n[:, 0])  # toward the nearest static surface
+    for sh in scene.dynamic():
+        ds = sh.signed_distance(x, y)
+        closer = ds < d
+        if closer.any():
+            p = np.array(
+                [sh.closest_point(a, b) for a, b in zip(x[closer], y[closer], strict=True)]
+            )
+            bearing[closer] = np.arctan2(p[:, 1] - y[closer], p[:, 0] - x[closer])
+            d = np.where(closer, ds, d)
+    far = ~(d < max_range)
+    do = np.where(far, max_range, np.maximum(d, 0.0))
+    tho = np.where(far, 0.0, wrap_angle(bearing - th))
+    return np.column_stack([dg, thg, do, tho])

@@ -8,11 +8,14 @@ from __future__ import annotations
 
 from dataclasses import KW_ONLY, dataclass, field
 from enum import StrEnum
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from mjnav.world import Shape
+
+if TYPE_CHECKING:
+    from mjnav.maps.field import DistanceField
 
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
@@ -56,13 +59,48 @@ class PlantState:
 
 @dataclass(frozen=True)
 class Scene:
-    """What the navigator knows of the world at one instant: target and obstacles."""
+    """What the navigator knows of the world at one instant: target and obstacles.
+
+    ``field``, when given, is the signed distance field of the static world (its obstacles
+    and the arena's walls, `mjnav.maps.DistanceField`), and ``static`` marks the obstacles it
+    covers: a consumer queries the field for those and the shapes for the rest (the moving
+    ones, the ones detected in a scan). Without a field every obstacle is a shape.
+    """
 
     t: float
     target: np.ndarray  # [m] (x, y)
     obstacles: tuple[Shape, ...]
     bounds: tuple[float, float, float, float]
     velocities: np.ndarray | None = None  # [m/s] (n_obstacles, 2), None if unknown
+    field: DistanceField | None = None
+    static: np.ndarray | None = None  # (n_obstacles,) bool: covered by the field
+
+    def dynamic(self) -> tuple[Shape, ...]:
+        """The obstacles the field does not cover (all of them without a field)."""
+        if self.field is None or self.static is None:
+            return self.obstacles
+        return tuple(sh for sh, st in zip(self.obstacles, self.static, strict=True) if not st)
+
+    def dynamic_velocities(self) -> np.ndarray | None:
+        """[m/s] the velocities of `dynamic` obstacles, None if unknown."""
+        if self.velocities is None or self.field is None or self.static is None:
+            return self.velocities
+        return np.asarray(self.velocities)[~np.asarray(self.static, dtype=bool)].reshape(-1, 2)
+
+    def clearance(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """[m] distance from points to the nearest obstacle surface or wall (negative inside):
+        the field for the static world, the shapes for the rest."""
+        x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        if self.field is not None:
+            d = self.field.distance(x, y)
+            shapes = self.dynamic()
+        else:
+            xmin, xmax, ymin, ymax = self.bounds
+            d = np.minimum.reduce([x - xmin, xmax - x, y - ymin, ymax - y])
+            shapes = self.obstacles
+        for sh in shapes:
+            d = np.minimum(d, sh.signed_distance(x, y))
+        return d
 
 
 @dataclass(frozen=True)

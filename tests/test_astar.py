@@ -277,7 +277,7 @@ def test_static_plan_timing(static_plan):
 
 def test_static_plan_measurements(static_plan):
     cfg, scene, _, plan = static_plan
-    expected = measure_along(plan.states, scene.target, scene.obstacles, cfg.sensing.max_range)
+    expected = measure_along(plan.states, scene, cfg.sensing.max_range)
     np.testing.assert_allclose(plan.measurements, expected, atol=1e-12)
 
 

@@ -85,7 +85,7 @@ def test_unknown_key():
     assert "unknown key" in str(e)
     assert str(e) == (
         "<dict>: robot.foo = 1: unknown key; allowed keys: radius, half_track, "
-        "wheel_speed_max, v_max, omega_max"
+        "wheel_speed_max, v_max, omega_max, safety_margin"
     )
     assert (e.source, e.key, e.value) == ("<dict>", "robot.foo", 1)
 

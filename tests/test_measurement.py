@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from mjnav.measurement import measure, measure_along
-from mjnav.types import wrap_angle
+from mjnav.types import Scene, wrap_angle
 from mjnav.world import Shape
 
 PI = math.pi
@@ -132,10 +132,15 @@ def test_at_the_target():
     assert (y[0], y[1]) == (0.0, 0.0)
 
 
+def _scene(obstacles, target=(3.0, 4.0), field=None, static=None):
+    return Scene(0.0, np.array(target), tuple(obstacles), (-10.0, 10.0, -10.0, 10.0), None,
+                 field, static)  # fmt: skip
+
+
 def test_measure_along_rows():
     states = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, PI / 2], [3.0, 0.0, PI]])
     obstacles = (Shape("circle", 0.0, 5.0, radius=1.0),)
-    ys = measure_along(states, np.array([3.0, 4.0]), obstacles, 10.0)
+    ys = measure_along(states, _scene(obstacles), 10.0)
     assert ys.shape == (3, 4)
     for s, row in zip(states, ys, strict=True):
         np.testing.assert_array_equal(row, measure(s, np.array([3.0, 4.0]), obstacles, 10.0))
@@ -189,3 +194,26 @@ def test_wrap_angle_range_on_random_angles():
     assert np.all(w > -PI) and np.all(w <= PI)
     k = (a - w) / (2 * PI)  # differs from a by a whole number of turns
     np.testing.assert_allclose(k, np.round(k), atol=1e-9)
+
+
+def test_measure_along_with_a_field_is_the_analytic_measurement_within_half_a_cell():
+    """Static obstacles from the distance field, the others analytic: d_o within half a cell,
+    theta_o within a few degrees away from ridges, the rest identical."""
+    from mjnav.maps import DistanceField
+
+    static = (Shape("circle", 0.0, 5.0, radius=1.0), Shape("box", -4.0, -3.0, hx=1.0, hy=0.5))
+    moving = (Shape("circle", 5.0, -4.0, radius=0.5),)
+    obstacles = static + moving
+    field = DistanceField.from_shapes((-10.0, 10.0, -10.0, 10.0), static, 0.05)
+    rng = np.random.default_rng(3)
+    states = np.column_stack([rng.uniform(-8, 8, 300), rng.uniform(-8, 8, 300),
+                              rng.uniform(-PI, PI, 300)])  # fmt: skip
+    mask = np.array([True, True, False])
+    fast = measure_along(states, _scene(obstacles, field=field, static=mask), 8.0)
+    slow = measure_along(states, _scene(obstacles), 8.0)
+    np.testing.assert_array_equal(fast[:, :2], slow[:, :2])
+    assert np.abs(fast[:, 2] - slow[:, 2]).max() <= 0.025
+    seen = slow[:, 2] < 8.0
+    dth = np.abs((fast[seen, 3] - slow[seen, 3] + PI) % (2 * PI) - PI)
+    assert np.percentile(dth, 90) < np.radians(3)
+    assert np.all(fast[~seen, 2:] == slow[~seen, 2:])  # beyond the range: max_range and 0

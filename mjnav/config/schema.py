@@ -81,6 +81,13 @@ class WorldConfig:
     start: tuple[float, float, float] = _f((0.0, 0.0, 0.0), "[m, m, rad] start pose", length=3)
     target: TargetConfig = _nested(TargetConfig, "the target")
     obstacles: tuple[ObstacleConfig, ...] = _f((), "circles and boxes, static or moving")
+    field_resolution: float = _f(
+        0.05,
+        "[m] node spacing of the static world's signed distance field (mjnav/maps/field.py), "
+        "which planners, tracker and checks query for the static obstacles and walls",
+        gt=0,
+        le=0.5,
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -90,6 +97,12 @@ class RobotConfig:
     wheel_speed_max: float = _f(1.0, "[m/s] limit on each wheel's rim speed |v_r|, |v_l|", gt=0)
     v_max: float = _f(0.8, "[m/s] limit on the body linear speed", gt=0)
     omega_max: float = _f(2.0, "[rad/s] limit on the body angular speed", gt=0)
+    safety_margin: float = _f(
+        0.05,
+        "[m] planners and tracker keep the footprint this far from every surface where they "
+        "can; steps closer count as clearance_violations",
+        ge=0,
+    )
 
 
 @dataclass(frozen=True, kw_only=True)

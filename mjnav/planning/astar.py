@@ -17,7 +17,9 @@ import numpy as np
 
 from mjnav.config import AStarConfig, RobotConfig
 from mjnav.errors import GoalOccupied, NoValidPath, StartOccupied
+from mjnav.planning import grid as grid_kernels
 from mjnav.planning.base import make_plan, time_path
+from mjnav.planning.grid import INFLATION_COST
 from mjnav.types import Plan, Scene
 from mjnav.world import Shape, clearance_grid
 
@@ -32,7 +34,6 @@ _MOVES = (
     (-1, 1, _SQRT2),
     (-1, -1, _SQRT2),
 )
-INFLATION_COST = 8.0  # cost multiplier of a cell in the soft margin [-]
 SWEPT_COST = 30.0  # cost multiplier where a moving obstacle is heading, near the start [-]
 ESCAPE_RADIUS = 0.5  # [m] beyond the margin around the start, swept cells stay passable
 
@@ -40,7 +41,8 @@ ESCAPE_RADIUS = 0.5  # [m] beyond the margin around the start, swept cells stay 
 def astar_grid(
     cost: np.ndarray, start: tuple[int, int], goal: tuple[int, int]
 ) -> list[tuple[int, int]]:
-    """8-connected A* on a (rows, cols) cost grid; ``inf`` marks a blocked cell.
+    """8-connected A* on a (rows, cols) cost grid; ``inf`` marks a blocked cell: the plain
+    Python reference of the compiled `mjnav.planning.grid.astar_cells`.
 
     A move costs its length times the cost of the cell entered. Octile heuristic (admissible
     since every cost is >= 1). Diagonal moves may not cut a blocked corner. Returns the
@@ -90,7 +92,8 @@ def astar_grid(
 
 
 class AStarPlanner:
-    """A* + line-of-sight smoothing + constant-speed timing."""
+    """A* + line-of-sight smoothing + constant-speed timing, compiled (`mjnav.planning.grid`);
+    `astar_grid` and `shortcut` below are the slow, obvious references it is tested on."""
 
     name = "astar"
 
@@ -99,34 +102,54 @@ class AStarPlanner:
         self.robot = robot
         self.dt = dt
         self.max_range = max_range
+        grid_kernels.warm_up()  # compiled (or loaded from numba's cache) before the first plan
 
     def grid(
         self, scene: Scene, start: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(xs, ys, clearance, cost) of the scene: cell centres [m] and the A* cost grid.
 
-        Where a moving obstacle is heading is blocked too, except near ``start``, where it is
-        only expensive, so that a robot in an obstacle's way can still get out of it.
+        The static world's clearance is the scene's distance field (its nodes are these cell
+        centres when the resolutions agree, else it is interpolated there); every other
+        obstacle's shape lowers it where it could matter (within the soft margin). Where a
+        moving obstacle is heading is blocked too, except near ``start``, where it is only
+        expensive, so that a robot in an obstacle's way can still get out of it.
         """
         xmin, xmax, ymin, ymax = scene.bounds
         res = self.cfg.resolution
         xs = np.arange(xmin + res / 2, xmax, res)
         ys = np.arange(ymin + res / 2, ymax, res)
-        clearance = clearance_grid(xs, ys, scene.bounds, scene.obstacles)
         margin = self.robot.radius + self.cfg.clearance
+        reach = max(margin, self.robot.radius + self.robot.safety_margin + res * np.sqrt(0.5))
+        field = scene.field
+        if field is not None and field.res == res and field.shape == (len(ys), len(xs)):
+            clearance = field.clearance_grid()
+        elif field is not None:
+            gx, gy = np.meshgrid(xs, ys)
+            clearance = field.distance(gx, gy)
+        else:
+            clearance = clearance_grid(xs, ys, scene.bounds, ())
+        shapes = scene.dynamic() if field is not None else scene.obstacles
+        _lower(clearance, xs, ys, shapes, reach)
         cost = np.ones_like(clearance)
         swept = self._swept(scene)
         if swept:
-            in_way = clearance_grid(xs, ys, scene.bounds, swept) < margin
+            in_way = np.full(clearance.shape, np.inf)
+            _lower(in_way, xs, ys, swept, margin)
+            in_way = in_way < margin
             cost[in_way] = np.inf
             if start is not None:
                 gx, gy = np.meshgrid(xs, ys)
                 near = np.hypot(gx - start[0], gy - start[1]) < margin + ESCAPE_RADIUS
                 cost[in_way & near] = SWEPT_COST
-        cost[clearance < margin] = np.maximum(cost[clearance < margin], INFLATION_COST)
-        # a cell is lethal when any point within half a diagonal of its centre could be: the
-        # clearance is 1-Lipschitz, so a path through free cells keeps the footprint clear
-        cost[clearance < self.robot.radius + res * np.sqrt(0.5)] = np.inf
+        cost = grid_kernels.inflated_cost(
+            clearance,
+            res,
+            radius=self.robot.radius,
+            safety_margin=self.robot.safety_margin,
+            inflation=self.cfg.clearance,
+            base=cost,
+        )
         return xs, ys, clearance, cost
 
     def _swept(self, scene: Scene) -> list[Shape]:
@@ -159,22 +182,18 @@ class AStarPlanner:
         ):
             if cost[c] < np.inf:
                 continue
-            true = float(
-                clearance_grid(np.array([p[0]]), np.array([p[1]]), scene.bounds, scene.obstacles)[
-                    0, 0
-                ]
-            )
+            true = float(scene.clearance(np.array([p[0]]), np.array([p[1]]))[0])
             if true < self.robot.radius:
                 raise exc(
                     f"{label} ({p[0]:.2f}, {p[1]:.2f}) m is within the robot radius of an"
                     f" obstacle (clearance {true:.3f} m)"
                 )
             cost[c] = INFLATION_COST  # clear itself, only its cell's margin is not: leave it
-        cells = astar_grid(cost, s, goal)
+        cells = grid_kernels.astar_cells(cost, s, goal)
         pts = np.array([[xs[c], ys[r]] for r, c in cells])
         pts[0], pts[-1] = pose[:2], scene.target
         if self.cfg.smooth:
-            pts = shortcut(pts, lambda p: cost[cell(p)], res)
+            pts = grid_kernels.shortcut_path(pts, cost, (scene.bounds[0], scene.bounds[2]), res)
         times, states, commands = time_path(
             pts, pose, t, self.cfg.cruise_speed, self.dt, self.robot.omega_max
         )
@@ -192,9 +211,31 @@ class AStarPlanner:
         )
 
 
+def _lower(clearance: np.ndarray, xs, ys, shapes, reach: float) -> None:
+    """Lower ``clearance`` (rows = ys) in place to each shape's signed distance, in the
+    window of cells within ``reach`` [m] of it (beyond, only a larger value could result,
+    and no cost depends on a clearance above ``reach``)."""
+    res_x = xs[1] - xs[0] if len(xs) > 1 else 1.0
+    res_y = ys[1] - ys[0] if len(ys) > 1 else 1.0
+    for sh in shapes:
+        half = sh.radius if sh.kind == "circle" else float(np.hypot(sh.hx, sh.hy))
+        lo_x, hi_x = sh.cx - half - reach, sh.cx + half + reach
+        lo_y, hi_y = sh.cy - half - reach, sh.cy + half + reach
+        j0 = max(int(np.floor((lo_x - xs[0]) / res_x)), 0)
+        j1 = min(int(np.ceil((hi_x - xs[0]) / res_x)) + 1, len(xs))
+        i0 = max(int(np.floor((lo_y - ys[0]) / res_y)), 0)
+        i1 = min(int(np.ceil((hi_y - ys[0]) / res_y)) + 1, len(ys))
+        if j0 >= j1 or i0 >= i1:
+            continue
+        gx, gy = np.meshgrid(xs[j0:j1], ys[i0:i1])
+        window = clearance[i0:i1, j0:j1]
+        np.minimum(window, sh.signed_distance(gx, gy), out=window)
+
+
 def shortcut(pts: np.ndarray, cost_at, res: float) -> np.ndarray:
     """Greedy line-of-sight shortcut: keep a point only where the straight segment from the last
-    kept point would enter a cell costlier than every cell of the original sub-path."""
+    kept point would enter a cell costlier than every cell of the original sub-path (the
+    reference of the compiled `mjnav.planning.grid.shortcut_path`)."""
     out = [pts[0]]
     i = 0
     n = len(pts)

@@ -84,7 +84,7 @@ def make_plan(
     **info: object,
 ) -> Plan:
     """Assemble a `Plan` with its predicted measurements and the Table 2/4 figures."""
-    y = measure_along(states, scene.target, scene.obstacles, max_range)
+    y = measure_along(states, scene, max_range)
     length = float(np.linalg.norm(np.diff(states[:, :2], axis=0), axis=1).sum())
     terminal = float(np.hypot(*(states[-1, :2] - scene.target)))
     return Plan(

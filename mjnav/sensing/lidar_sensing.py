@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -32,6 +32,9 @@ from mjnav.sensing.particle_filter import ParticleFilter
 from mjnav.sensing.remote import MapGoal
 from mjnav.types import Perception, PlantState, Scene
 from mjnav.world import Shape, World
+
+if TYPE_CHECKING:
+    from mjnav.maps.field import DistanceField
 
 
 @dataclass(frozen=True)
@@ -58,15 +61,18 @@ class LidarSensing:
         *,
         robot_radius: float,
         start: tuple[float, float, float],
+        field: DistanceField | None = None,
     ) -> None:
         """``sensors``: the plant's (`Plant.sensors`); without a target sensor the target is
         where the map (``world``) puts it. ``start``: the user's guess of the initial pose,
-        known to +- ``localization.initial_xy`` / ``initial_theta``."""
+        known to +- ``localization.initial_xy`` / ``initial_theta``. ``field``: the map's
+        distance field (of ``world``'s static obstacles), handed on in every scene."""
         loc = sensing.localization
         lidar = sensors.lidar
         self.loc, self.lidar, self.rng = loc, lidar, rng
         self.beacon = sensors.goal if sensors.goal is not None else MapGoal(world)
         self.start = np.asarray(start, dtype=float)
+        self.field = field
         self.max_range = sensing.max_range
         self.r, self.b = sensors.wheel_radius, sensors.half_track
         self.static: tuple[Shape, ...] = tuple(world.static_obstacles())  # the map
@@ -122,7 +128,10 @@ class LidarSensing:
         vel = None
         if self.loc.track_velocities:
             vel = np.vstack([np.zeros((len(self.static), 2)), self.velocities])
-        scene = Scene(t, target, obstacles, self.bounds, vel)
+        static = None
+        if self.field is not None:  # the map's obstacles are the field's, the detected not
+            static = np.arange(len(obstacles)) < len(self.static)
+        scene = Scene(t, target, obstacles, self.bounds, vel, self.field, static)
         y = measure(pose, target, obstacles, self.max_range)
         y[0], y[1] = dg, thg  # the beacon's own reading (measure gives the same up to round-off)
         h = self.pf.health

@@ -1,0 +1,197 @@
+"""The static world as a signed Euclidean distance field: one geometry query that scales.
+
+`DistanceField` holds, on a regular grid of nodes, the signed distance [m] from each node to
+the nearest static obstacle surface (every static circle and rotated box; negative inside)
+and its gradient; the arena's walls are four planes, folded in exactly at every query
+(`distance`, `normal`, `clearance_grid`), so that eq. 53's nearest *obstacle* (walls are not
+obstacles there) and the clearance (walls included) come from one object. A query between
+nodes is a bilinear interpolation, so it costs the same whatever the number of obstacles; the
+arrays go to numba kernels as a `FieldArrays` named tuple (`mjnav.maps.kernels`).
+
+Nodes sit at the centres of the arena's cells: node (i, j) is at
+``(xmin + (j + 0.5) res, ymin + (i + 0.5) res)``, rows along y, columns along x, the same cells
+as the A* grid of the same resolution. Built from shapes (`from_shapes`), the node values are
+the exact analytic signed distances; built from an occupancy mask (`from_mask`, a map the
+robot made), they come from an exact Euclidean distance transform of the mask and of its
+complement (``scipy.ndimage.distance_transform_edt``), from cell centre to the nearest cell
+edge of the other kind.
+
+Between nodes the distance is within half a cell of the true one outside obstacles (the
+distance is 1-Lipschitz and smooth away from the ridges between obstacles, where interpolation
+errs low, on the safe side; inside, at a circle's centre, the bound is that of any 1-Lipschitz
+function, res / sqrt(2)). The gradient is the central difference of the node values,
+interpolated the same way; its direction is the outward normal of the nearest surface, and
+``-normal`` points at it (theta_o of eq. 53).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from mjnav.world import Shape
+
+FAR = 1.0e6  # [m] the distance where there is no obstacle at all
+
+
+class FieldArrays(NamedTuple):
+    """What a numba kernel reads of a `DistanceField`."""
+
+    values: np.ndarray  # [m] (ny, nx) signed distance to the obstacles at the nodes
+    grad: np.ndarray  # [-] (ny, nx, 2) its gradient (d/dx, d/dy)
+    x0: float  # [m] x of column 0
+    y0: float  # [m] y of row 0
+    res: float  # [m] node spacing
+    bounds: np.ndarray  # [m] (xmin, xmax, ymin, ymax): the walls
+
+
+@dataclass(frozen=True, eq=False)
+class DistanceField:
+    """Signed distance to the static world's surfaces on a grid (module docstring)."""
+
+    values: np.ndarray  # [m] (ny, nx) to the obstacles (walls not included)
+    grad: np.ndarray  # [-] (ny, nx, 2)
+    x0: float  # [m] x of the first column's nodes
+    y0: float  # [m] y of the first row's nodes
+    res: float  # [m]
+    bounds: tuple[float, float, float, float]  # [m] the arena it covers
+
+    # ------------------------------------------------------------------ construction
+
+    @classmethod
+    def from_shapes(
+        cls,
+        bounds: tuple[float, float, float, float],
+        shapes: list[Shape] | tuple[Shape, ...],
+        resolution: float,
+    ) -> DistanceField:
+        """The exact field of ``shapes`` in the arena ``bounds`` at ``resolution`` [m]."""
+        xs, ys = _nodes(bounds, resolution)
+        gx, gy = np.meshgrid(xs, ys)
+        values = np.full(gx.shape, FAR)
+        for sh in shapes:
+            values = np.minimum(values, sh.signed_distance(gx, gy))
+        return cls._with_gradient(values, float(xs[0]), float(ys[0]), resolution, bounds)
+
+    @classmethod
+    def from_mask(
+        cls,
+        occupied: np.ndarray,
+        bounds: tuple[float, float, float, float],
+        resolution: float,
+    ) -> DistanceField:
+        """The field of an occupancy grid (rows along y, cells of ``resolution`` from the
+        arena's corner): positive in free cells, negative in occupied ones."""
+        from scipy.ndimage import distance_transform_edt
+
+        occ = np.asarray(occupied, dtype=bool)
+        xs, ys = _nodes(bounds, resolution)
+        if occ.shape != (len(ys), len(xs)):
+            raise ValueError(f"occupancy grid {occ.shape} != field grid {(len(ys), len(xs))}")
+        # centre of a free cell to the nearest occupied cell's edge, and the reverse inside
+        outside = distance_transform_edt(~occ) * resolution - resolution / 2 if occ.any() else None
+        inside = distance_transform_edt(occ) * resolution - resolution / 2
+        values = np.full(occ.shape, FAR) if outside is None else outside
+        values = np.where(occ, -inside, values)
+        return cls._with_gradient(values, float(xs[0]), float(ys[0]), resolution, bounds)
+
+    @classmethod
+    def _with_gradient(cls, values, x0, y0, res, bounds) -> DistanceField:
+        values = np.ascontiguousarray(values, dtype=float)
+        if min(values.shape) >= 2:
+            gy, gx = np.gradient(values, res)
+        else:  # a degenerate grid: no direction to give
+            gx = gy = np.zeros_like(values)
+        grad = np.ascontiguousarray(np.stack([gx, gy], axis=-1))
+        return cls(values, grad, x0, y0, float(res), tuple(float(b) for b in bounds))
+
+    # ------------------------------------------------------------------ queries
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.values.shape
+
+    def nodes(self) -> tuple[np.ndarray, np.ndarray]:
+        """[m] the nodes' x (columns) and y (rows): the arena's cell centres."""
+        return _nodes(self.bounds, self.res)
+
+    def arrays(self) -> FieldArrays:
+        return FieldArrays(
+            self.values, self.grad, self.x0, self.y0, self.res, np.asarray(self.bounds, float)
+        )
+
+    def _cell(self, x, y):
+        ny, nx = self.values.shape
+        fx = (np.asarray(x, dtype=float) - self.x0) / self.res
+        fy = (np.asarray(y, dtype=float) - self.y0) / self.res
+        j = np.clip(np.floor(fx), 0, max(nx - 2, 0)).astype(int)
+        i = np.clip(np.floor(fy), 0, max(ny - 2, 0)).astype(int)
+        tx = np.clip(fx - j, 0.0, 1.0) if nx > 1 else np.zeros_like(fx)
+        ty = np.clip(fy - i, 0.0, 1.0) if ny > 1 else np.zeros_like(fy)
+        return i, j, tx, ty, min(1, ny - 1), min(1, nx - 1)
+
+    def _bilinear(self, grid: np.ndarray, x, y) -> np.ndarray:
+        i, j, tx, ty, di, dj = self._cell(x, y)
+        if grid.ndim == 3:
+            tx, ty = tx[..., None], ty[..., None]
+        a = grid[i, j] * (1 - tx) + grid[i, j + dj] * tx
+        b = grid[i + di, j] * (1 - tx) + grid[i + di, j + dj] * tx
+        return a * (1 - ty) + b * ty
+
+    def obstacle_distance(self, x, y) -> np.ndarray:
+        """[m] signed distance to the nearest obstacle (walls not included) at points (any
+        shape); beyond the outer nodes, the outer nodes' value."""
+        return self._bilinear(self.values, x, y)
+
+    def obstacle_gradient(self, x, y) -> np.ndarray:
+        """[-] (..., 2) the gradient of `obstacle_distance` (not normalised)."""
+        return self._bilinear(self.grad, x, y)
+
+    def obstacle_normal(self, x, y) -> np.ndarray:
+        """(..., 2) unit outward normal of the nearest obstacle surface (the gradient's
+        direction; +x where the gradient vanishes)."""
+        g = self.obstacle_gradient(x, y)
+        n = np.hypot(g[..., 0], g[..., 1])[..., None]  # as math.hypot in the kernels
+        unit = np.zeros_like(g)
+        unit[..., 0] = 1.0
+        return np.where(n > 1e-12, g / np.maximum(n, 1e-12), unit)
+
+    def wall_distance(self, x, y) -> np.ndarray:
+        """[m] distance to the arena's edge (negative outside), exact."""
+        x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        xmin, xmax, ymin, ymax = self.bounds
+        return np.minimum(np.minimum(x - xmin, xmax - x), np.minimum(y - ymin, ymax - y))
+
+    def distance(self, x, y) -> np.ndarray:
+        """[m] signed distance to the nearest surface, obstacles and walls (the clearance)."""
+        return np.minimum(self.obstacle_distance(x, y), self.wall_distance(x, y))
+
+    def normal(self, x, y) -> np.ndarray:
+        """(..., 2) unit outward normal of the nearest surface, obstacle or wall."""
+        x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        n = self.obstacle_normal(x, y)
+        xmin, xmax, ymin, ymax = self.bounds
+        walls = np.stack([x - xmin, xmax - x, y - ymin, ymax - y])
+        k = np.argmin(walls, axis=0)
+        wall_n = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])[k]
+        nearer = (walls.min(axis=0) < self.obstacle_distance(x, y))[..., None]
+        return np.where(nearer, wall_n, n)
+
+    def clearance_grid(self) -> np.ndarray:
+        """[m] the distance to every surface, walls included, at the nodes (exact there)."""
+        gx, gy = np.meshgrid(*self.nodes())
+        walls = np.minimum.reduce([gx - self.bounds[0], self.bounds[1] - gx,
+                                   gy - self.bounds[2], self.bounds[3] - gy])  # fmt: skip
+        return np.minimum(walls, self.values)
+
+
+def _nodes(bounds, res: float) -> tuple[np.ndarray, np.ndarray]:
+    xmin, xmax, ymin, ymax = bounds
+    return np.arange(xmin + res / 2, xmax, res), np.arange(ymin + res / 2, ymax, res)
+
+
+def static_field(world, resolution: float) -> DistanceField:
+    """The field of a `mjnav.world.World`'s static obstacles and walls."""
+    return DistanceField.from_shapes(world.bounds, world.static_obstacles(), resolution)
