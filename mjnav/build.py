@@ -93,10 +93,14 @@ def build_navigator(cfg: Config, seed: int) -> Navigator:
     plant = build_plant(cfg, disturbance, seed=vehicle_seed)
     field = static_field(world, cfg.world.field_resolution)  # the static world, once
     sensing: Sensing = TruthSensing(cfg.sensing, world, rngs["sensing"], field)
-    obstacles = world.obstacles_at  # with truth sensing the world is what the robot senses
+    # the tracker's circle constraints: what the static field does not cover, or everything
+    with_field = cfg.tracker.nmpc.static == "field"
+    # with truth sensing the world is what the robot senses
+    obstacles = world.moving_obstacles_at if with_field else world.obstacles_at
     if cfg.sensing.kind == SensingKind.LIDAR:  # M5: nothing downstream reads ground truth
         lidar = build_lidar_sensing(cfg, world, plant, rngs["sensing"], field)
-        sensing, obstacles = lidar, lidar.obstacles_at
+        sensing = lidar
+        obstacles = lidar.detected_at if with_field else lidar.obstacles_at
     astar = AStarPlanner(cfg.planner.astar, cfg.robot, cfg.planner.dt, cfg.sensing.max_range)
     planner, fallback = astar, None
     if cfg.planner.kind == PlannerKind.RFNN:  # a failed RFNN plan falls back to A* (issue M2)
@@ -113,7 +117,7 @@ def build_navigator(cfg: Config, seed: int) -> Navigator:
         fallback = astar
     if cfg.tracker.kind == TrackerKind.NMPC:
         tracker = NMPCTracker(
-            cfg.tracker.nmpc, cfg.tracker.learning, cfg.robot, dt, obstacles=obstacles
+            cfg.tracker.nmpc, cfg.tracker.learning, cfg.robot, dt, obstacles=obstacles, field=field
         )
     else:
         tracker = PIDTracker(cfg.tracker.pid, cfg.robot, dt)

@@ -38,6 +38,8 @@ from mjnav.sensing.base import Sensing
 from mjnav.types import Control, Outcome, Perception, Plan, PlantState, wrap_angle
 
 STOPPED_SPEED = 1e-3  # [m/s, rad/s] "stopped": the brake holds until then; the success test
+HOLD_S = 60.0  # [s] the length of the plan that holds the robot where it is (no plan found)
+HOLD_STILL = 0.01  # [m/s, rad/s] a holding command below this is a brake
 
 
 def deviation(plan: Plan, seen: Perception, t: float, loop: LoopConfig) -> float:
@@ -147,6 +149,23 @@ def _brake(nav: Navigator, state: PlantState, limit: float) -> PlantState:
     return state
 
 
+def _hold(nav: Navigator, seen: Perception, state: PlantState, log: _Log) -> PlantState:
+    """One control period without a plan: the tracker on a plan that stays at the pose (a
+    tracker that sees a moving obstacle coming moves out of its way), braking if it says so."""
+    t, pose = state.t, np.asarray(seen.pose, dtype=float)
+    hold = Plan(
+        np.array([t, t + HOLD_S]), np.vstack([pose, pose]), np.zeros((1, 2)),
+        np.vstack([seen.y, seen.y]), "hold", 0.0,
+    )  # fmt: skip
+    nav.tracker.reset(hold)
+    control = nav.tracker.track(seen.pose, t, hold)
+    for ev in control.events:
+        log.event(ev.get("event", "tracker"), t, **{k: v for k, v in ev.items() if k != "event"})
+    # a tracker that only holds asks for (about) nothing: then brake, as without a tracker
+    moving = not control.brake and bool(np.any(np.abs(control.u) > HOLD_STILL))
+    return nav.plant.step(control.u if moving else np.zeros(2), brake=not moving)
+
+
 def _sense(nav: Navigator, state: PlantState, log: _Log) -> Perception | None:
     """Sensor + Location of Algorithm 1; None when the localiser gave up (logged)."""
     for ev in state.events:  # the plant's own (serial link: faults, stale)
@@ -250,7 +269,9 @@ def run_episode(
                     log.event("gave_up", state.t, failures=failures)
                     ep.outcome = Outcome.PLAN_FAILED
                     break
-                state = nav.plant.step(np.zeros(2), brake=True)  # never drive blind
+                # never drive blind: the tracker holds the robot where it is, which the NMPC
+                # does out of a moving obstacle's way (its evasive rung), else brakes
+                state = _hold(nav, seen, state, log)
                 seen = _sense(nav, state, log)
                 if state.collided:  # a moving obstacle can still run into a stopped robot
                     ep.outcome = Outcome.COLLIDED

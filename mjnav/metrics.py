@@ -20,11 +20,8 @@ def run_metrics(cfg: Config, ep: Episode, seed: int) -> dict[str, Any]:
     path_length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
     target = world.target_position(ep.final_t)
     terminal = float(np.hypot(*(ep.final_pose[:2] - target)))
-    clear = [
-        world.clearance(p[:2], t)[0] - cfg.robot.radius
-        for p, t in zip(path[1:], ep.times, strict=True)
-    ]
-    clear.insert(0, world.clearance(start[:2], 0.0)[0] - cfg.robot.radius)
+    # footprint to the nearest surface at every step (exact, every shape and wall), the start
+    clear = world.clearance_along(path, np.concatenate([[0.0], ep.times])) - cfg.robot.radius
     track = _tracking_errors(ep)
     collided = ep.outcome == Outcome.COLLIDED
     success = (
@@ -46,8 +43,17 @@ def run_metrics(cfg: Config, ep: Episode, seed: int) -> dict[str, Any]:
         "path_length_m": path_length,
         "terminal_error_m": terminal,
         "tracking_error_m": float(np.mean(track)) if len(track) else float("nan"),
-        "min_clearance_m": float(min(clear)),
+        "min_clearance_m": float(clear.min()),
+        "clearance_p05_m": float(np.percentile(clear, 5)),
+        # steps where the footprint came closer to a surface than robot.safety_margin
+        "clearance_violations": int(np.sum(clear[1:] < cfg.robot.safety_margin)),
         "plans": len(ep.plans),
+        # who made them: a fallback's plan is not the configured planner's (say who did it)
+        "plans_by": {
+            name: sum(p.planner == name for p in ep.plans)
+            for name in sorted({p.planner for p in ep.plans})
+        },
+        "fallback_plans": sum(p.planner != cfg.planner.kind for p in ep.plans),
         "plan_time_s_total": float(sum(p.wall_time_s for p in ep.plans)),
         "control_time_ms_p50": float(np.percentile(ms, 50)),
         "control_time_ms_p99": float(np.percentile(ms, 99)),
@@ -104,4 +110,7 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
             continue
         vals = [r[key] for r in runs if r.get(key) is not None and np.isfinite(r[key])]
         out[f"{key}_mean"] = float(np.mean(vals)) if vals else None
+    mins = [r["min_clearance_m"] for r in runs if r.get("min_clearance_m") is not None]
+    if mins:  # the near-misses of the worst runs, not hidden by the mean
+        out["min_clearance_m_p05"] = float(np.percentile(mins, 5))
     return out

@@ -124,6 +124,13 @@ class World:
             out.append(_shape(ob, center))
         return out
 
+    def moving_obstacles_at(self, t: float) -> list[Shape]:
+        """The obstacles that move, where they are at ``t`` (those a static field misses)."""
+        return [
+            _shape(self.cfg.obstacles[i], path_position(self.cfg.obstacles[i].path, t))
+            for i in self._moving_index
+        ]
+
     def obstacle_velocities(self, t: float, h: float = 1e-3) -> np.ndarray:
         """[m/s] (n, 2) velocity of each obstacle centre at ``t`` (central difference)."""
         a, b = self.obstacles_at(max(t - h, 0.0)), self.obstacles_at(t + h)
@@ -158,6 +165,23 @@ class World:
             if d < best:
                 best, idx = d, i
         return best, idx
+
+    def clearance_along(self, points: np.ndarray, times: np.ndarray) -> np.ndarray:
+        """[m] `clearance` of each point (N, 2) at its own time (N,), vectorised: exact, as
+        `clearance` (walls included, negative inside)."""
+        pts = np.asarray(points, dtype=float).reshape(-1, 2)
+        times = np.asarray(times, dtype=float).reshape(-1)
+        x, y = pts[:, 0], pts[:, 1]
+        xmin, xmax, ymin, ymax = self.bounds
+        d = np.minimum(np.minimum(x - xmin, xmax - x), np.minimum(y - ymin, ymax - y))
+        for sh in self._static:
+            d = np.minimum(d, sh.signed_distance(x, y))
+        for i in self._moving_index:
+            ob = self.cfg.obstacles[i]
+            centres = np.array([path_position(ob.path, t) for t in times]).reshape(-1, 2)
+            moved = _shape(ob, np.zeros(2))
+            d = np.minimum(d, moved.signed_distance(x - centres[:, 0], y - centres[:, 1]))
+        return d
 
     def nearest_obstacle(self, p: np.ndarray, t: float) -> tuple[float, np.ndarray | None, int]:
         """Nearest obstacle surface (walls of the arena excluded): (distance, point, index)."""

@@ -57,7 +57,7 @@ def test_missing_file(capsys, tmp_path):
 def test_unknown_builtin(capsys):
     code, _, err = run_cli(capsys, "run", "paper-nowhere")
     assert code == 2
-    assert "paper-nowhere: no such built-in scenario; built-in: paper-dynamic" in err
+    assert "paper-nowhere: no such built-in scenario; built-in: doorway, paper-dynamic" in err
 
 
 def test_set_override_is_validated(capsys):
@@ -95,7 +95,12 @@ def test_scenarios_lists_one_line_each(capsys):
     code, out, _ = run_cli(capsys, "scenarios")
     assert code == 0
     lines = out.strip().splitlines()
-    assert [ln.split()[0] for ln in lines] == ["paper-dynamic", "paper-indoor", "paper-static"]
+    assert [ln.split()[0] for ln in lines] == [
+        "doorway",
+        "paper-dynamic",
+        "paper-indoor",
+        "paper-static",
+    ]
 
 
 def test_run_writes_summary_with_schema(capsys, write_toml, tmp_path):

@@ -127,3 +127,18 @@ def test_field_from_an_occupancy_mask_matches_the_field_from_shapes(field):
     assert np.all(from_mask.values[occupied] < 0)
     with pytest.raises(ValueError, match=r"occupancy grid \(3, 3\) != field grid \(100, 120\)"):
         DistanceField.from_mask(np.zeros((3, 3), bool), BOUNDS, RES)
+
+
+def test_labels_name_the_nearest_shape_and_the_kernel_reads_them_alike(field):
+    from mjnav.maps.kernels import field_label
+
+    gx, gy = np.meshgrid(*field.nodes())
+    each = np.array([sh.signed_distance(gx, gy) for sh in SHAPES])
+    np.testing.assert_array_equal(field.labels, np.argmin(each, axis=0))
+    x, y = _points(300, seed=4)
+    lab = field.label(x, y)
+    arrays = field.arrays()
+    assert [field_label(arrays, a, b) for a, b in zip(x, y, strict=True)] == lab.tolist()
+    assert field.label(1.0, 0.5) == 0 and field.label(2.5, 1.6) == 2  # inside circle 0, box 2
+    empty = DistanceField.from_shapes(BOUNDS, (), RES)
+    assert np.all(empty.labels == -1) and np.all(empty.values > 1e5)

@@ -390,3 +390,44 @@ def test_loop_takes_the_ladder_and_replans_when_the_reference_is_blocked():
     stops = [i for i, info in enumerate(ep.tracker_info) if info["rung"] == "safe_stop"]
     assert stops and all(np.all(ep.velocities[i] == 0.0) for i in stops)
     assert ep.tracker_info[stops[0] - 1]["rung"] == "fallback"
+
+
+# ------------------------------------------------------------------ the static world
+
+
+def _box_pass(cfg: NMPCConfig):
+    """A plan straight along y = 0 under a box whose lower face is at y = 0.1 (its corners
+    at x = 1.5 and 2.5): followed exactly, the footprint (0.25 m) would cut 0.15 m into it."""
+    from mjnav.maps import DistanceField
+
+    box = Shape("box", 2.0, 0.6, hx=0.5, hy=0.5)
+    bounds = (-1.0, 5.0, -2.0, 2.0)
+    world = World(
+        load_config(
+            "paper-static",
+            ["world.bounds=[-1.0, 5.0, -2.0, 2.0]",
+             'world.obstacles=[{shape="box", center=[2.0, 0.6], size=[1.0, 1.0]}]',
+             "world.target.position=[4.0, 0.0]"],
+        ).world
+    )  # fmt: skip
+    field = DistanceField.from_shapes(bounds, (box,), 0.05)
+    tracker = NMPCTracker(cfg, NO_LEARNING, ROBOT, DT, field=field)
+    out = drive(tracker, straight_plan(speed=0.4, steps=100), 90, world=world)
+    poses = np.array([s.pose for _, s in out])
+    gap = box.signed_distance(poses[:, 0], poses[:, 1]) - ROBOT.radius  # footprint to the box
+    return out, gap, poses
+
+
+def test_the_field_keeps_the_footprint_the_safety_margin_off_a_box_corner():
+    out, gap, poses = _box_pass(NMPCConfig())
+    assert all(c.info["rung"] == "solution" for c, _ in out)  # no fallback needed
+    assert poses[-1, 0] > 3.0  # it went past the box
+    assert gap.min() >= ROBOT.safety_margin - 0.01  # the margin, to the linearisation's error
+    assert gap.min() < ROBOT.safety_margin + 0.03  # and no more than needed: it tracks
+    assert min(c.info["margin_slack"] for c, _ in out) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_without_the_field_the_tracker_skipping_boxes_runs_into_it():
+    """What ``static = circles, boxes = skip`` gives up (its help says so)."""
+    _, gap, _ = _box_pass(NMPCConfig(static="circles", boxes="skip"))
+    assert gap.min() < -0.1  # the footprint cut into the box

@@ -16,11 +16,12 @@ import pytest
 
 from mjnav.config import Config, RFNNConfig, RobotConfig, config_from_dict, load_config
 from mjnav.errors import ConfigError, PlannerTimedOut, PlanningFailure
+from mjnav.maps import static_field
 from mjnav.planning.rfnn import RFNNPlanFailed, RFNNPlanner
 from mjnav.planning.rfnn.ekf import ekf_update, ekf_update_factored
 from mjnav.planning.rfnn.geometry import SceneGeometry
 from mjnav.planning.rfnn.network import RFNN
-from mjnav.scenarios.clutter import solvable_fields
+from mjnav.scenarios.clutter import barn_like_field, solvable_fields
 from mjnav.sensing.truth import scene_at
 from mjnav.types import Scene, wrap_angle
 from mjnav.world import Shape, World
@@ -331,10 +332,70 @@ def _plan_or_failure(planner, pose, scene):
         return str(exc)
 
 
+def _barn_like(seed: int) -> Config:
+    return barn_like_field(np.random.default_rng(seed))
+
+
 @pytest.mark.parametrize("which", ["paper-static", 0, 1, 2, 3, 4])
-def test_numba_rollout_reproduces_numpy_reference(which, clutter_fields):
+@pytest.mark.parametrize("field", [False, True], ids=["shapes", "field"])
+def test_numba_rollout_reproduces_numpy_reference(which, field, clutter_fields):
     cfg = load_config("paper-static") if which == "paper-static" else clutter_fields[which]
-    scene = scene_at(World(cfg.world), 0.0)
+    world = World(cfg.world)
+    scene = scene_at(world, 0.0, static_field(world, 0.05) if field else None)
+    _numba_against_numpy(cfg, scene)
+
+
+def test_numba_rollout_reproduces_numpy_reference_with_the_field_on_paper_indoor():
+    """Boxes, walls and moving robots: the field for the static ones, analytic the others."""
+    cfg = load_config("paper-indoor")
+    world = World(cfg.world)
+    assert world.has_moving and world.n_obstacles >= 5
+    _numba_against_numpy(cfg, scene_at(world, 0.0, static_field(world, 0.05)))
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_field_queries_of_the_kernel_equal_the_numpy_reference_in_clutter(seed):
+    """In dense clutter a rollout's one-sided clearance row sits at its bound (d = R), where
+    rounding flips it, so whole rollouts part after a few dozen steps in numba and NumPy alike:
+    the queries the rollout makes are compared one by one instead, at 1500 points."""
+    from mjnav.config import ObstacleConfig, PathConfig
+    from mjnav.planning.rfnn.kernels import geometry as K
+
+    cfg = _barn_like(seed)
+    crossing = ObstacleConfig(
+        shape="circle",
+        radius=0.3,
+        path=PathConfig(waypoints=((-5.0, 8.0), (1.0, 8.0)), speed=0.3),
+    )
+    cfg = dataclasses.replace(
+        cfg, world=dataclasses.replace(cfg.world, obstacles=(*cfg.world.obstacles, crossing))
+    )
+    world = World(cfg.world)
+    assert world.n_obstacles > 150 and world.has_moving
+    scene = scene_at(world, 0.0, static_field(world, 0.05))
+    geo = SceneGeometry(scene, 3.0, 1.0, True)
+    G = K.scene_arrays(geo)
+    rng = np.random.default_rng(seed)
+    pts = np.column_stack([rng.uniform(-5.5, 1.5, 1500), rng.uniform(4.0, 10.5, 1500)])
+    goal = np.array([-2.0, 13.0])
+    for tau in (0.0, 1.7):
+        near, index = geo.nearest(pts, tau)
+        near_m, index_m = geo.nearest(pts, tau, swept=False)
+        clear = geo.clearance(pts, tau)
+        block = geo.first_blocking(pts, goal, np.full(len(pts), 2.0), 0.45, tau)
+        other = geo.first_blocking(pts, goal, np.full(len(pts), 2.0), 0.45, tau, exclude=block)
+        for k, (x, y) in enumerate(pts):
+            j, d, nx, ny = K.near_surface(x, y, tau, G, True)
+            assert (j, d, nx, ny) == (index[k], near.d[k], near.n[k, 0], near.n[k, 1])
+            assert K.near_surface(x, y, tau, G, False)[:2] == (index_m[k], near_m.d[k])
+            assert K.clearance(x, y, tau, np.asarray(scene.bounds), G) == clear[k]
+            assert K.first_blocking(x, y, *goal, 2.0, 0.45, tau, -1, G) == block[k]
+            assert K.first_blocking(x, y, *goal, 2.0, 0.45, tau, block[k], G) == other[k]
+    assert (block >= 0).mean() > 0.3 and (other >= 0).mean() > 0.1  # both branches ran
+    assert np.any(index == world.n_obstacles - 1)  # the moving one was nearest somewhere
+
+
+def _numba_against_numpy(cfg: Config, scene: Scene) -> None:
     pose = np.asarray(cfg.world.start, float)
     args = (cfg.planner.rfnn, cfg.robot, cfg.planner.dt, cfg.sensing.max_range, 4)
     nb_planner, np_planner = _pair(*args)

@@ -354,3 +354,16 @@ def test_nearest_obstacle_excludes_walls():
     assert d == pytest.approx(math.sqrt(5.0) - 0.5, abs=1e-12)
     toward = np.array([-2.0, -1.0]) / math.sqrt(5.0)
     np.testing.assert_allclose(point, np.array([5.0, 2.0]) + 0.5 * toward, atol=1e-12)
+
+
+def test_clearance_along_is_the_pointwise_clearance_at_each_time():
+    from mjnav.config import load_config
+
+    world = World(load_config("paper-indoor").world)  # walls, boxes, moving robots
+    rng = np.random.default_rng(0)
+    xmin, xmax, ymin, ymax = world.bounds
+    pts = np.column_stack([rng.uniform(xmin, xmax, 200), rng.uniform(ymin, ymax, 200)])
+    times = rng.uniform(0.0, 60.0, 200)
+    expected = [world.clearance(p, t)[0] for p, t in zip(pts, times, strict=True)]
+    np.testing.assert_array_equal(world.clearance_along(pts, times), expected)
+    assert world.has_moving

@@ -453,14 +453,35 @@ class NMPCConfig:
     accel_max: float = _f(1.5, "[m/s^2] bound on |dv/dt| between NMPC steps", gt=0)
     alpha_max: float = _f(6.0, "[rad/s^2] bound on |domega/dt| between NMPC steps", gt=0)
     allow_reverse: bool = _f(True, "allow v < 0 (down to -v_max)")
-    obstacles: int = _f(3, "[-] nearest obstacles taken as constraints (0: none)", ge=0)
-    obstacle_margin: float = _f(0.02, "[m] clearance kept beyond the robot radius", ge=0)
+    obstacles: int = _f(
+        3,
+        "[-] nearest obstacles taken as circle constraints (0: none): with static = field the "
+        "moving and scan-detected ones, else every obstacle",
+        ge=0,
+    )
+    obstacle_margin: float = _f(
+        0.02, "[m] clearance always kept beyond the robot radius (the hard floor)", ge=0
+    )
+    static: str = _f(
+        "field",
+        "the static world (every circle, box and wall): a half-plane per stage from the "
+        "distance field at the shifted previous solution, robot.safety_margin kept where it can "
+        "be (soft) and obstacle_margin always (hard); or circles: the static obstacles among "
+        "the nearest circle constraints (no walls; boxes as `boxes` says)",
+        choices=("field", "circles"),
+    )
+    margin_weight: float = _f(
+        1.0e4,
+        "[1/m^2] price of each metre the footprint gives up of robot.safety_margin (squared)",
+        ge=0,
+    )
     predict_obstacles: bool = _f(
         True, "extrapolate moving obstacles along their velocity over the horizon"
     )
     boxes: str = _f(
-        "skip",
-        "box obstacles: skipped (the plan's inflation keeps clear) or their bounding circle",
+        "bounding_circle",
+        "box obstacles among the circle constraints: their bounding circle, or skip: the "
+        "tracker then keeps no distance from them at all (only the plan's clearance does)",
         choices=("skip", "bounding_circle"),
     )
     max_iter: int = _f(50, "[-] solver iteration limit per step", ge=1)

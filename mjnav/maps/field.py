@@ -45,6 +45,7 @@ class FieldArrays(NamedTuple):
     y0: float  # [m] y of row 0
     res: float  # [m] node spacing
     bounds: np.ndarray  # [m] (xmin, xmax, ymin, ymax): the walls
+    labels: np.ndarray  # (ny, nx) int64: the nearest shape's index at each node (-1: none)
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,6 +58,9 @@ class DistanceField:
     y0: float  # [m] y of the first row's nodes
     res: float  # [m]
     bounds: tuple[float, float, float, float]  # [m] the arena it covers
+    # (ny, nx) index of each node's nearest shape among those it was built from (-1: none,
+    # or a field from a mask): which obstacle a planner is near, not only how near
+    labels: np.ndarray | None = None
 
     # ------------------------------------------------------------------ construction
 
@@ -71,9 +75,13 @@ class DistanceField:
         xs, ys = _nodes(bounds, resolution)
         gx, gy = np.meshgrid(xs, ys)
         values = np.full(gx.shape, FAR)
-        for sh in shapes:
-            values = np.minimum(values, sh.signed_distance(gx, gy))
-        return cls._with_gradient(values, float(xs[0]), float(ys[0]), resolution, bounds)
+        labels = np.full(gx.shape, -1, dtype=np.int64)
+        for k, sh in enumerate(shapes):
+            d = sh.signed_distance(gx, gy)
+            closer = d < values  # strict: a tie keeps the first shape, as an argmin does
+            values = np.where(closer, d, values)
+            labels[closer] = k
+        return cls._with_gradient(values, float(xs[0]), float(ys[0]), resolution, bounds, labels)
 
     @classmethod
     def from_mask(
@@ -98,14 +106,16 @@ class DistanceField:
         return cls._with_gradient(values, float(xs[0]), float(ys[0]), resolution, bounds)
 
     @classmethod
-    def _with_gradient(cls, values, x0, y0, res, bounds) -> DistanceField:
+    def _with_gradient(cls, values, x0, y0, res, bounds, labels=None) -> DistanceField:
         values = np.ascontiguousarray(values, dtype=float)
         if min(values.shape) >= 2:
             gy, gx = np.gradient(values, res)
         else:  # a degenerate grid: no direction to give
             gx = gy = np.zeros_like(values)
         grad = np.ascontiguousarray(np.stack([gx, gy], axis=-1))
-        return cls(values, grad, x0, y0, float(res), tuple(float(b) for b in bounds))
+        if labels is None:
+            labels = np.full(values.shape, -1, dtype=np.int64)
+        return cls(values, grad, x0, y0, float(res), tuple(float(b) for b in bounds), labels)
 
     # ------------------------------------------------------------------ queries
 
@@ -118,8 +128,15 @@ class DistanceField:
         return _nodes(self.bounds, self.res)
 
     def arrays(self) -> FieldArrays:
+        labels = self.labels if self.labels is not None else np.full(self.shape, -1, np.int64)
         return FieldArrays(
-            self.values, self.grad, self.x0, self.y0, self.res, np.asarray(self.bounds, float)
+            self.values,
+            self.grad,
+            self.x0,
+            self.y0,
+            self.res,
+            np.asarray(self.bounds, float),
+            labels,
         )
 
     def _cell(self, x, y):
@@ -139,6 +156,13 @@ class DistanceField:
         a = grid[i, j] * (1 - tx) + grid[i, j + dj] * tx
         b = grid[i + di, j] * (1 - tx) + grid[i + di, j + dj] * tx
         return a * (1 - ty) + b * ty
+
+    def label(self, x, y) -> np.ndarray:
+        """The nearest shape's index at points (that of the nearest node; -1: none)."""
+        ny, nx = self.values.shape
+        j = np.clip(np.floor((np.asarray(x, dtype=float) - self.x0) / self.res + 0.5), 0, nx - 1)
+        i = np.clip(np.floor((np.asarray(y, dtype=float) - self.y0) / self.res + 0.5), 0, ny - 1)
+        return self.labels[i.astype(int), j.astype(int)]
 
     def obstacle_distance(self, x, y) -> np.ndarray:
         """[m] signed distance to the nearest obstacle (walls not included) at points (any

@@ -22,6 +22,15 @@ def _cell(F, x, y):
 
 
 @njit(cache=True)
+def field_label(F, x, y):
+    """The nearest shape's index at (x, y): that of the nearest node (-1: none)."""
+    ny, nx = F.values.shape
+    j = int(min(max(math.floor((x - F.x0) / F.res + 0.5), 0.0), nx - 1))
+    i = int(min(max(math.floor((y - F.y0) / F.res + 0.5), 0.0), ny - 1))
+    return F.labels[i, j]
+
+
+@njit(cache=True)
 def wall_distance(F, x, y):
     """[m] distance to the arena's edge (negative outside)."""
     b = F.bounds

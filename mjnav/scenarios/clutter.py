@@ -85,3 +85,30 @@ def solvable_fields(seed: int, count: int, base: Config | None = None) -> list[C
             continue
         out.append(cfg)
     return out
+
+
+def barn_like_field(
+    rng: np.random.Generator, *, density: float = 0.33, lane: bool = True, name: str = "barn-like"
+) -> Config:
+    """A world in the manner of BARN's (Perille et al. 2020): a 30 x 30 grid of 0.15 m cells
+    from (-4.5, 5.0), each occupied with probability ``density`` by a cylinder of radius
+    0.075 m, the start 2 m below the field facing it and the target 3.5 m above, in an 8 m x
+    14 m arena. ``lane`` keeps six columns in the middle free, so that a path exists."""
+    cells = rng.random((30, 30)) < density
+    if lane:
+        cells[:, 12:18] = False
+    obstacles = tuple(
+        ObstacleConfig(shape="circle", radius=0.075, center=(-4.5 + 0.15 * j, 5.0 + 0.15 * i))
+        for i, j in zip(*np.nonzero(cells), strict=True)
+    )
+    cfg = config_from_dict(
+        {
+            "scenario": {"name": name, "description": "a BARN-like field of cylinders"},
+            "world": {
+                "bounds": [-6.0, 2.0, 1.0, 15.0],
+                "start": [-2.0, 3.0, 1.5707963],
+                "target": {"position": [-2.0, 13.0]},
+            },
+        }
+    )
+    return dataclasses.replace(cfg, world=dataclasses.replace(cfg.world, obstacles=obstacles))

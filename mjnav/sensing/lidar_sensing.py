@@ -178,12 +178,16 @@ class LidarSensing:
     def obstacles_at(self, t: float) -> list[Shape]:
         """The scene's obstacles as last sensed (the tracker's constraints), moved along their
         estimated velocities to time ``t`` [s]."""
+        return [*self.static, *self.detected_at(t)]
+
+    def detected_at(self, t: float) -> list[Shape]:
+        """The obstacles detected in the scan (not on the map), moved along their estimated
+        velocities to time ``t`` [s]."""
         dt = t - self._scan_t if np.isfinite(self._scan_t) else 0.0  # also back in time
-        moved = [
+        return [
             Shape("circle", sh.cx + v[0] * dt, sh.cy + v[1] * dt, radius=sh.radius)
             for sh, v in zip(self.detected, self.velocities, strict=True)
         ]
-        return [*self.static, *moved]
 
     # ------------------------------------------------------------------ internals
 

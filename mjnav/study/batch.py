@@ -117,6 +117,8 @@ TABLE_COLUMNS = (
     ("tracking_error_m", "track[m]", "{:.3f}"),
     ("min_clearance_m", "clear[m]", "{:.3f}"),
     ("plans", "plans", "{}"),
+    ("fallback_plans", "fallback", "{}"),
+    ("clearance_violations", "viol", "{}"),
     ("plan_time_s_total", "plan[s]", "{:.3f}"),
     ("control_time_ms_p50", "ctl50[ms]", "{:.3f}"),
 )

@@ -25,7 +25,15 @@ from typing import Any
 import numpy as np
 
 from mjnav.config import load_config
-from mjnav.study.measure import loop_rtf, nmpc_solve_times, plan_stats, planners, sensing_times
+from mjnav.study.measure import (
+    astar_times,
+    loop_rtf,
+    nmpc_solve_times,
+    plan_stats,
+    planners,
+    rollout_step_times,
+    sensing_times,
+)
 
 # --------------------------------------------------------------------------- mjnav bench
 
@@ -44,7 +52,15 @@ GOALS = {
     "plan": ("<=", 500.0, "planner.rfnn.time_budget, eq. 17"),
     "filter": ("<=", 2.0, "a tenth of the 50 Hz control period"),
     "rtf": (">=", 1.0, "real time"),
+    # issue M10: the distance field
+    "field_steps": (">=", 1 / 1.5, "400 circles no more than 1.5x the time of 3"),
+    "plan_barn": ("<=", 20.0, "M10"),
+    "astar_static": ("<=", 10.0, "M10"),
+    "astar_barn": ("<=", 25.0, "M10"),
+    "nmpc_boxes": ("<=", 1.5, "M10"),
+    "nmpc_boxes_p99": ("<=", 10.0, "M10"),
 }
+RATIO_GOALS = ("field_steps",)
 
 
 def bench_row(
@@ -70,8 +86,11 @@ def bench_row(
     }
     if goal is not None:
         op, bound, why = GOALS[goal]
-        row["goal"] = f"{op} {bound:g} {unit} ({why})"
-        row["goal_met"] = bool(value <= bound if op == "<=" else value >= bound)
+        on_ratio = goal in RATIO_GOALS  # the goal bounds the ratio, not the time
+        x = ratio if on_ratio else value
+        what = f"ratio {op} {bound:.3g}" if on_ratio else f"{op} {bound:.3g} {unit}"
+        row["goal"] = f"{what} ({why})"
+        row["goal_met"] = bool(x <= bound if op == "<=" else x >= bound)
     return row
 
 
@@ -156,6 +175,78 @@ def run_bench(
                 a["time"] / r["time"],
             )
         )
+
+    say("the distance field: rollout steps, RFNN and A* in clutter, NMPC among boxes")
+    import dataclasses
+
+    from mjnav.scenarios.clutter import barn_like_field
+
+    steps = rollout_step_times(repeats=max(3, repeats // 2))
+    rows.append(
+        bench_row(
+            "RFNN rollout step, 400 circles",
+            "ms",
+            steps[400],
+            "the same, 3 circles",
+            steps[3],
+            steps[3] / steps[400],
+            goal="field_steps",
+        )
+    )
+    barn = barn_like_field(np.random.default_rng(0))
+    rf, astar = planners(barn, 0)
+    rf.cfg = dataclasses.replace(rf.cfg, time_budget=60.0)
+    plan_stats(rf, barn, 1)
+    r = plan_stats(rf, barn, repeats)
+    a = astar_times(barn, repeats)
+    rows.append(
+        bench_row(
+            f"RFNN plan, BARN-like ({len(barn.world.obstacles)} cylinders)",
+            "ms",
+            1e3 * r["time"],
+            "A*",
+            a["ms"],
+            a["ms"] / (1e3 * r["time"]),
+            goal="plan_barn",
+        )
+    )
+    for name, cfg in (("paper-static", load_config("paper-static")), ("BARN-like", barn)):
+        t = a if cfg is barn else astar_times(cfg, repeats)
+        rows.append(
+            bench_row(
+                f"A* plan, {name}",
+                "ms",
+                t["ms"],
+                "heapq A* + Python shortcut",
+                t["reference_ms"],
+                t["reference_ms"] / t["ms"],
+                goal="astar_static" if cfg is not barn else "astar_barn",
+            )
+        )
+    box = nmpc_solve_times("paper-indoor")
+    b = {k: box["ms"][k] for k in ("nmpc", "opti")}
+    rows.append(
+        bench_row(
+            "NMPC solve, paper-indoor (boxes, walls: field half-planes)",
+            "ms",
+            float(np.median(b["nmpc"])),
+            "plain Opti + ipopt",
+            float(np.median(b["opti"])),
+            float(np.median(b["opti"]) / np.median(b["nmpc"])),
+            goal="nmpc_boxes",
+        )
+    )
+    rows.append(
+        bench_row(
+            "  its p99",
+            "ms",
+            float(np.percentile(b["nmpc"], 99)),
+            "plain Opti + ipopt p99",
+            float(np.percentile(b["opti"], 99)),
+            float(np.percentile(b["opti"], 99) / np.percentile(b["nmpc"], 99)),
+            goal="nmpc_boxes_p99",
+        )
+    )
 
     say("LIDAR scan and particle filter")
     s = sensing_times(repeats=sensing_repeats)

@@ -24,6 +24,7 @@ import numpy as np
 
 from mjnav.build import build_navigator
 from mjnav.config import NMPCConfig, RobotConfig, load_config
+from mjnav.control.nmpc.problem import SLACK_LINEAR
 from mjnav.errors import PlanningFailure
 from mjnav.loop import run_episode
 from mjnav.planning.astar import AStarPlanner
@@ -34,7 +35,8 @@ from mjnav.world import World
 
 
 class OptiNMPC:
-    """The OCP of `NMPCProblem` (eqs. 22-25), stated with ``casadi.Opti``."""
+    """The OCP of `NMPCProblem` (eqs. 22-25, the static world's half-planes and the margin's
+    slack), stated with ``casadi.Opti``."""
 
     def __init__(self, cfg: NMPCConfig, robot: RobotConfig, dt: float, p_mat: np.ndarray):
         import casadi as ca  # only when asked for
@@ -43,9 +45,13 @@ class OptiNMPC:
         opti = ca.Opti()
         x = opti.variable(3, n + 1)
         u = opti.variable(2, n)
+        slack = opti.variable(1, n)  # the safety margin given up at stages 1..N-1
         self.x0, self.u_prev = opti.parameter(3), opti.parameter(2)
         self.z, self.v = opti.parameter(3, n + 1), opti.parameter(2, n)
         self.dist, self.obs = opti.parameter(5), opti.parameter(5, m)  # cx, cy, r, vx, vy
+        self.planes = opti.parameter(3, n)  # the static world's half-plane of stages 1..N
+        hard = robot.radius + cfg.obstacle_margin
+        soft = robot.radius + max(robot.safety_margin, cfg.obstacle_margin)
         d = self.dist
         opti.subject_to(x[:, 0] == self.x0)
         cost = 0
@@ -75,7 +81,12 @@ class OptiNMPC:
             cost += cfg.q_heading * 2 * (1 - ca.cos(x[2, k] - self.z[2, k]))
             du = u[:, k] + d[0:2] - self.v[:, k]
             cost += cfg.r_linear * du[0] ** 2 + cfg.r_angular * du[1] ** 2
+            cost += cfg.margin_weight * (slack[k] ** 2 + SLACK_LINEAR * slack[k])
+            opti.subject_to(opti.bounded(0.0, slack[k], 0.0 if k == 0 else soft - hard))
         for k in range(1, n + 1):
+            pl = self.planes[:, k - 1]
+            h = pl[0] * x[0, k] + pl[1] * x[1, k] - pl[2]
+            opti.subject_to(h + (slack[k] if k < n else 0.0) >= (soft if k < n else hard))
             for j in range(cfg.obstacles):
                 ob = self.obs  # a moving obstacle extrapolated along its velocity (stage k)
                 cx, cy = ob[0, j] + k * dt * ob[3, j], ob[1, j] + k * dt * ob[4, j]
@@ -105,6 +116,7 @@ class OptiNMPC:
         o.set_value(self.v, par["v"].T)
         o.set_value(self.dist, par["dist"])
         o.set_value(self.obs, par["obs"].T)
+        o.set_value(self.planes, par["planes"].T)
         if self._prev is not None:  # warm start: the previous solution shifted by one step
             xs, us = self._prev
             o.set_initial(self.x, np.hstack([xs[:, 1:], xs[:, -1:]]))
@@ -388,3 +400,84 @@ def _mj_ray_loop_ms(lidar: Any) -> float:
             geomid=gid,
         )
     return 1e3 * (time.perf_counter() - tic)
+
+
+def rollout_step_times(
+    counts: tuple[int, ...] = (3, 400), repeats: int = 5, seed: int = 0
+) -> dict[int, float]:
+    """[ms] RFNN rollout time per start and step on worlds of ``counts`` random circles (radius
+    0.075 m, the static world from the distance field): with the field it should not grow with
+    the number of obstacles."""
+    import dataclasses
+
+    from mjnav.config import config_from_dict
+    from mjnav.maps import static_field
+
+    out = {}
+    for n in counts:
+        rng = np.random.default_rng(seed)
+        cfg = config_from_dict(
+            {
+                "world": {
+                    "bounds": [0.0, 10.0, 0.0, 10.0],
+                    "start": [0.5, 0.5, 0.785],
+                    "target": {"position": [9.5, 9.5]},
+                    "obstacles": [
+                        {"shape": "circle", "radius": 0.075, "center": c.tolist()}
+                        for c in rng.uniform(1.5, 8.5, size=(n, 2))
+                    ],
+                },
+                "planner": {"rfnn": {"time_budget": 60.0}},
+            }
+        )
+        world = World(cfg.world)
+        scene = scene_at(world, 0.0, static_field(world, cfg.world.field_resolution))
+        rf = RFNNPlanner(
+            dataclasses.replace(cfg.planner.rfnn, time_budget=60.0),
+            cfg.robot,
+            cfg.planner.dt,
+            cfg.sensing.max_range,
+            np.random.default_rng(seed),
+        )
+        pose = np.asarray(cfg.world.start, float)
+        rf.rollout(pose, scene)  # warm-up
+        per_step = []
+        for _ in range(repeats):
+            tic = time.perf_counter()
+            ro = rf.rollout(pose, scene)
+            per_step.append(1e3 * (time.perf_counter() - tic) / max(int(ro.steps.sum()), 1))
+        out[n] = float(np.median(per_step))
+    return out
+
+
+def astar_times(cfg, repeats: int = 10) -> dict[str, Any]:
+    """[ms] the A* planner (compiled search and shortcut on the distance field) and the
+    reference pipeline (exact clearance grid, heapq search, Python shortcut) on one scene."""
+    from mjnav.maps import static_field
+    from mjnav.planning.astar import astar_grid, shortcut
+
+    world = World(cfg.world)
+    scene = scene_at(world, 0.0, static_field(world, cfg.world.field_resolution))
+    planner = AStarPlanner(cfg.planner.astar, cfg.robot, cfg.planner.dt, cfg.sensing.max_range)
+    pose = np.asarray(cfg.world.start, float)
+    fast, slow = [], []
+    for _ in range(repeats):
+        tic = time.perf_counter()
+        plan = planner.plan(pose, 0.0, scene)
+        fast.append(1e3 * (time.perf_counter() - tic))
+    bare = scene_at(world, 0.0)  # no field: the clearance grid from the shapes, as before M10
+    res = cfg.planner.astar.resolution
+    for _ in range(max(1, repeats // 5)):
+        tic = time.perf_counter()
+        xs, ys, _, cost = planner.grid(bare, pose[:2])
+
+        def cell(p, xs=xs, ys=ys):
+            c = int(np.clip(np.floor((p[0] - bare.bounds[0]) / res), 0, len(xs) - 1))
+            r = int(np.clip(np.floor((p[1] - bare.bounds[2]) / res), 0, len(ys) - 1))
+            return r, c
+
+        cells = astar_grid(cost, cell(pose), cell(bare.target))
+        pts = np.array([[xs[c], ys[r]] for r, c in cells])
+        shortcut(pts, lambda p, cost=cost: cost[cell(p)], res)
+        slow.append(1e3 * (time.perf_counter() - tic))
+    return {"ms": float(np.median(fast)), "reference_ms": float(np.median(slow)), "plan": plan}

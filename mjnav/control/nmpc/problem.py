@@ -62,9 +62,12 @@ from mjnav.config import NMPCConfig, RobotConfig
 
 NX = 5  # [x, y, theta, v_prev, omega_prev]
 NU = 2  # [v, omega]
+NW = NU + 1  # a stage's controls: [v, omega, s], s the slack of the safety margin
 N_DIST = 5  # [w_v, w_omega, w_x, w_y, w_theta]
 FAR = 100.0  # [m] where unused obstacle slots are put, relative to the robot
 OBS_ROW = 5  # obstacle parameter row: cx, cy, keep-out radius, vx, vy
+PLANE_ROW = 3  # a stage's static-world half-plane: nx, ny, c
+SLACK_LINEAR = 0.01  # [m] the margin's price is margin_weight (s^2 + SLACK_LINEAR s)
 
 
 class SolveStatus(StrEnum):
@@ -119,13 +122,14 @@ class Solution:
     ok: bool
     success: bool
     status: str
-    cost: float  # J_min of eq. 24 (nan when the solver raised)
+    cost: float  # J_min of eq. 24: eq. 22's cost, the margin's price left out (nan: raised)
     violation: float  # largest violation of g and of the bounds
     iterations: int
     solve_ms: float  # wall time of the solver call
     states: np.ndarray  # (N+1, 3)
     inputs: np.ndarray  # (N, 2)
     error: str = ""
+    slack: np.ndarray | None = None  # [m] (N,) margin given up per stage
 
     @property
     def verdict(self) -> SolveStatus:
@@ -150,8 +154,8 @@ class _Layout:
             self.x_idx.append(slice(i, i + NX))
             i += NX
             if k < self.n:
-                self.u_idx.append(slice(i, i + NU))
-                i += NU
+                self.u_idx.append(slice(i, i + NW))
+                i += NW
         self.size = i
 
 
@@ -180,7 +184,8 @@ class NMPCProblem:
         v = ca.SX.sym("v", NU, n)
         dist = ca.SX.sym("dist", N_DIST)
         obs = ca.SX.sym("obs", OBS_ROW, max(m, 1))  # cx, cy, keep-out radius, vx, vy
-        params = [x_init, u_prev, ca.vec(z), ca.vec(v), dist, ca.vec(obs)]
+        planes = ca.SX.sym("planes", PLANE_ROW, n)  # stage k: nx, ny, c with nx x + ny y >= c
+        params = [x_init, u_prev, ca.vec(z), ca.vec(v), dist, ca.vec(obs), ca.vec(planes)]
         self._p_sizes = [p.numel() for p in params]
         p = ca.vertcat(*params)
 
@@ -191,7 +196,7 @@ class NMPCProblem:
                 x[0] + dt * (vel * ca.cos(th) + dist[2]),
                 x[1] + dt * (vel * ca.sin(th) + dist[3]),
                 x[2] + dt * (u[1] + dist[1] + dist[4]),
-                u,
+                u[0:NU],
             )
 
         b = robot.half_track
@@ -210,7 +215,20 @@ class NMPCProblem:
                 d2 = (x[0] - cx) ** 2 + (x[1] - cy) ** 2 - obs[2, j] ** 2
                 add(d2, [0.0], [math.inf], False)
 
+        def keep_off_surfaces(x: Any, k: int, slack: Any) -> None:
+            """The static world (walls included) as the half-plane that the distance field
+            gives at stage k's guess: at least the margin, short of it by the slack."""
+            h = planes[0, k - 1] * x[0] + planes[1, k - 1] * x[1] - planes[2, k - 1]
+            if slack is None:  # the last stage has no controls: the hard floor only
+                add(h, [self.hard], [math.inf], False)
+            else:
+                add(h + slack, [self.soft], [math.inf], False)
+
         c = self.cfg
+        # the footprint keeps robot.safety_margin from the static world where it can (soft, its
+        # slack priced by margin_weight) and never less than obstacle_margin (hard)
+        self.hard = robot.radius + c.obstacle_margin
+        self.soft = robot.radius + max(robot.safety_margin, c.obstacle_margin)
         da, dw = c.accel_max * dt, c.alpha_max * dt
         wmax = robot.wheel_speed_max
         f = 0
@@ -221,17 +239,22 @@ class NMPCProblem:
                 add(xk - ca.vertcat(x_init, u_prev), [0.0] * NX, [0.0] * NX, True)
             else:
                 keep_out(xk, k)
+                keep_off_surfaces(xk, k, uk[NU])
             # wheel limits |v +- b omega| <= wheel_speed_max (eqs. 49-50), linear
             add(ca.vertcat(uk[0] + b * uk[1], uk[0] - b * uk[1]), [-wmax] * 2, [wmax] * 2, False)
-            add(uk - xk[3:5], [-da, -dw], [da, dw], False)  # acceleration bounds
+            add(uk[0:NU] - xk[3:5], [-da, -dw], [da, dw], False)  # acceleration bounds
             e = xk[0:2] - z[0:2, k]
             f += c.q_position * ca.sumsqr(e)  # eq. 22
             f += c.q_heading * 2.0 * (1.0 - ca.cos(xk[2] - z[2, k]))
             # R weighs the effective body velocity u + w_hat_vel against the plan's: with a
             # learned bias, tracking the plan exactly costs nothing, as without one
-            du = uk + dist[0:2] - v[:, k]
+            du = uk[0:NU] + dist[0:2] - v[:, k]
             f += c.r_linear * du[0] ** 2 + c.r_angular * du[1] ** 2
+            # the margin given up at this stage; the linear part makes s = 0 a strict optimum
+            # (a purely quadratic price leaves an interior-point solver's s off its bound)
+            f += c.margin_weight * (uk[NU] ** 2 + SLACK_LINEAR * uk[NU])
         keep_out(xs[n], n)
+        keep_off_surfaces(xs[n], n, None)
         th_f = z[2, n]
         dx, dy = xs[n][0] - z[0, n], xs[n][1] - z[1, n]
         e_f = ca.vertcat(
@@ -246,9 +269,9 @@ class NMPCProblem:
         self.lbx = np.full(lay.size, -np.inf)
         self.ubx = np.full(lay.size, np.inf)
         v_lo = -robot.v_max if c.allow_reverse else 0.0
-        for s in lay.u_idx:
-            self.lbx[s] = [v_lo, -robot.omega_max]
-            self.ubx[s] = [robot.v_max, robot.omega_max]
+        for k, s in enumerate(lay.u_idx):  # stage 0 has no surface constraint: no slack
+            self.lbx[s] = [v_lo, -robot.omega_max, 0.0]
+            self.ubx[s] = [robot.v_max, robot.omega_max, 0.0 if k == 0 else self.soft - self.hard]
         nlp = {"x": w, "f": f, "g": ca.vertcat(*g), "p": p}
         self._solver = ca.nlpsol("nmpc", self.solver_name, nlp, self._options(eq))
         self.tube_level = self._tube_level()
@@ -289,16 +312,20 @@ class NMPCProblem:
         v: np.ndarray,
         dist: np.ndarray,
         obstacles: np.ndarray,
+        planes: np.ndarray | None = None,
     ) -> np.ndarray:
         """Stack one step's parameters; ``obstacles`` (M, 3) rows (cx, cy, keep-out radius) or
         (M, 5) rows with the velocity (vx, vy) too, M <= cfg.obstacles (missing rows are put
-        far away, still)."""
+        far away, still); ``planes`` (N, 3) rows (nx, ny, c) of stages 1..N: the footprint
+        keeps ``nx x + ny y - c`` [m] at least the margin (None: no static surface near)."""
         obs = np.zeros((max(self.n_obs, 1), OBS_ROW))
         obs[:, 0], obs[:, 1] = x0[0] + FAR, x0[1]
         obstacles = np.asarray(obstacles, dtype=float)
         width = obstacles.shape[1] if obstacles.ndim == 2 and obstacles.size else 3
         obstacles = obstacles.reshape(-1, width)[: self.n_obs]
         obs[: len(obstacles), :width] = obstacles
+        if planes is None:  # a plane far behind the robot: always satisfied
+            planes = np.tile([1.0, 0.0, x0[0] - FAR], (self.n, 1))
         parts = [
             np.asarray(x0, float)[:3],
             np.asarray(u_prev, float),
@@ -306,14 +333,16 @@ class NMPCProblem:
             np.asarray(v, float).ravel(),
             np.asarray(dist, float),
             obs.ravel(),
+            np.asarray(planes, float).reshape(self.n, PLANE_ROW).ravel(),
         ]
         out = np.concatenate(parts)
         assert out.size == sum(self._p_sizes)  # internal consistency, not user input
         return out
 
     def unpack(self, p: np.ndarray) -> dict[str, np.ndarray]:
-        """The inverse of `params`: x0, u_prev, z (N+1, 3), v (N, 2), dist (5,), obs (M, 3)."""
-        names = ("x0", "u_prev", "z", "v", "dist", "obs")
+        """The inverse of `params`: x0, u_prev, z (N+1, 3), v (N, 2), dist (5,), obs (M, 5),
+        planes (N, 3)."""
+        names = ("x0", "u_prev", "z", "v", "dist", "obs", "planes")
         out, i = {}, 0
         for name, size in zip(names, self._p_sizes, strict=True):
             out[name] = np.asarray(p[i : i + size], dtype=float)
@@ -321,6 +350,7 @@ class NMPCProblem:
         out["z"] = out["z"].reshape(self.n + 1, 3)
         out["v"] = out["v"].reshape(self.n, NU)
         out["obs"] = out["obs"].reshape(-1, OBS_ROW)
+        out["planes"] = out["planes"].reshape(self.n, PLANE_ROW)
         return out
 
     def initial_guess(
@@ -333,8 +363,8 @@ class NMPCProblem:
             s = self.layout.x_idx[k]
             out[s] = [*states[k], *prev]
             if k < self.n:
-                out[self.layout.u_idx[k]] = inputs[k]
-                prev = inputs[k]
+                out[self.layout.u_idx[k]] = [*inputs[k][:NU], 0.0]  # no margin given up
+                prev = inputs[k][:NU]
         out[self.layout.x_idx[0]] = [*x0[:3], *u_prev]
         return out
 
@@ -376,7 +406,10 @@ class NMPCProblem:
             viol = math.inf
         success = bool(stats.get("success", False))
         states = np.array([wopt[s][:3] for s in self.layout.x_idx])
-        inputs = np.array([wopt[s] for s in self.layout.u_idx])
+        controls = np.array([wopt[s] for s in self.layout.u_idx])
+        inputs, slack = controls[:, :NU], controls[:, NU]
+        # J_min of eq. 24 is eq. 22's cost: the price of the margin given up is not in it
+        cost -= float(self.cfg.margin_weight * np.sum(slack**2 + SLACK_LINEAR * slack))
         return Solution(
             success and viol <= self.cfg.violation_tol,
             success,
@@ -387,6 +420,7 @@ class NMPCProblem:
             ms,
             states,
             inputs,
+            slack=slack,
         )
 
     def _tube_level(self) -> float:

@@ -17,7 +17,11 @@ reports success AND the largest violation of g and of the input bounds, computed
 returned point, is within ``violation_tol``; otherwise the last feasible solution's input for
 this time is applied (event ``nmpc_fallback``); when that runs out, or after ``max_failures``
 consecutive failures, the robot stops (``Control.brake``) and asks for a new plan
-(``Control.replan``, event ``nmpc_safe_stop``).
+(``Control.replan``, event ``nmpc_safe_stop``), unless a moving obstacle, extrapolated along
+its velocity from the last two looks, would reach a robot stopped there within the horizon:
+then the evasive rung (`mjnav.control.evade`) applies the constant command of a fan that keeps
+the footprint farthest from it and from the static world, and asks for a new plan (event
+``nmpc_evade`` with its predicted clearance).
 
 Errors: the solver's own (CasADi raises ``RuntimeError``) are a failed solve and take the
 ladder. Anything else is a bug in mjnav: by default it still ends in a logged safe stop (the
@@ -35,11 +39,15 @@ from typing import Any
 import numpy as np
 
 from mjnav.config import LearningConfig, NMPCConfig, RobotConfig
+from mjnav.control import evade
 from mjnav.control.ilc import IterativeLearner
 from mjnav.control.nmpc.problem import N_DIST, OBS_ROW, NMPCProblem, Solution
 from mjnav.errors import strict
+from mjnav.maps.field import DistanceField
 from mjnav.types import Control, Plan, wrap_angle
 from mjnav.world import Shape
+
+GUESS_NEAR = 0.1  # [m] a warm start whose first state is farther from the pose is not trusted
 
 
 class Rung(StrEnum):
@@ -47,6 +55,7 @@ class Rung(StrEnum):
 
     SOLUTION = "solution"  # this step's solution
     FALLBACK = "fallback"  # the last feasible solution's input for this time
+    EVADE = "evade"  # out of a moving obstacle's path: stopping there would be hit
     SAFE_STOP = "safe_stop"  # zero command, brake, replan
 
 
@@ -78,8 +87,11 @@ def obstacle_rows(
 class NMPCTracker:
     """Tube NMPC + iterative learning behind the `Tracker` verb.
 
-    ``obstacles(t)`` gives the obstacle shapes the constraints are built from (the loop hands a
-    tracker only the pose and the plan); with truth sensing that is the world itself.
+    ``obstacles(t)`` gives the obstacle shapes of the circle constraints (the loop hands a
+    tracker only the pose and the plan); ``field`` is the static world's distance field, whose
+    half-planes keep the footprint off every static surface (``static = "field"``). With truth
+    sensing and ``static = "circles"`` ``obstacles`` is the world itself; with a field it is
+    what the field does not cover (the moving obstacles, the ones a scan detected).
     """
 
     name = "nmpc"
@@ -91,6 +103,7 @@ class NMPCTracker:
         robot: RobotConfig,
         control_period: float,
         obstacles: Callable[[float], Sequence[Shape]] | None = None,
+        field: DistanceField | None = None,
     ) -> None:
         self.cfg, self.robot = cfg, robot
         self.period = control_period
@@ -99,6 +112,7 @@ class NMPCTracker:
         # the learner sees one transition per control period, whatever the NMPC step
         self.learner = IterativeLearner(learning, control_period) if learning.enabled else None
         self.obstacles = obstacles if cfg.obstacles > 0 else None
+        self.field = field if cfg.static == "field" else None
         self._keep_out = robot.radius + cfg.obstacle_margin
         self._last: Solution | None = None  # last applied (feasible) solution
         self._last_t = -math.inf  # [s] when it was computed
@@ -109,6 +123,7 @@ class NMPCTracker:
         self._pose_prev: np.ndarray | None = None
         self._braked = False  # the last period was a brake: no disturbance acted, skip it
         self.strict = strict()  # errors that are not the solver's raise (tests)
+        self._moving: tuple[Sequence[Shape], np.ndarray | None] = ((), None)
 
     def reset(self, plan: Plan) -> None:
         self._failures = 0
@@ -129,15 +144,22 @@ class NMPCTracker:
         idx = np.clip(np.floor(s[:-1] + 1e-9).astype(int), 0, n - 1)
         return states, sol.inputs[idx]
 
-    def _guess_vector(self, pose: np.ndarray, t: float, z: np.ndarray, v: np.ndarray) -> np.ndarray:
+    def _guess_vector(
+        self, pose: np.ndarray, t: float, z: np.ndarray, v: np.ndarray
+    ) -> tuple[np.ndarray, bool]:
+        """The initial guess, and whether it is the shifted previous solution and still
+        describes where the robot is (a warm start from a recent solve near the pose)."""
+        warm = False
         if self.cfg.warm_start and self._guess is not None:
             states, inputs = self._shifted(self._guess, self._last_t, t)
             # the measured heading is wrapped; keep the guess on the same branch
             states[:, 2] += pose[2] - states[0, 2] - wrap_angle(pose[2] - states[0, 2])
+            fresh = t - self._last_t < self.cfg.horizon * self.dt - 1e-9
+            warm = fresh and float(np.hypot(*(states[0, :2] - pose[:2]))) <= GUESS_NEAR
         else:
             states, inputs = z.copy(), v.copy()
             states[:, 2] = pose[2] + np.unwrap(wrap_angle(z[:, 2] - pose[2]))
-        return self.problem.initial_guess(pose, self._u_prev, states, inputs)
+        return self.problem.initial_guess(pose, self._u_prev, states, inputs), warm
 
     def _observe(self, pose: np.ndarray, t: float, z_now: np.ndarray) -> list[dict[str, Any]]:
         """Feed the learner the transition that ended at ``pose``."""
@@ -190,22 +212,26 @@ class NMPCTracker:
         obs = np.zeros((0, OBS_ROW))
         if self.obstacles is not None:
             shapes = self.obstacles(t)
-            vel = None
-            if self.cfg.predict_obstacles and t > 0:  # velocity from the last two looks
+            seen = None
+            if t > 0:  # velocity from the last two looks
                 before = self.obstacles(max(t - self.period, 0.0))
                 span = t - max(t - self.period, 0.0)
                 if len(before) == len(shapes):  # else the scene changed: no velocity yet
-                    vel = np.array(
+                    seen = np.array(
                         [
                             [(a.cx - b.cx) / span, (a.cy - b.cy) / span]
                             for a, b in zip(shapes, before, strict=True)
                         ]
                     ).reshape(-1, 2)
+            self._moving = (shapes, seen)  # for the evasive rung
+            vel = seen if self.cfg.predict_obstacles else None
             obs = obstacle_rows(
                 shapes, pose, self.cfg.obstacles, self._keep_out, self.cfg.boxes, vel
             )
-        p = self.problem.params(pose, self._u_prev, z, v, dist, obs)
-        sol = self.problem.solve(p, self._guess_vector(pose, t, z, v))
+        guess, warm = self._guess_vector(pose, t, z, v)
+        planes = self._planes(guess, pose, warm) if self.field is not None else None
+        p = self.problem.params(pose, self._u_prev, z, v, dist, obs, planes)
+        sol = self.problem.solve(p, guess)
         info: dict[str, Any] = {
             "solve_ms": sol.solve_ms,
             "status": sol.status,
@@ -217,6 +243,8 @@ class NMPCTracker:
             # eq. 24; unknown (None) when no solution was accepted
             "in_tube": bool(sol.cost <= self.problem.tube_level) if sol.ok else None,
             "estimate": dist[:2].tolist() if self._space() == "velocity" else dist[2:].tolist(),
+            # [m] the most of robot.safety_margin the solution gives up at a stage
+            "margin_slack": float(sol.slack.max()) if sol.ok and sol.slack is not None else None,
         }
         if self.learner is not None:
             info.update(self.learner.info())
@@ -236,9 +264,18 @@ class NMPCTracker:
                 "failures": self._failures,
                 "error": sol.error,
             }
+            out_of_way = None
             if fallback is None or self._failures >= self.cfg.max_failures:
+                out_of_way = self._escape(pose)
+            if out_of_way is not None:  # stopping here would be in a moving obstacle's path
+                u, clear = out_of_way
+                replan = True
+                self._last = self._guess = None  # no solution describes this motion
+                info["rung"] = Rung.EVADE
+                events.append({"event": "nmpc_evade", "predicted_clearance": clear, **ev})
+            elif fallback is None or self._failures >= self.cfg.max_failures:
                 u, brake, replan = np.zeros(2), True, True
-                self._last = None  # it assumed motion: no fallback once the robot stopped
+                self._last = self._guess = None  # it assumed motion: not once the robot stopped
                 info["rung"] = Rung.SAFE_STOP
                 events.append({"event": "nmpc_safe_stop", **ev})
             else:
@@ -247,6 +284,37 @@ class NMPCTracker:
                 events.append({"event": "nmpc_fallback", **ev})
         self._remember(pose, t, np.zeros(2) if brake else u, braked=brake)
         return Control(u, info, brake=brake, replan=replan, events=tuple(events))
+
+    def _escape(self, pose: np.ndarray) -> tuple[np.ndarray, float] | None:
+        """The evasive rung (`mjnav.control.evade`): a command out of a moving obstacle's
+        predicted path when a robot stopped here would be in it; None when stopping is safe."""
+        shapes, vel = self._moving
+        keep = max(self.robot.safety_margin, self.cfg.obstacle_margin)
+        steps = self.cfg.horizon
+        if not evade.threatened(
+            pose, shapes, vel, radius=self.robot.radius, keep=keep, dt=self.dt, steps=steps
+        ):
+            return None
+        field = self.field if self.field is not None else None
+        return evade.escape(
+            pose, self._u_prev, shapes, vel, self.robot, dt=self.dt, steps=steps, field=field
+        )
+
+    def _planes(self, guess: np.ndarray, pose: np.ndarray, warm: bool) -> np.ndarray:
+        """(N, 3) the static world's half-plane at each stage 1..N: at the guess's position
+        p, the field gives the distance d to the nearest surface and its normal n; the surface
+        point is p - d n, and the stage keeps ``n . x - (n . p - d)`` at least the margin.
+        Without a warm start that still describes the robot's motion, every stage takes the
+        pose's own half-plane (a stale guess could put one across the robot)."""
+        lay = self.problem.layout
+        n_st = self.problem.n
+        if warm:
+            pts = np.array([guess[lay.x_idx[k]][:2] for k in range(1, n_st + 1)])
+        else:
+            pts = np.tile(np.asarray(pose, float)[:2], (n_st, 1))
+        d = self.field.distance(pts[:, 0], pts[:, 1])
+        n = self.field.normal(pts[:, 0], pts[:, 1])
+        return np.column_stack([n, np.sum(n * pts, axis=1) - d])
 
     def _space(self) -> str:
         return self.learner.cfg.space if self.learner is not None else "velocity"

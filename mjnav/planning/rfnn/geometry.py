@@ -6,6 +6,13 @@ rollout). `surfaces` gives, for every obstacle, the surface distance ``d``, the 
 ``n`` (surface -> point, so ``d d / d p = n``) and the *anchor* of the bearing: the bearing to
 the nearest surface point is ``atan2(-n)``, whose gradient with respect to ``p`` is that of
 the bearing to a fixed point (a circle's centre, a box's corner), or zero on a box's face.
+
+With the scene's distance field (`mjnav.maps.DistanceField`), the queries over *all*
+obstacles (`nearest`, `clearance`, `first_blocking`) take the static ones from the field, so
+they cost the same whatever their number: the nearest static obstacle's distance and normal
+are the field's (eq. 53's d_o and theta_o), its identity the field's label of the nearest node;
+the other obstacles (moving, detected) stay analytic. A query about one given obstacle
+(`surface_rows`: the one the rollout avoids) is analytic either way.
 """
 
 from __future__ import annotations
@@ -45,6 +52,16 @@ class SceneGeometry:
         yaw = np.array([o.yaw if o.kind == "box" else 0.0 for o in obs])
         self.cos, self.sin = np.cos(yaw), np.sin(yaw)
         self.bounds = scene.bounds
+        # the static world from the field; `dyn`: the obstacles queried one by one
+        self.field = scene.field if scene.static is not None else None
+        self.static = np.zeros(self.n, dtype=bool)
+        self.dyn = np.arange(self.n)
+        self.labels = None  # field node -> scene index of its nearest static obstacle
+        if self.field is not None:
+            self.static = np.asarray(scene.static, dtype=bool).reshape(self.n)
+            self.dyn = np.flatnonzero(~self.static)
+            static_index = np.append(np.flatnonzero(self.static), -1)  # label -1: none
+            self.labels = static_index[self.field.labels]
 
     def centers(self, tau: float) -> np.ndarray:
         return self.c + min(max(tau, 0.0), self.horizon) * self.v
@@ -107,6 +124,43 @@ class SceneGeometry:
         anchored = np.where(box, (ox > 0) & (oy > 0), ~capsule)
         return Surface(d, n, anchor, anchored)
 
+    def surface_rows(self, p: np.ndarray, index: np.ndarray, tau: float = 0.0) -> Surface:
+        """Obstacle ``index[s]`` seen from point s (swept as in `surfaces`); -1: d = +inf."""
+        if self.field is None:
+            return self.pick(self.surfaces(p, tau), index)
+        S = p.shape[0]
+        out = self.pick(Surface(np.zeros((S, 0)), np.zeros((S, 0, 2)), np.zeros((S, 0, 2)),
+                                np.zeros((S, 0), bool)), np.full(S, -1))  # fmt: skip
+        d, n, anchor, anchored = out.d.copy(), out.n.copy(), out.anchor.copy(), out.anchored
+        anchored = anchored.copy()
+        for j in np.unique(index[index >= 0]):
+            rows = np.flatnonzero(index == j)
+            one = self._subset([j]).surfaces(p[rows], tau)
+            d[rows], n[rows] = one.d[:, 0], one.n[:, 0]
+            anchor[rows], anchored[rows] = one.anchor[:, 0], one.anchored[:, 0]
+        return Surface(d, n, anchor, anchored)
+
+    def _subset(self, cols) -> SceneGeometry:
+        """The same geometry with only the obstacles ``cols`` (no field): analytic queries."""
+        sub = object.__new__(SceneGeometry)
+        cols = np.asarray(cols, dtype=int)
+        sub.n, sub.horizon, sub.lead, sub.sweep = len(cols), self.horizon, self.lead, self.sweep
+        sub.c, sub.v, sub.is_box = self.c[cols], self.v[cols], self.is_box[cols]
+        sub.r, sub.h, sub.cos, sub.sin = self.r[cols], self.h[cols], self.cos[cols], self.sin[cols]
+        sub.bounds, sub.field, sub.labels = self.bounds, None, None
+        sub.static, sub.dyn = np.zeros(len(cols), bool), np.arange(len(cols))
+        return sub
+
+    def _static_near(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(d, n, index) of the nearest static obstacle, from the field."""
+        x, y = p[..., 0], p[..., 1]
+        d = self.field.obstacle_distance(x, y)
+        n = self.field.obstacle_normal(x, y)
+        ny, nx = self.field.values.shape
+        j = np.clip(np.floor((x - self.field.x0) / self.field.res + 0.5), 0, nx - 1).astype(int)
+        i = np.clip(np.floor((y - self.field.y0) / self.field.res + 0.5), 0, ny - 1).astype(int)
+        return d, n, self.labels[i, j]
+
     @staticmethod
     def pick(surf: Surface, index: np.ndarray) -> Surface:
         """Obstacle ``index[s]`` for each point s; index -1 gives d = +inf."""
@@ -131,7 +185,21 @@ class SceneGeometry:
     def nearest(
         self, p: np.ndarray, tau: float = 0.0, swept: bool = True
     ) -> tuple[Surface, np.ndarray]:
-        """The nearest obstacle's surface and its index (-1 with no obstacle)."""
+        """The nearest obstacle's surface and its index (-1 with no obstacle). With a field
+        the anchor is not given (the rollout uses the nearest one's distance and normal)."""
+        if self.field is not None:
+            d, n, index = self._static_near(p)
+            S = p.shape[0]
+            if len(self.dyn):
+                dyn = self._subset(self.dyn).surfaces(p, tau, swept)
+                k = np.argmin(dyn.d, axis=1)
+                rows = np.arange(S)
+                closer = dyn.d[rows, k] < d
+                d = np.where(closer, dyn.d[rows, k], d)
+                n = np.where(closer[:, None], dyn.n[rows, k], n)
+                index = np.where(closer, self.dyn[k], index)
+            none = np.zeros(S, dtype=bool)
+            return Surface(d, n, np.zeros((S, 2)), none), index
         surf = self.surfaces(p, tau, swept)
         if self.n == 0:
             return self.pick(surf, np.full(p.shape[0], -1)), np.full(p.shape[0], -1)
@@ -140,6 +208,11 @@ class SceneGeometry:
 
     def clearance(self, p: np.ndarray, tau: float = 0.0) -> np.ndarray:
         """[m] distance from the points to the nearest obstacle surface or arena wall."""
+        if self.field is not None:
+            d = self.field.distance(p[:, 0], p[:, 1])
+            if len(self.dyn):
+                d = np.minimum(d, self._subset(self.dyn).surfaces(p, tau).d.min(axis=1))
+            return d
         xmin, xmax, ymin, ymax = self.bounds
         wall = np.minimum.reduce([p[:, 0] - xmin, xmax - p[:, 0], p[:, 1] - ymin, ymax - p[:, 1]])
         if self.n == 0:
@@ -168,6 +241,8 @@ class SceneGeometry:
         u = g / L[:, None]
         fr = np.linspace(0.0, 1.0, samples)[1:]
         pts = p[None] + (fr[:, None, None] * np.minimum(reach, L)[None, :, None]) * u[None]
+        if self.field is not None:
+            return self._first_blocking_field(pts, R, tau, exclude)
         d = self.surfaces(pts.reshape(-1, 2), tau).d.reshape(len(fr), S, self.n)
         hit = d < R  # (K, S, N)
         if exclude is not None:
@@ -179,3 +254,27 @@ class SceneGeometry:
         # among obstacles hit at the first hitting sample, the one deepest in
         dk = np.where(hit[first_k, rows], d[first_k, rows], np.inf)
         return np.where(blocked, np.argmin(dk, axis=1), -1)
+
+    def _first_blocking_field(
+        self, pts: np.ndarray, R: float, tau: float, exclude: np.ndarray | None
+    ) -> np.ndarray:
+        """`first_blocking` at the sample points ``pts`` (K, S, 2) with the static world from
+        the field: at a sample, the nearest static obstacle blocks if it is within R (and not
+        the excluded one); the analytic others as without a field; the deepest in wins."""
+        K, S = pts.shape[:2]
+        excl = np.full(S, -2) if exclude is None else np.asarray(exclude)
+        d_s, _, lab = self._static_near(pts)  # (K, S)
+        best = np.where((d_s < R) & (lab >= 0) & (lab != excl[None, :]), d_s, np.inf)
+        idx = np.where(np.isfinite(best), lab, -1)
+        if len(self.dyn):
+            d = self._subset(self.dyn).surfaces(pts.reshape(-1, 2), tau).d.reshape(K, S, -1)
+            ok = (d < R) & (self.dyn[None, None, :] != excl[None, :, None])
+            dk = np.where(ok, d, np.inf)
+            k = np.argmin(dk, axis=2)
+            dmin = np.take_along_axis(dk, k[..., None], axis=2)[..., 0]
+            closer = dmin < best
+            best = np.where(closer, dmin, best)
+            idx = np.where(closer, self.dyn[k], idx)
+        any_hit = idx >= 0
+        first_k = np.argmax(any_hit, axis=0)
+        return np.where(any_hit.any(axis=0), idx[first_k, np.arange(S)], -1)

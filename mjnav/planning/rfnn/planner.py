@@ -152,11 +152,17 @@ class RFNNPlanner:
         """o (S, 3), d o / d z_{k+1} (S, 3, 3), mask (S, 3) for next states ``z1``."""
         S = z1.shape[0]
         p1 = z1[:, :2]
-        surf = geo.surfaces(p1, ctx.tau)
-        near = (
-            geo.pick(surf, np.argmin(surf.d, axis=1)) if geo.n else geo.pick(surf, np.full(S, -1))
-        )
-        avoid = geo.pick(surf, ctx.avoid)
+        if geo.field is not None:  # the nearest from the field, the avoided one analytic
+            near = geo.nearest(p1, ctx.tau)[0]
+            avoid = geo.surface_rows(p1, ctx.avoid, ctx.tau)
+        else:
+            surf = geo.surfaces(p1, ctx.tau)
+            near = (
+                geo.pick(surf, np.argmin(surf.d, axis=1))
+                if geo.n
+                else geo.pick(surf, np.full(S, -1))
+            )
+            avoid = geo.pick(surf, ctx.avoid)
         p0, th0 = ctx.z[:, :2], ctx.z[:, 2]
         h0 = np.stack([np.cos(th0), np.sin(th0)], axis=1)
         o = np.zeros((S, N_OBS))
@@ -205,7 +211,7 @@ class RFNNPlanner:
         V = np.minimum(self.speed, 0.5 * W * dg)  # turning radius <= d_g / 2 near the goal
         reach = self.cfg.threat_distance + self.robot.radius + R
         avoid = geo.first_blocking(z[:, :2], target, np.minimum(dg, reach + R), R, tau)
-        surf = geo.pick(geo.surfaces(z[:, :2], tau), avoid)
+        surf = geo.surface_rows(z[:, :2], avoid, tau)
         avoid = np.where(surf.d - self.robot.radius < self.cfg.threat_distance, avoid, -1)
         threat = avoid >= 0
         tha = wrap_angle(np.arctan2(-surf.n[:, 1], -surf.n[:, 0]) - z[:, 2])
@@ -228,7 +234,7 @@ class RFNNPlanner:
             join = threat & (other >= 0)
             if not join.any():
                 break
-            surf_o = geo.pick(geo.surfaces(z[:, :2], tau), other)
+            surf_o = geo.surface_rows(z[:, :2], other, tau)
             tha = np.where(
                 join, wrap_angle(np.arctan2(-surf_o.n[:, 1], -surf_o.n[:, 0]) - z[:, 2]), tha
             )

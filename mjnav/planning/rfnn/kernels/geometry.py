@@ -3,8 +3,10 @@
 ones extrapolated or swept; the nearest obstacle; the first obstacle on a segment; eq. 53's y;
 the clearance with the arena walls).
 
-A scene crosses into numba as a `SceneArrays` named tuple (arrays and three scalars), built by
-`scene_arrays` from the NumPy `SceneGeometry`.
+A scene crosses into numba as a `SceneArrays` named tuple (arrays, scalars and the static
+world's `FieldArrays`), built by `scene_arrays` from the NumPy `SceneGeometry`. With a field
+the queries over all obstacles (`near_surface`, `clearance`, `first_blocking`) take the static
+ones from it, as the NumPy reference does; `surface` of one given obstacle stays analytic.
 """
 
 from __future__ import annotations
@@ -14,6 +16,9 @@ from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+
+from mjnav.maps.field import FieldArrays
+from mjnav.maps.kernels import field_clearance, field_distance, field_label, field_query
 
 PI = math.pi
 TWO_PI = 2.0 * math.pi
@@ -32,10 +37,29 @@ class SceneArrays(NamedTuple):
     horizon: float  # [s] moving obstacles are extrapolated this long at most
     lead: float  # [s] a moving obstacle sweeps its capsule until this long after tau
     sweep: bool  # keep clear of the swept capsule (else of the extrapolated position)
+    use_field: bool  # the static obstacles from the field below (else all analytic)
+    static: np.ndarray  # (n,) bool: covered by the field
+    # the field, flat (numba's parallel loops take no nested tuples): the `FieldArrays`
+    # fields, so the `mjnav.maps.kernels` lookups read a `SceneArrays` as they read those;
+    # ``labels``: the scene index of each node's nearest static obstacle
+    values: np.ndarray
+    grad: np.ndarray
+    x0: float
+    y0: float
+    res: float
+    bounds: np.ndarray
+    labels: np.ndarray
 
 
 def scene_arrays(geo) -> SceneArrays:
     """`SceneArrays` of a `mjnav.planning.rfnn.geometry.SceneGeometry`."""
+    if geo.field is not None:
+        f = geo.field.arrays()
+        field = f._replace(labels=np.ascontiguousarray(geo.labels, dtype=np.int64))
+    else:  # a placeholder the kernels never read
+        z = np.zeros((2, 2))
+        field = FieldArrays(z, np.zeros((2, 2, 2)), 0.0, 0.0, 1.0, np.zeros(4),
+                            np.full((2, 2), -1, np.int64))  # fmt: skip
     return SceneArrays(
         geo.c.astype(float),
         geo.v.astype(float),
@@ -47,6 +71,9 @@ def scene_arrays(geo) -> SceneArrays:
         float(geo.horizon),
         float(geo.lead),
         bool(geo.sweep),
+        geo.field is not None,
+        np.ascontiguousarray(geo.static, dtype=np.bool_),
+        *field,
     )
 
 
@@ -122,13 +149,20 @@ def surface(px, py, j, tau, G, swept=True):
 
 
 @njit(cache=True)
-def nearest(px, py, tau, G, swept=True):
-    best, bj = np.inf, -1
+def near_surface(px, py, tau, G, swept=True):
+    """(j, d, nx, ny) of the nearest obstacle: its index (-1: none), distance and normal;
+    the static ones from the field (its label, value and normal), the others analytic."""
+    best, bj, bnx, bny = np.inf, -1, 1.0, 0.0
+    if G.use_field:
+        best, bnx, bny = field_query(G, px, py)
+        bj = field_label(G, px, py)
     for j in range(G.c.shape[0]):
-        d = surface(px, py, j, tau, G, swept)[0]
+        if G.use_field and G.static[j]:
+            continue
+        d, nx, ny, _, _, _ = surface(px, py, j, tau, G, swept)
         if d < best:
-            best, bj = d, j
-    return bj
+            best, bj, bnx, bny = d, j, nx, ny
+    return bj, best, bnx, bny
 
 
 @njit(cache=True)
@@ -142,11 +176,16 @@ def first_blocking(px, py, gx, gy, reach, R, tau, exclude, G):
     length = min(reach, L)
     samples = 16
     for k in range(1, samples):
-        f = k / (samples - 1)
+        f = k * (1.0 / (samples - 1))  # as np.linspace(0, 1, samples)[k]
         qx, qy = px + f * length * ux, py + f * length * uy
         best, bj = np.inf, -1
+        if G.use_field:  # the nearest static obstacle, if within R and not the excluded one
+            d = field_distance(G, qx, qy)
+            lab = field_label(G, qx, qy)
+            if d < R and lab >= 0 and lab != exclude:
+                best, bj = d, lab
         for j in range(n):
-            if j == exclude:
+            if j == exclude or (G.use_field and G.static[j]):
                 continue
             d = surface(qx, qy, j, tau, G)[0]
             if d < R and d < best:
@@ -163,12 +202,8 @@ def measure(z, tx, ty, tau, max_range, G):
     y = np.empty(4)
     y[0] = math.hypot(gx, gy)
     y[1] = wrap(math.atan2(gy, gx) - th)
-    j = nearest(px, py, tau, G, False)
-    if j < 0:
-        y[2], y[3] = max_range, 0.0
-        return y
-    d, nx, ny, _, _, _ = surface(px, py, j, tau, G, False)
-    if not d <= max_range:
+    j, d, nx, ny = near_surface(px, py, tau, G, False)
+    if j < 0 or not d <= max_range:
         y[2], y[3] = max_range, 0.0
     else:
         y[2] = max(d, 0.0)
@@ -178,8 +213,14 @@ def measure(z, tx, ty, tau, max_range, G):
 
 @njit(cache=True)
 def clearance(px, py, tau, bounds, G):
-    wall = min(px - bounds[0], bounds[1] - px, py - bounds[2], bounds[3] - py)
+    """[m] to the nearest obstacle surface or wall (the static world from the field)."""
+    if G.use_field:
+        wall = field_clearance(G, px, py)
+    else:
+        wall = min(px - bounds[0], bounds[1] - px, py - bounds[2], bounds[3] - py)
     for j in range(G.c.shape[0]):
+        if G.use_field and G.static[j]:
+            continue
         d = surface(px, py, j, tau, G)[0]
         if d < wall:
             wall = d

@@ -21,7 +21,7 @@ from mjnav.planning.rfnn.kernels.geometry import (
     clearance,
     first_blocking,
     measure,
-    nearest,
+    near_surface,
     surface,
     wrap,
 )
@@ -179,9 +179,8 @@ def rollout_one(
                 r2 = max(gx * gx + gy * gy, 1e-12)
                 j1 = (gy / r2, -gx / r2, -1.0)
             o[1] = desired[1] + wrap(o[1] - desired[1])
-            jn = nearest(x1, y1, tau1, G)
+            jn, d, nx, ny = near_surface(x1, y1, tau1, G)
             if jn >= 0:
-                d, nx, ny, _, _, _ = surface(x1, y1, jn, tau1, G)
                 o[2] = d
                 mask[2] = d < R
             else:
