@@ -59,7 +59,7 @@ def blocked_ahead(plan: Plan, seen: Perception, t: float, horizon: float, radius
         return False
     ts = np.arange(t, min(t + horizon, plan.t_end) + 1e-9, 0.1)
     pts = np.array([plan.state_at(s)[:2] for s in ts])
-    d = np.min([sh.signed_distance(pts[:, 0], pts[:, 1]) for sh in seen.scene.obstacles], axis=0)
+    d = seen.scene.obstacle_clearance(pts[:, 0], pts[:, 1])  # the field for the static ones
     return bool(np.any(d < radius))
 
 

@@ -87,6 +87,17 @@ class Scene:
             return self.velocities
         return np.asarray(self.velocities)[~np.asarray(self.static, dtype=bool)].reshape(-1, 2)
 
+    def obstacle_clearance(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """[m] distance from points to the nearest obstacle surface (walls not included;
+        +inf without obstacles): the field for the static ones, the shapes for the rest."""
+        x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        d = np.full(np.broadcast(x, y).shape, np.inf)
+        if self.field is not None:
+            d = np.minimum(d, self.field.obstacle_distance(x, y))
+        for sh in self.dynamic():
+            d = np.minimum(d, sh.signed_distance(x, y))
+        return d
+
     def clearance(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """[m] distance from points to the nearest obstacle surface or wall (negative inside):
         the field for the static world, the shapes for the rest."""

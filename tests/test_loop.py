@@ -1,5 +1,7 @@
 """The navigation loop: reproducible, and the A* + PID baseline crosses paper-static."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -110,3 +112,34 @@ def test_a_plant_without_sensors_is_refused_when_built_not_mid_run():
         "mujoco or serial"
     )
     assert plant.link_summary() == {}
+
+
+def test_without_a_plan_the_robot_is_held_out_of_a_crossing_obstacles_way(monkeypatch):
+    """Every plan fails while a circle drives at the robot: the loop does not brake in its
+    path (the old way: hit standing) but holds through the NMPC, which gets out of the way."""
+    from mjnav.errors import NoValidPath
+    from mjnav.planning import AStarPlanner
+
+    def no_plan(self, pose, t, scene):
+        raise NoValidPath("scripted: no plan")
+
+    monkeypatch.setattr(AStarPlanner, "plan", no_plan)
+    cfg = load_config(
+        "paper-static",
+        [
+            'plant.kind="kinematic"',
+            'planner.kind="astar"',
+            'tracker.kind="nmpc"',
+            "world.obstacles=[{shape='circle', radius=0.35, path={waypoints=[[0.0, -2.0], "
+            "[0.0, 4.0]], speed=0.5, mode='stop'}}]",
+            "scenario.time_limit=8.0",
+            "loop.max_plan_failures=100",
+        ],
+    )
+    ep = run_episode(cfg, build_navigator(cfg, 0))
+    assert ep.outcome == "timeout"  # never hit, never planned
+    assert np.hypot(*ep.final_pose[:2]) > 0.3  # it left the crossing's line (x = 0)
+    assert any(e["event"] == "plan_failure" for e in ep.events)
+    # a tracker that does not look at obstacles holds by braking, and is hit where it stands
+    pid = dataclasses.replace(cfg, tracker=dataclasses.replace(cfg.tracker, kind="pid"))
+    assert run_episode(pid, build_navigator(pid, 0)).outcome == "collided"

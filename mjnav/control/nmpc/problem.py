@@ -8,7 +8,9 @@ Model (eq. 52 plus the estimate, eq. 26): with ``A(theta) = [[cos, 0], [sin, 0],
 ``w_hat_vel`` [m/s, rad/s] or ``w_hat_state`` [m/s, m/s, rad/s] is the learner's estimate
 (whichever space it learns in; the other is zero). The state is augmented with the previous
 input so that the acceleration bounds are stage-wise (fatrop's structure needs every
-constraint to touch one stage only).
+constraint to touch one stage only). Each stage's controls carry a third entry, the slack s
+of the safety margin towards the static world (`mjnav.control.nmpc.tracker` says how its
+half-planes are made); J_min, the reported optimum, is eq. 22's cost without the slack's price.
 
 Cost (eq. 22), Q:R = 25:15:1 on position error : linear-velocity deviation : angular-velocity
 deviation (section 5.2):

@@ -5,12 +5,18 @@ plan interpolated at the NMPC step with `Plan.state_at` / `Plan.command_at`, the
 Z, V" of section 3.2.1; the learned disturbance of `mjnav.control.ilc`; the nearest
 obstacles), solves, and decides what is applied.
 
-Obstacles: the ``obstacles`` nearest circles (centre and radius plus the robot radius and
-``obstacle_margin``) constrain x_1..x_N; unused slots sit 100 m away. Boxes are skipped by
-default (the plan's inflation keeps the robot clear of them) or replaced by their bounding
-circle (``boxes = "bounding_circle"``). Moving obstacles are extrapolated along their
-velocity (measured from the last two looks) over the horizon (``predict_obstacles``), or
-taken where they are now.
+Obstacles. The static world (every circle, box and wall, ``static = "field"``): at each stage
+k = 1..N the distance field, queried at the warm start's position p (at the pose when there is
+no warm start that still describes the motion), gives the distance d to the nearest surface
+and its normal n, and the stage keeps the half-plane ``n . x_k - (n . p - d)`` at least
+robot.radius + robot.safety_margin short of a slack s_k (priced margin_weight (s^2 + 0.01 s))
+and at least robot.radius + obstacle_margin always; linear, re-linearised every step, like one
+SQP iteration per control period. The ``obstacles`` nearest of the other obstacles (moving,
+detected in a scan) are circles (centre, radius plus the robot radius and
+``obstacle_margin``) that constrain x_1..x_N, extrapolated along their velocity (measured from
+the last two looks) over the horizon (``predict_obstacles``); unused slots sit 100 m away.
+``static = "circles"`` puts the static circles among them instead (boxes as their bounding
+circle, or skipped: ``boxes = "skip"``, no distance kept from boxes and walls at all).
 
 Failure ladder (never raises out of `track`): a solution is applied only if the solver
 reports success AND the largest violation of g and of the input bounds, computed here from the

@@ -1,0 +1,80 @@
+"""mjnav.control.evade and the NMPC's evasive rung: out of a moving obstacle's path, not
+stopped in it."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from mjnav.config import LearningConfig, NMPCConfig, RobotConfig
+from mjnav.control import evade
+from mjnav.control.nmpc import NMPCTracker
+from mjnav.maps import DistanceField
+from mjnav.types import Plan
+from mjnav.world import Shape
+
+ROBOT = RobotConfig()
+DT = 0.1
+CROSSER = Shape("circle", 0.0, -1.5, radius=0.35)  # to the robot's right, coming at it
+UP = np.array([[0.0, 0.6]])  # [m/s]
+
+
+def test_threatened_only_by_what_comes_at_a_standing_robot():
+    kw = dict(radius=0.25, keep=0.05, dt=DT, steps=20)  # 2 s ahead
+    assert evade.threatened(np.zeros(3), [CROSSER], UP, **kw)  # within 0.05 m at 1.4 s
+    assert not evade.threatened(np.zeros(3), [CROSSER], -UP, **kw)  # driving away
+    assert not evade.threatened(np.zeros(3), [CROSSER], None, **kw)  # speed unknown
+    assert not evade.threatened(np.zeros(3), [CROSSER], np.zeros((1, 2)), **kw)  # standing
+    far = replace(CROSSER, cy=-5.0)
+    assert not evade.threatened(np.zeros(3), [far], UP, **kw)  # not within the horizon
+
+
+def test_escape_leaves_the_path_and_keeps_off_the_static_world():
+    wall = DistanceField.from_shapes((-3.0, 3.0, -3.0, 3.0), (Shape("box", 1.0, 0.0, hx=0.1,
+                                                                    hy=3.0),), 0.05)  # fmt: skip
+    u, clear = evade.escape(np.zeros(3), np.zeros(2), [CROSSER], UP, ROBOT, dt=DT, steps=20,
+                            field=wall)  # fmt: skip
+    assert clear > 0.05  # the best command keeps the footprint clear for the whole horizon
+    # the robot faces +x, the obstacle comes up the y axis at x = 0 and a wall stands at
+    # x = 0.9: the way out is backwards (or a turn), not forwards into the wall
+    assert u[0] < 0
+    again = evade.escape(np.zeros(3), np.zeros(2), [CROSSER], UP, ROBOT, dt=DT, steps=20,
+                         field=wall)  # fmt: skip
+    np.testing.assert_array_equal(u, again[0])  # deterministic
+
+
+def _hold_plan(steps=50):
+    t = DT * np.arange(steps + 1)
+    return Plan(t, np.zeros((steps + 1, 3)), np.zeros((steps, 2)), np.zeros((steps + 1, 4)),
+                "test", 0.0)  # fmt: skip
+
+
+@pytest.mark.parametrize("coming", [True, False])
+def test_a_failing_tracker_evades_a_crossing_obstacle_and_stops_when_nothing_comes(coming):
+    """A tracker whose every solve fails (max_iter = 1): with an obstacle coming at the
+    standing robot the rung is evade and the robot keeps clear; with none, a safe stop."""
+    vel = UP if coming else -UP
+
+    def obstacles(t):
+        return [replace(CROSSER, cy=CROSSER.cy + vel[0, 1] * t)]
+
+    cfg = replace(NMPCConfig(), max_iter=1)
+    tracker = NMPCTracker(cfg, LearningConfig(enabled=False), ROBOT, DT, obstacles=obstacles)
+    plan = _hold_plan()
+    tracker.reset(plan)
+    pose, rungs, gaps = np.zeros(3), [], []
+    for k in range(30):
+        t = DT * k
+        c = tracker.track(pose, t, plan)
+        rungs.append(c.info["rung"])
+        u = np.zeros(2) if c.brake else c.u
+        pose = pose + DT * np.array([u[0] * np.cos(pose[2]), u[0] * np.sin(pose[2]), u[1]])
+        gaps.append(obstacles(t + DT)[0].signed_distance(*pose[:2]) - ROBOT.radius)
+    if coming:
+        assert "evade" in rungs and min(gaps) > 0.0  # never hit
+        assert [e["event"] for e in c.events] in (["nmpc_evade"], ["nmpc_safe_stop"])
+    else:
+        assert set(rungs) == {"safe_stop"}
+        np.testing.assert_array_equal(pose, np.zeros(3))  # it stood still
