@@ -35,9 +35,9 @@ def measure(
 
 def measure_along(states: np.ndarray, scene: Scene, max_range: float) -> np.ndarray:
     """eq. 53 at every row of ``states`` (N, 3) against one scene: (N, 4). With a distance
-    field the static obstacles' d_o and theta_o are its value and its normal's reverse
-    direction (vectorised over the states), the other obstacles' analytic; without, every
-    obstacle's analytic (`measure`)."""
+    field the nearest static obstacle is the field's (its label), its d_o and theta_o that
+    shape's exact surface (`DistanceField.obstacle_surface`), vectorised over the states; the
+    other obstacles' analytic; without a field, every obstacle's analytic (`measure`)."""
     states = np.asarray(states, dtype=float).reshape(-1, 3)
     field = scene.field
     if field is None:
@@ -46,8 +46,7 @@ def measure_along(states: np.ndarray, scene: Scene, max_range: float) -> np.ndar
     gx, gy = scene.target[0] - x, scene.target[1] - y
     dg = np.hypot(gx, gy)
     thg = np.where(dg > 0, wrap_angle(np.arctan2(gy, gx) - th), 0.0)
-    d = field.obstacle_distance(x, y)
-    n = field.obstacle_normal(x, y)
+    d, n = field.obstacle_surface(x, y)  # the nearest static obstacle, its surface exact
     bearing = np.arctan2(-n[:, 1], -n[:, 0])  # toward the nearest static surface
     for sh in scene.dynamic():
         ds = sh.signed_distance(x, y)

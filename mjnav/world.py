@@ -67,6 +67,28 @@ class Shape:
         inside = np.minimum(np.maximum(qx, qy), 0.0)
         return outside + inside
 
+    def surface(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(d, n): the signed distance [m] from points to the surface and its unit outward
+        normal (..., 2) there (surface -> point; inside a box, the nearest face's), vectorised:
+        the gradient of `signed_distance`, as the RFNN kernel computes it."""
+        dx, dy = np.asarray(x, float) - self.cx, np.asarray(y, float) - self.cy
+        if self.kind == "circle":
+            dist = np.hypot(dx, dy)
+            safe = np.maximum(dist, 1e-12)
+            return dist - self.radius, np.stack([dx / safe, dy / safe], axis=-1)
+        c, s = np.cos(self.yaw), np.sin(self.yaw)
+        lx, ly = c * dx + s * dy, -s * dx + c * dy
+        qx, qy = np.abs(lx) - self.hx, np.abs(ly) - self.hy
+        ox, oy = np.maximum(qx, 0.0), np.maximum(qy, 0.0)
+        out = np.hypot(ox, oy)
+        d = out + np.minimum(np.maximum(qx, qy), 0.0)
+        sx, sy = np.where(lx >= 0, 1.0, -1.0), np.where(ly >= 0, 1.0, -1.0)
+        inside = out <= 1e-12
+        so = np.maximum(out, 1e-12)
+        nlx = np.where(inside, np.where(qx >= qy, sx, 0.0), sx * ox / so)
+        nly = np.where(inside, np.where(qx >= qy, 0.0, sy), sy * oy / so)
+        return d, np.stack([c * nlx - s * nly, s * nlx + c * nly], axis=-1)
+
     def closest_point(self, px: float, py: float) -> np.ndarray:
         """[m] the point of the surface closest to (px, py)."""
         dx, dy = px - self.cx, py - self.cy

@@ -26,6 +26,7 @@ interpolated the same way; its direction is the outward normal of the nearest su
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -61,6 +62,7 @@ class DistanceField:
     # (ny, nx) index of each node's nearest shape among those it was built from (-1: none,
     # or a field from a mask): which obstacle a planner is near, not only how near
     labels: np.ndarray | None = None
+    shapes: tuple[Shape, ...] = ()  # the shapes it was built from (none from a mask)
 
     # ------------------------------------------------------------------ construction
 
@@ -81,7 +83,8 @@ class DistanceField:
             closer = d < values  # strict: a tie keeps the first shape, as an argmin does
             values = np.where(closer, d, values)
             labels[closer] = k
-        return cls._with_gradient(values, float(xs[0]), float(ys[0]), resolution, bounds, labels)
+        field = cls._with_gradient(values, float(xs[0]), float(ys[0]), resolution, bounds, labels)
+        return dataclasses.replace(field, shapes=tuple(shapes))
 
     @classmethod
     def from_mask(
@@ -181,6 +184,33 @@ class DistanceField:
         unit = np.zeros_like(g)
         unit[..., 0] = 1.0
         return np.where(n > 1e-12, g / np.maximum(n, 1e-12), unit)
+
+    def obstacle_surface(self, x, y) -> tuple[np.ndarray, np.ndarray]:
+        """(d, n): distance [m] to the nearest obstacle and the unit outward normal of its
+        surface (..., 2). Where the field knows its shapes, the labelled (nearest) shape's exact
+        surface: on a ridge between two obstacles (a corridor's midline) the gradient's
+        direction is a blend of the two that points at neither; elsewhere the gradient."""
+        x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        d, n = self.obstacle_distance(x, y), self.obstacle_normal(x, y)
+        if not self.shapes:
+            return d, n
+        lab = self.label(x, y)
+        d, n = np.array(d, dtype=float), np.array(n, dtype=float)
+        for k in np.unique(lab[lab >= 0]):
+            at = lab == k
+            d[at], n[at] = self.shapes[k].surface(x[at], y[at])
+        return d, n
+
+    def surface(self, x, y) -> tuple[np.ndarray, np.ndarray]:
+        """(d, n) of the nearest surface, obstacle (`obstacle_surface`) or wall."""
+        x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        d, n = self.obstacle_surface(x, y)
+        xmin, xmax, ymin, ymax = self.bounds
+        walls = np.stack([x - xmin, xmax - x, y - ymin, ymax - y])
+        k = np.argmin(walls, axis=0)
+        wall_n = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])[k]
+        nearer = walls.min(axis=0) < d
+        return np.where(nearer, walls.min(axis=0), d), np.where(nearer[..., None], wall_n, n)
 
     def wall_distance(self, x, y) -> np.ndarray:
         """[m] distance to the arena's edge (negative outside), exact."""

@@ -318,8 +318,7 @@ class NMPCTracker:
             pts = np.array([guess[lay.x_idx[k]][:2] for k in range(1, n_st + 1)])
         else:
             pts = np.tile(np.asarray(pose, float)[:2], (n_st, 1))
-        d = self.field.distance(pts[:, 0], pts[:, 1])
-        n = self.field.normal(pts[:, 0], pts[:, 1])
+        d, n = self.field.surface(pts[:, 0], pts[:, 1])  # the nearest shape's, or wall's
         return np.column_stack([n, np.sum(n * pts, axis=1) - d])
 
     def _space(self) -> str:

@@ -152,14 +152,23 @@ class SceneGeometry:
         return sub
 
     def _static_near(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(d, n, index) of the nearest static obstacle, from the field."""
+        """(d, n, index) of the nearest static obstacle: the field's label of the nearest
+        node says which it is, its surface is exact (on a ridge between two obstacles the
+        field's gradient points at neither); without a label, the field's value and normal."""
         x, y = p[..., 0], p[..., 1]
-        d = self.field.obstacle_distance(x, y)
-        n = self.field.obstacle_normal(x, y)
         ny, nx = self.field.values.shape
         j = np.clip(np.floor((x - self.field.x0) / self.field.res + 0.5), 0, nx - 1).astype(int)
         i = np.clip(np.floor((y - self.field.y0) / self.field.res + 0.5), 0, ny - 1).astype(int)
-        return d, n, self.labels[i, j]
+        index = self.labels[i, j]
+        d = np.array(self.field.obstacle_distance(x, y), dtype=float)
+        n = np.array(self.field.obstacle_normal(x, y), dtype=float)
+        flat, fi = p.reshape(-1, 2), index.reshape(-1)
+        known = fi >= 0
+        if known.any():
+            exact = self.surface_rows(flat[known], fi[known])
+            d.reshape(-1)[known] = exact.d
+            n.reshape(-1, 2)[known] = exact.n
+        return d, n, index
 
     @staticmethod
     def pick(surf: Surface, index: np.ndarray) -> Surface:

@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from mjnav.maps.field import FieldArrays
-from mjnav.maps.kernels import field_clearance, field_distance, field_label, field_query
+from mjnav.maps.kernels import field_clearance, field_label, field_query
 
 PI = math.pi
 TWO_PI = 2.0 * math.pi
@@ -153,9 +153,12 @@ def near_surface(px, py, tau, G, swept=True):
     """(j, d, nx, ny) of the nearest obstacle: its index (-1: none), distance and normal;
     the static ones from the field (its label, value and normal), the others analytic."""
     best, bj, bnx, bny = np.inf, -1, 1.0, 0.0
-    if G.use_field:
-        best, bnx, bny = field_query(G, px, py)
+    if G.use_field:  # which static obstacle: the field's label; its surface: exact
         bj = field_label(G, px, py)
+        if bj >= 0:
+            best, bnx, bny, _, _, _ = surface(px, py, bj, tau, G, swept)
+        else:
+            best, bnx, bny = field_query(G, px, py)
     for j in range(G.c.shape[0]):
         if G.use_field and G.static[j]:
             continue
@@ -180,10 +183,11 @@ def first_blocking(px, py, gx, gy, reach, R, tau, exclude, G):
         qx, qy = px + f * length * ux, py + f * length * uy
         best, bj = np.inf, -1
         if G.use_field:  # the nearest static obstacle, if within R and not the excluded one
-            d = field_distance(G, qx, qy)
             lab = field_label(G, qx, qy)
-            if d < R and lab >= 0 and lab != exclude:
-                best, bj = d, lab
+            if lab >= 0 and lab != exclude:
+                d = surface(qx, qy, lab, tau, G)[0]  # the labelled shape, exactly
+                if d < R:
+                    best, bj = d, lab
         for j in range(n):
             if j == exclude or (G.use_field and G.static[j]):
                 continue
