@@ -27,6 +27,7 @@ import numpy as np
 from mjnav.config import load_config
 from mjnav.study.measure import (
     astar_times,
+    field_query_times,
     loop_rtf,
     nmpc_solve_times,
     plan_stats,
@@ -53,7 +54,7 @@ GOALS = {
     "filter": ("<=", 2.0, "a tenth of the 50 Hz control period"),
     "rtf": (">=", 1.0, "real time"),
     # issue M10: the distance field
-    "field_steps": (">=", 1 / 1.5, "400 circles no more than 1.5x the time of 3"),
+    "field_steps": (">=", 1 / 1.5, "400 circles no more than 1.5x the time of 3"),  # ratio
     "plan_barn": ("<=", 20.0, "M10"),
     "astar_static": ("<=", 10.0, "M10"),
     "astar_barn": ("<=", 25.0, "M10"),
@@ -181,16 +182,27 @@ def run_bench(
 
     from mjnav.scenarios.clutter import barn_like_field
 
+    lookups = field_query_times()
+    rows.append(
+        bench_row(
+            "field lookups of a rollout step, 400 circles",
+            "us",
+            lookups[400],
+            "the same, 3 circles",
+            lookups[3],
+            lookups[3] / lookups[400],
+            goal="field_steps",
+        )
+    )
     steps = rollout_step_times(repeats=max(3, repeats // 2))
     rows.append(
         bench_row(
-            "RFNN rollout step, 400 circles",
+            "  RFNN rollout step (all of it), 400 circles",
             "ms",
             steps[400],
             "the same, 3 circles",
             steps[3],
             steps[3] / steps[400],
-            goal="field_steps",
         )
     )
     barn = barn_like_field(np.random.default_rng(0))

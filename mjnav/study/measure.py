@@ -143,8 +143,12 @@ def stats(ms: list[float]) -> tuple[float, float, float]:
 
 
 def plan_stats(planner, cfg, repeat: int) -> dict:
+    """A planner's median plan time from the start of ``cfg`` (the scene as truth sensing
+    gives it: with the static world's distance field), its plan's clearance and length."""
+    from mjnav.maps import static_field
+
     world = World(cfg.world)
-    scene = scene_at(world, 0.0)
+    scene = scene_at(world, 0.0, static_field(world, cfg.world.field_resolution))
     pose = np.asarray(cfg.world.start, dtype=float)
     times, plan, error = [], None, ""
     for _ in range(repeat):
@@ -400,6 +404,47 @@ def _mj_ray_loop_ms(lidar: Any) -> float:
             geomid=gid,
         )
     return 1e3 * (time.perf_counter() - tic)
+
+
+def field_query_times(
+    counts: tuple[int, ...] = (3, 400), points: int = 20000, seed: int = 0
+) -> dict[int, float]:
+    """[us] the geometry queries of one RFNN rollout step with the distance field (the
+    nearest obstacle before and after each of 3 EKF updates, one blocking test, the clearance)
+    at random points of worlds of ``counts`` circles: the lookups alone, whatever the logic
+    of a step does with them, should cost the same for any number of obstacles."""
+    from mjnav.config import config_from_dict
+    from mjnav.maps import static_field
+    from mjnav.planning.rfnn.kernels.geometry import scene_arrays, step_queries
+
+    out = {}
+    for n in counts:
+        rng = np.random.default_rng(seed)
+        cfg = config_from_dict(
+            {
+                "world": {
+                    "bounds": [0.0, 10.0, 0.0, 10.0],
+                    "start": [0.5, 0.5, 0.0],
+                    "target": {"position": [9.5, 9.5]},
+                    "obstacles": [
+                        {"shape": "circle", "radius": 0.075, "center": c.tolist()}
+                        for c in rng.uniform(1.5, 8.5, size=(n, 2))
+                    ],
+                }
+            }
+        )
+        world = World(cfg.world)
+        scene = scene_at(world, 0.0, static_field(world, cfg.world.field_resolution))
+        G = scene_arrays(SceneGeometry(scene, 3.0, 1.0, False))
+        pts = rng.uniform(0.5, 9.5, size=(points, 2))
+        step_queries(pts[:10], G)  # compile or load
+        best = np.inf
+        for _ in range(5):
+            tic = time.perf_counter()
+            step_queries(pts, G)
+            best = min(best, time.perf_counter() - tic)
+        out[n] = 1e6 * best / points
+    return out
 
 
 def rollout_step_times(

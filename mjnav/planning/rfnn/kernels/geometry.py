@@ -39,6 +39,7 @@ class SceneArrays(NamedTuple):
     sweep: bool  # keep clear of the swept capsule (else of the extrapolated position)
     use_field: bool  # the static obstacles from the field below (else all analytic)
     static: np.ndarray  # (n,) bool: covered by the field
+    dyn: np.ndarray  # (m,) int64: the obstacles queried one by one (all of them without)
     # the field, flat (numba's parallel loops take no nested tuples): the `FieldArrays`
     # fields, so the `mjnav.maps.kernels` lookups read a `SceneArrays` as they read those;
     # ``labels``: the scene index of each node's nearest static obstacle
@@ -73,6 +74,7 @@ def scene_arrays(geo) -> SceneArrays:
         bool(geo.sweep),
         geo.field is not None,
         np.ascontiguousarray(geo.static, dtype=np.bool_),
+        np.ascontiguousarray(geo.dyn, dtype=np.int64),
         *field,
     )
 
@@ -159,9 +161,7 @@ def near_surface(px, py, tau, G, swept=True):
             best, bnx, bny, _, _, _ = surface(px, py, bj, tau, G, swept)
         else:
             best, bnx, bny = field_query(G, px, py)
-    for j in range(G.c.shape[0]):
-        if G.use_field and G.static[j]:
-            continue
+    for j in G.dyn:
         d, nx, ny, _, _, _ = surface(px, py, j, tau, G, swept)
         if d < best:
             best, bj, bnx, bny = d, j, nx, ny
@@ -188,8 +188,8 @@ def first_blocking(px, py, gx, gy, reach, R, tau, exclude, G):
                 d = surface(qx, qy, lab, tau, G)[0]  # the labelled shape, exactly
                 if d < R:
                     best, bj = d, lab
-        for j in range(n):
-            if j == exclude or (G.use_field and G.static[j]):
+        for j in G.dyn:
+            if j == exclude:
                 continue
             d = surface(qx, qy, j, tau, G)[0]
             if d < R and d < best:
@@ -222,10 +222,23 @@ def clearance(px, py, tau, bounds, G):
         wall = field_clearance(G, px, py)
     else:
         wall = min(px - bounds[0], bounds[1] - px, py - bounds[2], bounds[3] - py)
-    for j in range(G.c.shape[0]):
-        if G.use_field and G.static[j]:
-            continue
+    for j in G.dyn:
         d = surface(px, py, j, tau, G)[0]
         if d < wall:
             wall = d
     return wall
+
+
+@njit(cache=True)
+def step_queries(pts, G):
+    """The geometry queries of one rollout step at each point (a benchmark's workload): the
+    nearest obstacle before and after each of 3 EKF updates, a blocking test toward a goal
+    3 m ahead, the clearance. Returns a checksum so that nothing is optimised away."""
+    acc = 0.0
+    for k in range(pts.shape[0]):
+        px, py = pts[k, 0], pts[k, 1]
+        for _ in range(4):
+            acc += near_surface(px, py, 0.0, G, True)[1]
+        acc += first_blocking(px, py, px + 3.0, py, 3.0, 0.45, 0.0, -1, G)
+        acc += clearance(px, py, 0.0, G.bounds, G)
+    return acc
