@@ -17,6 +17,7 @@ from mjnav.loop import Navigator
 from mjnav.maps import DistanceField, static_field
 from mjnav.planning import AStarPlanner
 from mjnav.planning.rfnn import RFNNPlanner
+from mjnav.planning.route import RoutedPlanner
 from mjnav.plants import KinematicPlant, Plant
 from mjnav.sensing import Sensing, TruthSensing
 from mjnav.world import World
@@ -107,6 +108,8 @@ def build_navigator(cfg: Config, seed: int) -> Navigator:
         planner = RFNNPlanner(
             cfg.planner.rfnn, cfg.robot, cfg.planner.dt, cfg.sensing.max_range, rngs["planner"]
         )
+        if cfg.planner.rfnn.route == "grid":  # the global layer; "none": the paper's alone
+            planner = RoutedPlanner(planner, cfg.planner.rfnn, cfg.robot, cfg.sensing.max_range)
         fallback = astar
     elif cfg.planner.kind == PlannerKind.OPTI:  # a failed OPTI plan falls back to A*, like rfnn
         from mjnav.planning.opti import OptiPlanner  # imports CasADi only when asked for

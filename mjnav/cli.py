@@ -55,7 +55,13 @@ def _parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--no-plot", action="store_true", help="skip the trajectory PNG")
 
-    sub.add_parser("scenarios", help="list the built-in scenarios")
+    sc = sub.add_parser("scenarios", help="list the built-in scenarios; import BARN's worlds")
+    sc_sub = sc.add_subparsers(dest="action")
+    ib = sc_sub.add_parser(
+        "import-barn", help="convert BARN's Gazebo worlds and path files to scenario files"
+    )
+    ib.add_argument("checkout", type=Path, help="a checkout of the BARN challenge (its worlds)")
+    ib.add_argument("--out", type=Path, default=Path("barn"), help="output directory (barn/)")
     sub.add_parser(
         "vehicle-sim",
         add_help=False,
@@ -101,6 +107,16 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="table2-4: write video.mp4 per run (needs --plant mujoco; default off)",
     )
+    e.add_argument(
+        "--worlds",
+        nargs="+",
+        help="barn: directories and barn-NNN.toml files (default ../shared/barn/worlds)",
+    )
+    e.add_argument(
+        "--rows", help="barn: rfnn-route,rfnn-single,astar-pid (comma-separated; rfnn-route)"
+    )
+    e.add_argument("--engine", default="local", help="barn: local | ray (default local)")
+    e.add_argument("--workers", type=int, help="barn: worker processes (default: every core)")
     return p
 
 
@@ -128,7 +144,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     )
 
 
-def cmd_scenarios(_: argparse.Namespace) -> int:
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    if getattr(args, "action", None) == "import-barn":
+        from mjnav.scenarios.barn import import_barn
+
+        written = import_barn(args.checkout, args.out)
+        print(f"wrote {len(written)} BARN worlds and index.json to {args.out}")
+        return 0
     names = builtin_scenarios()
     width = max(map(len, names))
     for name, desc in names.items():

@@ -189,6 +189,8 @@ def _why_replan(
         return "blocked"
     if t >= plan.t_end - 1e-9:
         return "plan_end"
+    if plan.renew_at is not None and t >= plan.renew_at - 1e-9:
+        return "renew"  # the moving horizon: a plan toward a sub-goal, renewed before it
     return None
 
 

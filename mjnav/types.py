@@ -129,6 +129,8 @@ class Plan:
     """A timed reference: states z at ``times``, commands v between them, predicted y.
 
     ``times`` are absolute [s]; ``commands[k]`` drives ``states[k]`` to ``states[k+1]``.
+    ``renew_at`` [s], when given, is when the loop asks for the next plan although this one
+    goes on (a plan toward a sub-goal is renewed before it slows down for it); None: at its end.
     """
 
     times: np.ndarray  # (N+1,)
@@ -138,6 +140,7 @@ class Plan:
     planner: str
     wall_time_s: float
     info: dict[str, Any] = field(default_factory=dict)
+    renew_at: float | None = None
 
     @property
     def steps(self) -> int:

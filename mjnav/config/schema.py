@@ -323,6 +323,13 @@ class RFNNConfig:
         choices=("dg_do_thg_tho", "eq53"),
     )
     gamma: float = _f(0.3, "recurrent self-feedback weight of eq. 8 (Table 1)", ge=0, lt=1)
+    firing: str = _f(
+        "normalised",
+        "eq. 7's rule firing: normalised to sum to one (ours: TSK's weighted average; Table 1's "
+        "d_o memberships are both ~0 between their centres, which stalled plans 2-3 m from an "
+        "obstacle), or the product as printed",
+        choices=("normalised", "product"),
+    )
     consequent: str = _f(
         "sum_abs",
         "the factor of eq. 9: the paper's sum of the inputs, the sum of their magnitudes (ours:"
@@ -331,6 +338,24 @@ class RFNNConfig:
     )
     eta: tuple[float, float] = _f((0.3, 0.3), "output bound of eq. 11 per output (Table 1)", gt=0)
     starts: int = _f(8, "random initial weight sets tried per plan (eq. 42)", ge=1, le=64)
+    start_speeds: tuple[float, ...] = _f(
+        (1.0, 0.75),
+        "each start's reference speed as a fraction of `speed`, repeated over the starts (eq. "
+        "42's starts differ in it; see mjnav/planning/rfnn/planner.py)",
+        gt=0,
+        le=1,
+    )
+    length_tolerance: float = _f(
+        0.02,
+        "[-] plans no longer than the shortest by this fraction count as equally short (eq. 5), "
+        "and the quickest of them is taken",
+        ge=0,
+    )
+    warm_start: bool = _f(
+        True,
+        "start 0 begins from the weights the previous plan had trained by the time the new one "
+        "starts (a prior the EKF refines), not from random ones",
+    )
     init_scale: float = _f(0.1, "std of the random initial weights", gt=0)
     p0: float = _f(1000.0, "initial EKF covariance P = p0 I", gt=0)
     q_ekf: float = _f(10.0, "EKF process noise Q = q_ekf I (eq. 15), keeps P from collapsing", ge=0)
@@ -371,6 +396,22 @@ class RFNNConfig:
     )
     updates_per_step: int = _f(
         3, "EKF updates of the weights before each rollout step is taken", ge=1, le=10
+    )
+    route: str = _f(
+        "grid",
+        "the global layer (mjnav/planning/route.py): 'grid' plans a route on the inflated "
+        "static field and the RFNN plans toward a sub-goal on it; 'none' is the paper's single "
+        "layer, the RFNN toward the target",
+        choices=("grid", "none"),
+    )
+    lookahead: float = _f(
+        3.0,
+        "[m] with route = grid: the sub-goal is the farthest route point in line of sight "
+        "within this path length",
+        gt=0,
+    )
+    renew_distance: float = _f(
+        1.0, "[m] with route = grid: a plan toward a sub-goal is renewed this far before it", ge=0
     )
 
 
@@ -494,6 +535,12 @@ class NMPCConfig:
     )
     max_failures: int = _f(
         3, "[steps] consecutive failures before a safe stop and a replan request", ge=1
+    )
+    length_tolerance: float = _f(
+        0.02,
+        "[-] plans no longer than the shortest by this fraction count as equally short (eq. 5), "
+        "and the quickest of them is taken",
+        ge=0,
     )
     warm_start: bool = _f(True, "start each solve from the shifted previous solution")
 

@@ -39,6 +39,10 @@ EXPERIMENTS = {
         Experiment(
             "table5", "Table 5: the MuJoCo plant beside the same vehicle over the serial link"
         ),
+        Experiment(
+            "barn",
+            "BARN's worlds: success, collisions, who planned and BARN's score per navigator",
+        ),
     )
 }
 TABLES = ("table2", "table3", "table4")
@@ -79,6 +83,8 @@ def main(args: argparse.Namespace) -> int:
         return _plants(args)
     if args.name == "table5":
         return _table5(args)
+    if args.name == "barn":
+        return _barn(args)
     return _tables(args)
 
 
@@ -160,4 +166,44 @@ def _plants(args: argparse.Namespace) -> int:
     print(format_table(result["rows"]))
     plots = "" if args.no_plot else f" and overlay-*.png ({len(scenarios)})"
     print(f"wrote {out / 'plants.md'}, {out / 'plants.json'}{plots} under {out}")
+    return 0
+
+
+def _barn(args: argparse.Namespace) -> int:
+    """``barn [--worlds DIR|FILE ...] [--rows R,R] [--plant P] [--sensing S] [--set K=V]
+    [--engine local|ray] [--workers N] [--seed S] [--out D]``; kinematic plant by default."""
+    from tqdm import tqdm
+
+    from mjnav.experiments.barn import DEFAULT_ROWS, DEFAULT_WORLDS, run_barn, world_files
+
+    if args.workers is not None and args.workers < 1:
+        raise UserError(f"--workers {args.workers}: need at least 1")
+    if args.engine not in ("local", "ray"):
+        raise UserError(f"--engine {args.engine}: allowed: local, ray")
+    worlds = world_files(args.worlds or [DEFAULT_WORLDS])
+    rows = tuple(r for r in (args.rows or ",".join(DEFAULT_ROWS)).split(",") if r)
+    overrides = list(args.overrides)
+    if getattr(args, "sensing", None):
+        overrides.insert(0, f'sensing.kind="{args.sensing}"')
+    plant = getattr(args, "plant", None) or "kinematic"
+    out = args.out or Path("runs") / f"barn-{time.strftime('%Y%m%d-%H%M%S')}"
+    bar = tqdm(total=len(worlds) * len(rows), desc="barn", unit="run", disable=None, leave=False)
+    tic = time.perf_counter()
+    try:
+        run_barn(
+            worlds,
+            out,
+            rows=rows,
+            plant=plant,
+            overrides=overrides,
+            seed=args.seed,
+            engine=args.engine,
+            workers=args.workers,
+            plot=not args.no_plot,
+            on_run=lambda _: bar.update(1),
+        )
+    finally:
+        bar.close()
+    print((out / "barn.md").read_text())
+    print(f"wrote {out / 'barn.md'}, barn.json and barn.png in {time.perf_counter() - tic:.1f} s")
     return 0

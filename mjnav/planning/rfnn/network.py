@@ -21,6 +21,15 @@ its gradient vanish together and the EKF stalls, a plan stopping short of its ta
 default ``"sum_abs"`` (ours) sums the inputs' magnitudes, which vanishes only when every input
 does; ``"constant"`` is the zero-order TSK rule (w = a).
 
+Eq. 7's firing strengths are normalised to sum to one (``firing = "normalised"``, ours; the
+weighted average of Takagi-Sugeno-Kang systems). With Table 1's memberships for d_o (centres 0
+and 5 m, sigma 1 m) the product of eq. 7 is nearly zero for every rule between the centres
+(both memberships are exp(-6.25) = 0.002 at 2.5 m): the output vanishes with its gradient,
+the EKF can hardly move it, and a plan that passes an obstacle 2-3 m away slowed to 0.25 m/s
+of its 0.6 (measured: `tests/test_rfnn.py::test_speed_does_not_stall_between_the_centres`).
+Normalised, the rules that fire most take the output whatever their absolute strength.
+``firing = "product"`` is eq. 7 as printed.
+
 Everything is batched over a leading axis ``S`` (one row per random initial weight set of
 eq. 42), so several rollouts cost about as much as one.
 """
@@ -35,6 +44,7 @@ from mjnav.config import RFNNConfig
 
 N_IN, N_OUT, N_RULES = 4, 2, 16
 N_W = N_RULES * N_OUT  # 32 weights (eq. 9's a)
+FIRING_FLOOR = 1e-300  # the normalised firing's denominator never reaches 0
 # rule r takes membership rule[r, i] (0 = first centre, 1 = second) of input i
 RULES = np.array([[(r >> (N_IN - 1 - i)) & 1 for i in range(N_IN)] for r in range(N_RULES)])
 # eq. 53 input index of each column of Table 1 under the two readings
@@ -66,6 +76,7 @@ class RFNN:
             self.sigma[inp] = cfg.sigma[col]
         self.gamma = float(cfg.gamma)
         self.consequent = cfg.consequent
+        self.normalised = cfg.firing == "normalised"
         self.eta = np.asarray(cfg.eta, dtype=float)
         # distances (inputs 0 and 2) saturate to the span of their centres
         self.lo = np.array([self.centers[:, 0].min(), -np.inf, self.centers[:, 2].min(), -np.inf])
@@ -84,6 +95,8 @@ class RFNN:
         s1 = np.exp(-((x[:, :, None] - self.centers.T[None]) ** 2) / self.sigma[None, :, None] ** 2)
         picked = s1[:, np.arange(N_IN)[None, :], RULES]  # (S, 16, 4)
         s2 = picked.prod(axis=2)
+        if self.normalised:  # ours: the weighted average of TSK (see the module doc)
+            s2 = s2 / np.maximum(s2.sum(axis=1, keepdims=True), FIRING_FLOOR)
         s3 = (1.0 - self.gamma) * s2 + self.gamma * s3_prev
         total = self._total(x)
         s4 = total[:, None] * np.einsum("sr,sro->so", s3, a)

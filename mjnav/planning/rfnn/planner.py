@@ -124,10 +124,15 @@ class RFNNPlanner:
             self.w_max = 0.5 * robot.wheel_speed_max / robot.half_track
             self.v_max = min(robot.v_max, 0.5 * robot.wheel_speed_max)
         self.speed = min(cfg.speed, self.v_max)
+        # each start's reference speed (eq. 42's starts differ in it, module doc)
+        factors = np.resize(np.asarray(cfg.start_speeds, dtype=float), cfg.starts)
+        self.speeds = self.speed * factors
+        self.previous: Plan | None = None  # the last plan, for the warm start
         # eq. 11 bounds the output by 1/eta: that bound is the output constraint, so it is
         # mapped onto the plan's command limits (ours; the paper gives no units)
         self.out_scale = np.asarray(cfg.eta) * np.array([self.v_max, self.w_max])
-        self.R = robot.radius + cfg.safe_clearance
+        self.R0 = robot.radius + cfg.safe_clearance
+        self.R = self.R0  # this plan's safety circle (`plan`'s ``R``)
         if cfg.backend == "numba":
             warm_up()  # compile (or load from numba's cache) before the first plan
 
@@ -208,7 +213,7 @@ class RFNNPlanner:
         S = z.shape[0]
         dt, W, R = self.dt, self.w_max, self.R
         dg, thg, do, _ = y.T
-        V = np.minimum(self.speed, 0.5 * W * dg)  # turning radius <= d_g / 2 near the goal
+        V = np.minimum(self.speeds, 0.5 * W * dg)  # turning radius <= d_g / 2 near the goal
         reach = self.cfg.threat_distance + self.robot.radius + R
         avoid = geo.first_blocking(z[:, :2], target, np.minimum(dg, reach + R), R, tau)
         surf = geo.surface_rows(z[:, :2], avoid, tau)
@@ -249,7 +254,7 @@ class RFNNPlanner:
             tha + np.clip(wrap_angle(t_star - tha), -W * dt, W * dt),
             thg - np.clip(thg, -W * dt, W * dt),
         )
-        desired[:, 2] = np.minimum(R, do + self.speed * dt)
+        desired[:, 2] = np.minimum(R, do + self.speeds * dt)
         return _Context(z, y, avoid, desired, tau + dt)
 
     # ------------------------------------------------------------------ dynamics
@@ -317,14 +322,24 @@ class RFNNPlanner:
         straight = float(np.hypot(*(np.asarray(target) - pose[:2])))
         return int(min(self.cfg.max_steps, np.ceil(4.0 * straight / (self.speed * self.dt)) + 20))
 
-    def rollout(self, pose: np.ndarray, scene: Scene) -> Rollout:
-        """Roll out the ``starts`` weight sets (eq. 42) from ``pose``, training as they go."""
+    def rollout(
+        self,
+        pose: np.ndarray,
+        scene: Scene,
+        R: float | None = None,
+        warm: np.ndarray | None = None,
+    ) -> Rollout:
+        """Roll out the ``starts`` weight sets (eq. 42) from ``pose``, training as they go;
+        ``R`` [m]: the safety circle (default robot radius + ``safe_clearance``)."""
         cfg = self.cfg
+        self.R = self.R0 if R is None else float(R)
         S = cfg.starts
         target = np.asarray(scene.target, dtype=float)
         pose = np.asarray(pose, dtype=float)
         K = self.step_limit(pose, target)
         a0 = self.rng.normal(0.0, cfg.init_scale, size=(S, N_W))  # eq. 42
+        if warm is not None:  # start 0: the previous plan's trained weights, a prior
+            a0[0] = warm
         coins = self.rng.random((K, S))  # side choices of the exploring starts
         if cfg.backend == "numba":
             return self._rollout_numba(pose, scene, target, a0, coins, K)
@@ -363,6 +378,7 @@ class RFNNPlanner:
             a0,
             coins,
             (S + 1) // 2,
+            self.speeds,
             scene_arrays(geo),
             bounds,
             params,
@@ -439,10 +455,23 @@ class RFNNPlanner:
             steps,
         )
 
-    def plan(self, pose: np.ndarray, t: float, scene: Scene) -> Plan:
+    def warm_weights(self, t: float) -> np.ndarray | None:
+        """The weights the previous plan had trained by time ``t`` (None without
+        ``warm_start``, or when ``t`` lies outside the previous plan)."""
+        prev = self.previous
+        if not self.cfg.warm_start or prev is None or "weights" not in prev.info:
+            return None
+        if not prev.times[0] - 1e-9 <= t <= prev.t_end + 1e-9:
+            return None
+        k = int(np.clip(np.searchsorted(prev.times, t + 1e-9) - 1, 0, len(prev.times) - 1))
+        return np.asarray(prev.info["weights"][k], dtype=float).copy()
+
+    def plan(self, pose: np.ndarray, t: float, scene: Scene, *, R: float | None = None) -> Plan:
+        """The shortest clear rollout toward ``scene.target`` (eq. 5); ``R`` [m] overrides the
+        safety circle for this plan (the route layer narrows it in a passage it has checked)."""
         cfg = self.cfg
         tic = time.perf_counter()
-        ro = self.rollout(pose, scene)
+        ro = self.rollout(pose, scene, R, self.warm_weights(t))
         elapsed = time.perf_counter() - tic
         if elapsed > cfg.time_budget:
             raise PlannerTimedOut(
@@ -466,12 +495,15 @@ class RFNNPlanner:
             ends[s] = n
             seg = np.diff(ro.states[: n + 1, s, :2], axis=0)
             lengths[s] = float(np.hypot(seg[:, 0], seg[:, 1]).sum())  # eq. 5
-        best = int(np.argmin(lengths))
+        # eq. 5: the shortest; plans within `length_tolerance` of it are equal, and the one
+        # that arrives first of those is taken (starts differ in their reference speed)
+        tied = np.flatnonzero(lengths <= lengths.min() * (1.0 + cfg.length_tolerance))
+        best = int(tied[np.argmin(ro.steps[tied])])
         n = ends[best]
         zs = ro.states[: n + 1, best]
         wall = time.perf_counter() - tic
         terminal = float(np.hypot(*(zs[-1, :2] - target)))
-        return Plan(
+        self.previous = Plan(
             times=t + self.dt * np.arange(n + 1),
             states=zs,
             commands=ro.commands[:n, best],
@@ -488,6 +520,7 @@ class RFNNPlanner:
                 "weights": ro.weights[: n + 1, best],
             },
         )
+        return self.previous
 
 
 _WARM = [False]

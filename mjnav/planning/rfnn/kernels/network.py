@@ -14,7 +14,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from mjnav.planning.rfnn.network import N_IN, N_OUT, N_RULES, N_W, RULES
+from mjnav.planning.rfnn.network import FIRING_FLOOR, N_IN, N_OUT, N_RULES, N_W, RULES
 
 CONSEQUENT = {"sum": 0, "sum_abs": 1, "constant": 2}  # the factor of eq. 9, as an integer
 
@@ -29,19 +29,27 @@ class NetworkArrays(NamedTuple):
     eta: np.ndarray  # (2,) output bounds of eq. 11
     rules: np.ndarray  # (16, 4) membership index of each input in each rule
     consequent: int  # `CONSEQUENT` code
+    normalised: bool  # eq. 7's firing strengths normalised to sum to one
 
 
 def network_arrays(rfnn) -> NetworkArrays:
     """`NetworkArrays` of a `mjnav.planning.rfnn.network.RFNN`."""
     return NetworkArrays(
-        rfnn.centers, rfnn.sigma, rfnn.lo, rfnn.hi, rfnn.eta, RULES, CONSEQUENT[rfnn.consequent]
+        rfnn.centers,
+        rfnn.sigma,
+        rfnn.lo,
+        rfnn.hi,
+        rfnn.eta,
+        RULES,
+        CONSEQUENT[rfnn.consequent],
+        rfnn.normalised,
     )
 
 
 @njit(cache=True)
 def forward(y, a, s3_prev, net, gamma, s3, out, gain):
     """eqs. 6-11 for one start; fills s3 (16), out (2) and gain (2) = total / (1+eta|s4|)^2."""
-    centers, sigma, lo, hi, eta, rules, consequent = net
+    centers, sigma, lo, hi, eta, rules, consequent, normalised = net
     x = np.empty(4)
     total = 0.0
     for i in range(N_IN):
@@ -56,12 +64,17 @@ def forward(y, a, s3_prev, net, gamma, s3, out, gain):
     for i in range(N_IN):
         for m in range(2):
             mem[i, m] = math.exp(-((x[i] - centers[m, i]) ** 2) / sigma[i] ** 2)
+    s2 = np.ones(N_RULES)
+    for r in range(N_RULES):
+        for i in range(N_IN):
+            s2[r] *= mem[i, rules[r, i]]
+    if normalised:
+        norm = max(s2.sum(), FIRING_FLOOR)
+        for r in range(N_RULES):
+            s2[r] /= norm
     s4 = np.zeros(2)
     for r in range(N_RULES):
-        s2 = 1.0
-        for i in range(N_IN):
-            s2 *= mem[i, rules[r, i]]
-        s3[r] = (1.0 - gamma) * s2 + gamma * s3_prev[r]
+        s3[r] = (1.0 - gamma) * s2[r] + gamma * s3_prev[r]
         for o in range(N_OUT):
             s4[o] += a[r * N_OUT + o] * s3[r]
     for o in range(N_OUT):

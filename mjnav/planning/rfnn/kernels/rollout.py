@@ -33,7 +33,7 @@ class RolloutParams(NamedTuple):
     """The planner's scalars for one plan (units as in `mjnav.config.RFNNConfig`)."""
 
     dt: float  # [s] plan step
-    speed: float  # [m/s] reference speed V of the progress observation
+    speed: float  # [m/s] reference speed V of the progress observation (start 0's)
     w_ref: float  # [rad/s] reference turn rate W of the heading observations
     R: float  # [m] robot radius + safe clearance (the safety circle)
     radius: float  # [m] robot radius (collision)
@@ -57,6 +57,7 @@ def rollout_one(
     a0,
     coins,
     explore,
+    speed,
     G,
     bounds,
     params,
@@ -64,11 +65,10 @@ def rollout_one(
     max_steps,
 ):
     """One start's rollout (``G``: `SceneArrays`, ``params``: `RolloutParams`, ``net``:
-    `NetworkArrays`). Returns (states (K+1,3), commands (K,2), ys (K+1,4), weights (K+1,32),
-    n_steps, reached, collided)."""
-    (dt, speed, W, R, radius, threat_d, term_r, max_range) = (
+    `NetworkArrays`) at its reference ``speed`` [m/s]. Returns (states (K+1,3), commands
+    (K,2), ys (K+1,4), weights (K+1,32), n_steps, reached, collided)."""
+    (dt, W, R, radius, threat_d, term_r, max_range) = (
         params.dt,
-        params.speed,
         params.w_ref,
         params.R,
         params.radius,
@@ -228,16 +228,17 @@ def rollout_all(
     a0,
     coins,
     n_explore_from,
+    speeds,
     G,
     bounds,
     params,
     net,
     max_steps,
 ):
-    """Every start's rollout, the starts spread over the cores (``prange``); no start is cut
-    short, so this is exactly the batched NumPy reference. Arrays are padded to max_steps:
-    (S, K+1, 3) states, (S, K, 2) commands, (S, K+1, 4) ys, (S, K+1, 32) weights, then
-    steps (S,), reached (S,), collided (S,)."""
+    """Every start's rollout (start ``s`` at reference speed ``speeds[s]``), the starts
+    spread over the cores (``prange``); no start is cut short, so this is exactly the batched
+    NumPy reference. Arrays are padded to max_steps: (S, K+1, 3) states, (S, K, 2) commands,
+    (S, K+1, 4) ys, (S, K+1, 32) weights, then steps (S,), reached (S,), collided (S,)."""
     S = a0.shape[0]
     states = np.zeros((S, max_steps + 1, 3))
     commands = np.zeros((S, max_steps, 2))
@@ -253,6 +254,7 @@ def rollout_all(
             a0[s],
             np.ascontiguousarray(coins[:, s]),
             s >= n_explore_from,
+            speeds[s],
             G,
             bounds,
             params,
