@@ -72,15 +72,18 @@ def subgoal(
     lookahead: float,
     sight: float,
     floor: float,
+    nearest: float = 0.5,
 ) -> tuple[np.ndarray, float, bool]:
     """The sub-goal on a route ``path`` (k, 2) that starts at the robot: the farthest point
     within ``lookahead`` of path length whose straight segment from the robot keeps clearance
     >= ``sight``; if none does, the farthest that keeps >= ``floor``; if none does either, the
-    first point past the robot. Returns (point, the clearance its segment keeps, whether it is
-    the route's end)."""
+    first point ``nearest`` [m] along. No sub-goal is nearer than ``nearest`` along the path
+    except the route's end. Returns (point, the clearance its segment keeps, whether it is the
+    route's end)."""
     pts, s = along(path, PATH_STEP)
     start = pts[0]
-    inside = np.flatnonzero(s <= lookahead + 1e-9)
+    end = len(pts) - 1
+    inside = np.flatnonzero((s <= lookahead + 1e-9) & ((s >= nearest) | (np.arange(len(s)) == end)))
     best: tuple[int, float] | None = None
     fallback: tuple[int, float] | None = None
     for i in inside[::-1]:  # farthest first
@@ -94,10 +97,10 @@ def subgoal(
             fallback = (int(i), c)
     pick = best or fallback
     if pick is None:
-        i = min(1, len(pts) - 1)
+        i = min(int(np.searchsorted(s, nearest)), end)
         pick = (i, segment_clearance(field, start, pts[i]))
     i, c = pick
-    return pts[i].copy(), c, i == len(pts) - 1
+    return pts[i].copy(), c, i == end
 
 
 class RoutedPlanner:
@@ -130,7 +133,12 @@ class RoutedPlanner:
         route_s = time.perf_counter() - tic
         r, margin = self.robot.radius, self.robot.safety_margin
         goal, kept, final = subgoal(
-            path, scene.field, self.cfg.lookahead, r + margin, r + 0.5 * margin
+            path,
+            scene.field,
+            self.cfg.lookahead,
+            r + margin,
+            r + 0.5 * margin,
+            nearest=min(self.cfg.lookahead, 2.5 * self.cfg.terminal_radius),
         )
         circle = min(self.local.R0, max(kept - SIGHT_STEP, r + 0.5 * margin))
         target = np.asarray(scene.target, dtype=float)
@@ -138,10 +146,10 @@ class RoutedPlanner:
             goal = target
         plan = self.local.plan(pose, t, replace(scene, target=goal), R=circle)
         renew_at = None
-        if not final:
+        if not final and plan.steps > 0:
             d = np.hypot(*(plan.states[:, :2] - goal[None]).T)
             near = np.flatnonzero(d <= self.cfg.renew_distance)
-            k = int(near[0]) if len(near) else len(d) - 1
+            k = int(near[0]) if len(near) else plan.steps
             renew_at = float(plan.times[max(k, 1)])
         wall = time.perf_counter() - tic
         return replace(

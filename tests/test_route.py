@@ -1,0 +1,147 @@
+"""The route layer (mjnav/planning/route.py) and the RFNN changes of M11: the sub-goal, the plan
+toward it, the stall between Table 1's d_o centres, and starts that differ."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mjnav.config import RFNNConfig, RobotConfig
+from mjnav.maps import DistanceField
+from mjnav.planning.rfnn import RFNNPlanner
+from mjnav.planning.route import RoutedPlanner, along, segment_clearance, subgoal
+from mjnav.types import Scene
+from mjnav.world import Shape
+
+BOUNDS = (-1.0, 8.0, -3.0, 3.0)
+
+
+def _trap() -> tuple[Shape, ...]:
+    """A U open toward the start: back wall at x = 3, arms along y = +-1.2 from x = 1.8."""
+    return (
+        Shape("box", 3.0, 0.0, hx=0.1, hy=1.3),
+        Shape("box", 2.4, 1.2, hx=0.6, hy=0.1),
+        Shape("box", 2.4, -1.2, hx=0.6, hy=0.1),
+    )
+
+
+def _scene(shapes, target=(6.0, 0.0), res=0.05) -> Scene:
+    field = DistanceField.from_shapes(BOUNDS, shapes, res)
+    return Scene(
+        0.0,
+        np.asarray(target, float),
+        tuple(shapes),
+        BOUNDS,
+        np.zeros((len(shapes), 2)),
+        field=field,
+        static=np.ones(len(shapes), dtype=bool),
+    )
+
+
+def test_along_samples_every_step_and_keeps_the_vertices():
+    path = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.55]])
+    pts, s = along(path, 0.1)
+    assert s[-1] == pytest.approx(1.55)
+    assert np.allclose(pts[-1], [1.0, 0.55])
+    assert any(np.allclose(p, [1.0, 0.0]) for p in pts)  # the corner is a candidate
+    assert np.max(np.diff(s)) <= 0.1 + 1e-12
+
+
+def test_segment_clearance_matches_the_analytic_distance():
+    field = DistanceField.from_shapes(BOUNDS, (Shape("circle", 2.0, 1.0, radius=0.5),), 0.05)
+    # the segment y = 0 passes 1.0 m from the centre: 0.5 m from the surface (walls 3 m away)
+    c = segment_clearance(field, np.array([0.0, 0.0]), np.array([4.0, 0.0]))
+    assert c == pytest.approx(0.5, abs=0.026)  # half a cell
+
+
+def test_subgoal_is_the_farthest_point_in_line_of_sight():
+    wall = Shape("box", 2.0, 0.5, hx=0.1, hy=1.5)  # from y = -1 to 2; the way is below it
+    field = DistanceField.from_shapes(BOUNDS, (wall,), 0.05)
+    path = np.array([[0.0, 0.0], [1.4, -1.6], [2.6, -1.6], [5.0, 0.0]])
+    goal, kept, final = subgoal(path, field, lookahead=6.0, sight=0.30, floor=0.275)
+    assert not final
+    assert kept >= 0.30
+    # the farthest visible point lies past the first corner, before the wall's far side
+    s_goal = along(path, 0.1)[1][np.argmin(np.hypot(*(along(path, 0.1)[0] - goal).T))]
+    assert s_goal > np.hypot(1.4, 1.6)
+    # and no point farther along the path keeps the sight clearance
+    pts, s = along(path, 0.1)
+    for p in pts[s > s_goal + 1e-9][::5]:
+        assert segment_clearance(field, path[0], p) < 0.30
+
+
+def test_subgoal_is_the_target_when_it_is_in_sight():
+    field = DistanceField.from_shapes(BOUNDS, (), 0.05)
+    path = np.array([[0.0, 0.0], [2.0, 0.0]])
+    goal, _, final = subgoal(path, field, lookahead=3.0, sight=0.3, floor=0.275)
+    assert final and np.allclose(goal, [2.0, 0.0])
+
+
+def _rfnn(**kw) -> RFNNPlanner:
+    return RFNNPlanner(RFNNConfig(**kw), RobotConfig(), 0.2, 10.0, np.random.default_rng(3))
+
+
+def test_routed_plan_leaves_a_trap_the_single_layer_drives_into():
+    scene = _scene(_trap())
+    robot = RobotConfig()
+    routed = RoutedPlanner(_rfnn(), RFNNConfig(), robot, 10.0)
+    plan = routed.plan(np.zeros(3), 0.0, scene)
+    assert plan.planner == "rfnn" and plan.info["route"] == "grid"
+    goal = np.array([plan.info["subgoal_x"], plan.info["subgoal_y"]])
+    assert abs(goal[1]) > 1.2  # round an arm of the U, not into it
+    clear = scene.clearance(plan.states[:, 0], plan.states[:, 1])
+    assert clear.min() >= robot.radius + robot.safety_margin * 0.5 - 1e-6
+    assert plan.renew_at is not None and plan.times[0] < plan.renew_at <= plan.t_end
+    # the predicted y is against the real target, as the sensed one is (Delta of eq. 18)
+    d = np.hypot(*(plan.states[:, :2] - scene.target).T)
+    assert np.allclose(plan.measurements[:, 0], d)
+    # the paper's single layer toward the target heads into the U
+    single = _rfnn().plan(np.zeros(3), 0.0, replace_target(scene, scene.target))
+    assert single.states[-1, 0] < 3.0 or abs(single.states[:, 1]).max() > 1.2
+
+
+def replace_target(scene: Scene, target) -> Scene:
+    from dataclasses import replace
+
+    return replace(scene, target=np.asarray(target, float))
+
+
+def _open_plan(d_o: float, **kw):
+    """A plan along a row of small circles ``d_o`` [m] to the side (d_o stays ~constant)."""
+    obs = tuple(Shape("circle", x, -d_o - 0.1, radius=0.1) for x in np.arange(-1, 12, 0.2))
+    sc = Scene(0.0, np.array([10.0, 0.0]), obs, (-2.0, 12.0, -10.0, 10.0), np.zeros((len(obs), 2)))
+    planner = _rfnn(start_speeds=(1.0,), **kw)
+    return planner, planner.plan(np.zeros(3), 0.0, sc)
+
+
+@pytest.mark.parametrize("d_o", [1.0, 2.0, 2.5, 3.0, 5.0])
+def test_speed_does_not_stall_between_the_centres(d_o):
+    planner, plan = _open_plan(d_o)
+    assert plan.measurements[10, 2] == pytest.approx(d_o, abs=0.05)
+    v = plan.commands[5:-10, 0]  # past the start's acceleration, before the goal's braking
+    assert v.mean() >= 0.9 * planner.speed
+
+
+def test_product_firing_stalls_at_2_5_m():
+    """The cause, kept as eq. 7 prints it: both of Table 1's d_o memberships ~0 at 2.5 m."""
+    planner, plan = _open_plan(2.5, firing="product")
+    assert plan.commands[5:-10, 0].mean() < 0.6 * planner.speed
+
+
+def test_starts_differ_in_speed_and_the_warm_start_carries_the_weights():
+    scene = _scene((Shape("circle", 3.0, 0.05, radius=0.4),))
+    planner = _rfnn(start_speeds=(1.0, 0.75), starts=4)
+    ro = planner.rollout(np.zeros(3), scene)
+    assert ro.reached.all() and not ro.collided.any()
+    k = 15  # 3 s in: start 0 at full speed is well ahead of start 1 at 3/4
+    gap = np.hypot(*(ro.states[k, 0, :2] - ro.states[k, 1, :2]))
+    assert gap > 0.3
+    assert ro.steps[1] > 1.15 * ro.steps[0]
+    plan = planner.plan(np.zeros(3), 0.0, scene)
+    assert plan.info["best_start"] in (0, 2)  # equally short: the quicker (full speed) one
+    t = plan.times[8]
+    warm = planner.warm_weights(t)
+    assert np.array_equal(warm, plan.info["weights"][8])
+    again = planner.rollout(plan.states[8], scene, warm=warm)
+    assert np.array_equal(again.weights[0, 0], warm)  # start 0 begins from the prior
+    assert planner.warm_weights(plan.t_end + 1.0) is None  # outside the previous plan
