@@ -15,6 +15,7 @@ from mjnav.disturbance import Disturbance
 from mjnav.errors import NotAvailableError
 from mjnav.loop import Navigator
 from mjnav.maps import DistanceField, static_field
+from mjnav.maps.online import LiveField, OnlineMap
 from mjnav.planning import AStarPlanner
 from mjnav.planning.rfnn import RFNNPlanner
 from mjnav.planning.route import RoutedPlanner
@@ -99,7 +100,11 @@ def build_navigator(cfg: Config, seed: int) -> Navigator:
     # with truth sensing the world is what the robot senses
     obstacles = world.moving_obstacles_at if with_field else world.obstacles_at
     if cfg.sensing.kind == SensingKind.LIDAR:  # M5: nothing downstream reads ground truth
-        lidar = build_lidar_sensing(cfg, world, plant, rngs["sensing"], field)
+        online = None
+        if cfg.sensing.map == "online":  # M11: the static world is what the scans have shown
+            online = OnlineMap(world.bounds, cfg.world.field_resolution)
+            field = LiveField(online)  # the tracker's half-planes follow the map
+        lidar = build_lidar_sensing(cfg, world, plant, rngs["sensing"], field, online)
         sensing = lidar
         obstacles = lidar.detected_at if with_field else lidar.obstacles_at
     astar = AStarPlanner(cfg.planner.astar, cfg.robot, cfg.planner.dt, cfg.sensing.max_range)
@@ -135,9 +140,11 @@ def build_lidar_sensing(
     plant: Plant,
     rng: np.random.Generator,
     field: DistanceField | None = None,
+    online: OnlineMap | None = None,
 ):
     """`LidarSensing` on the plant's sensors (`Plant.sensors`: LIDAR, target, wheels); the
-    LIDAR and the beacon share the sensing Generator; ``field``: the map's distance field."""
+    LIDAR and the beacon share the sensing Generator; ``field``: the map's distance field;
+    ``online``: the map built from the scans instead."""
     from mjnav.sensing.lidar_sensing import LidarSensing
 
     loc = cfg.sensing.localization
@@ -149,5 +156,6 @@ def build_lidar_sensing(
         rng,
         robot_radius=cfg.robot.radius,
         start=cfg.world.start,
-        field=field,
+        field=None if online is not None else field,
+        online=online,
     )

@@ -289,6 +289,13 @@ class SensingConfig:
     localization: LocalizationConfig = _nested(
         LocalizationConfig, "particle filter and scan obstacles (sensing.kind = lidar)"
     )
+    map: str = _f(
+        "known",
+        "sensing.kind = lidar: the static map given in advance (a particle filter localises on "
+        "it), or built online from the scans (mjnav/maps/online.py; the pose from wheel "
+        "odometry, unknown cells free)",
+        choices=("known", "online"),
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -337,6 +344,13 @@ class RFNNConfig:
         choices=("sum", "sum_abs", "constant"),
     )
     eta: tuple[float, float] = _f((0.3, 0.3), "output bound of eq. 11 per output (Table 1)", gt=0)
+    output_headroom: float = _f(
+        2.0,
+        "eq. 11's bound 1/eta is mapped onto this multiple of the plan's command box (the "
+        "command is clipped to the box). At 1 the reference speed sits at 86% of the bound, "
+        "where eq. 11's slope is 1/49 of its slope at 0: the EKF lags it (0.55 of 0.6 m/s)",
+        ge=1,
+    )
     starts: int = _f(8, "random initial weight sets tried per plan (eq. 42)", ge=1, le=64)
     start_speeds: tuple[float, ...] = _f(
         (1.0, 0.75),

@@ -23,7 +23,8 @@ import numpy as np
 
 from mjnav.config import SensingConfig
 from mjnav.errors import LocalizationLost
-from mjnav.measurement import measure
+from mjnav.maps.online import OnlineMap
+from mjnav.measurement import measure, measure_along
 from mjnav.sensing.base import Sensors
 from mjnav.sensing.lidar import Scan
 from mjnav.sensing.obstacles import CircleTracker, detect_circles
@@ -62,11 +63,14 @@ class LidarSensing:
         robot_radius: float,
         start: tuple[float, float, float],
         field: DistanceField | None = None,
+        online: OnlineMap | None = None,
     ) -> None:
         """``sensors``: the plant's (`Plant.sensors`); without a target sensor the target is
         where the map (``world``) puts it. ``start``: the user's guess of the initial pose,
         known to +- ``localization.initial_xy`` / ``initial_theta``. ``field``: the map's
-        distance field (of ``world``'s static obstacles), handed on in every scene."""
+        distance field (of ``world``'s static obstacles), handed on in every scene.
+        ``online``: the map built from the scans instead (``sensing.map = "online"``, see
+        `sense_online`): no static obstacle is known in advance."""
         loc = sensing.localization
         lidar = sensors.lidar
         self.loc, self.lidar, self.rng = loc, lidar, rng
@@ -75,7 +79,8 @@ class LidarSensing:
         self.field = field
         self.max_range = sensing.max_range
         self.r, self.b = sensors.wheel_radius, sensors.half_track
-        self.static: tuple[Shape, ...] = tuple(world.static_obstacles())  # the map
+        # the map (an online map knows none of it in advance)
+        self.static: tuple[Shape, ...] = () if online else tuple(world.static_obstacles())
         self.bounds = world.bounds
         self.grid = build_occupancy(self.bounds, self.static, loc.resolution)
         self.pf = ParticleFilter(
@@ -91,10 +96,14 @@ class LidarSensing:
         self._scan_t = -np.inf
         self._t_start: float | None = None
         self.trace: list[SensingTrace] = []  # thinned scans and particles, for the video
+        self.online = online
+        self._odo = self.start.copy()  # the dead-reckoned pose (online map)
 
     # ------------------------------------------------------------------ the verb
 
     def sense(self, state: PlantState) -> Perception:
+        if self.online is not None:
+            return self.sense_online(state)
         t = state.t
         if self._enc is None:  # first call (after reset): the prior, the encoders' zero
             self._start()
@@ -150,6 +159,50 @@ class LidarSensing:
             obstacles=len(self.detected),
             spread_m=float(np.sqrt(max(np.trace(self.pf.covariance()[:2, :2]), 0.0))),
         )
+        return Perception(pose, y, scene, info)
+
+    def sense_online(self, state: PlantState) -> Perception:
+        """``sensing.map = "online"``: the pose by wheel odometry from the start (the map's
+        frame is the one the robot starts in; a particle filter needs a map to weigh scans
+        against, and scan matching against the map being built is SLAM, which this does not
+        do), every fresh scan integrated into the `OnlineMap` from that pose; the scene's
+        static world is the map's field and nothing else (no obstacle is known in advance)."""
+        assert self.online is not None
+        t = state.t
+        if self._enc is None:
+            self._odo = self.start.copy()
+            self.lidar.reset()
+            self._scan_t = -np.inf
+            self._t_start = None
+        ds, dth = self._odometry(self._encoders(state))
+        th = self._odo[2] + 0.5 * dth  # the midpoint heading of the arc
+        self._odo = np.array(
+            [self._odo[0] + ds * np.cos(th), self._odo[1] + ds * np.sin(th),
+             float(np.arctan2(np.sin(self._odo[2] + dth), np.cos(self._odo[2] + dth)))]
+        )  # fmt: skip
+        pose = self._odo.copy()
+        info: dict[str, Any] = {}
+        tic = time.perf_counter()
+        scan = self.lidar.scan(t)
+        info["scan_ms"] = 1e3 * (time.perf_counter() - tic)
+        if scan.t > self._scan_t:
+            self._scan_t = scan.t
+            self.scan = scan
+            c, s_ = np.cos(pose[2]), np.sin(pose[2])
+            ox, oy = scan.offset
+            sensor = pose[:2] + np.array([c * ox - s_ * oy, s_ * ox + c * oy])
+            tic = time.perf_counter()
+            info["map_changed"] = self.online.integrate(
+                sensor, pose[2] + scan.angles, scan.ranges, scan.valid, scan.max_range
+            )
+            info["map_ms"] = 1e3 * (time.perf_counter() - tic)
+        field = self.online.field
+        target, dg, thg = self.beacon.locate(pose, t)
+        scene = Scene(t, target, (), self.bounds, np.zeros((0, 2)), field, np.zeros(0, bool))
+        y = measure_along(pose[None], scene, self.max_range)[0]
+        y[0], y[1] = dg, thg
+        self._check_scans(t)
+        info.update(map_scans=self.online.scans, map_rebuilds=self.online.rebuilds)
         return Perception(pose, y, scene, info)
 
     TRACE_RAYS = 4  # every 4th beam is kept for the video

@@ -129,8 +129,11 @@ class RFNNPlanner:
         self.speeds = self.speed * factors
         self.previous: Plan | None = None  # the last plan, for the warm start
         # eq. 11 bounds the output by 1/eta: that bound is the output constraint, so it is
-        # mapped onto the plan's command limits (ours; the paper gives no units)
-        self.out_scale = np.asarray(cfg.eta) * np.array([self.v_max, self.w_max])
+        # mapped onto the plan's command limits (the command is clipped to them;
+        # ours; the paper gives no units), with `output_headroom` beyond the box
+        self.out_scale = (
+            cfg.output_headroom * np.asarray(cfg.eta) * np.array([self.v_max, self.w_max])
+        )
         self.R0 = robot.radius + cfg.safe_clearance
         self.R = self.R0  # this plan's safety circle (`plan`'s ``R``)
         if cfg.backend == "numba":
