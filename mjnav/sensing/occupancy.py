@@ -1,5 +1,5 @@
 """The static map: an occupancy grid of the world's static obstacles and arena walls, and its
-likelihood field (distance to the nearest occupied cell) by ``cv2.distanceTransform``.
+likelihood field (distance to the nearest occupied cell), an exact Euclidean distance transform.
 
 Moving obstacles are not in the map: the LIDAR sees them as points the map does not explain
 (`mjnav.sensing.obstacles`). Rows are y, columns are x; cell (i, j) covers
@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
+from scipy.ndimage import distance_transform_edt
 
 from mjnav.world import Shape, clearance_grid
 
@@ -67,9 +67,10 @@ def build_occupancy(
 ) -> OccupancyGrid:
     """Rasterise the arena walls (everything outside ``bounds``) and ``shapes`` at ``resolution``.
 
-    A cell is occupied when its centre is inside a surface. The field is the Euclidean distance
-    transform (``cv2.DIST_L2``, exact mask) between cell centres, less half a cell: the surface
-    lies on average half a cell nearer than the nearest occupied centre.
+    A cell is occupied when its centre is inside a surface. The field is the exact Euclidean
+    distance transform (``scipy.ndimage.distance_transform_edt``) between cell centres, less
+    half a cell: the surface lies on average half a cell nearer than the nearest occupied
+    centre.
     """
     if resolution <= 0:
         raise ValueError(f"resolution = {resolution}: must be > 0")
@@ -80,8 +81,10 @@ def build_occupancy(
     xs = x0 + (np.arange(cols) + 0.5) * resolution
     ys = y0 + (np.arange(rows) + 0.5) * resolution
     occupied = clearance_grid(xs, ys, bounds, shapes) <= 0.0
-    free = np.where(occupied, 0, 255).astype(np.uint8)  # distanceTransform: distance to a zero
-    dist_px = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    distance = np.maximum(dist_px.astype(float) * resolution - resolution / 2, 0.0)
+    # the distance of every free centre to the nearest occupied one, exactly and in float64
+    # (OpenCV's distanceTransform, in float32 and threads, gave a grid whose values changed
+    # from one call to the next, and a same-seed run changed with them)
+    dist_px = distance_transform_edt(~occupied) if occupied.any() else np.full(occupied.shape, 1e9)
+    distance = np.maximum(dist_px * resolution - resolution / 2, 0.0)
     distance[occupied] = 0.0
     return OccupancyGrid(occupied, distance, (x0, y0), resolution, tuple(bounds))

@@ -24,13 +24,74 @@ Every random draw comes from the Generator passed in.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from mjnav.config import LocalizationConfig
 from mjnav.sensing.lidar import Scan
 from mjnav.sensing.occupancy import OccupancyGrid
+
+@njit(cache=True)
+def ordered_sum(a: np.ndarray) -> float:
+    """sum(a) in index order. NumPy's SIMD sums and BLAS dots may group the terms by the
+    array's memory alignment, so the same values at another address can sum to another last
+    bit; these loops do not (numba keeps strict float order), and a same-seed run stays
+    bit-identical."""
+    s = 0.0
+    for x in a:
+        s += x
+    return s
+
+
+@njit(cache=True)
+def ordered_dot(a: np.ndarray, b: np.ndarray) -> float:
+    """a . b in index order (see `ordered_sum`)."""
+    s = 0.0
+    for i in range(a.shape[0]):
+        s += a[i] * b[i]
+    return s
+
+
+@njit(cache=True)
+def ordered_row_sums(a: np.ndarray) -> np.ndarray:
+    """The sum of each row of a 2-D array, in index order (see `ordered_sum`)."""
+    out = np.zeros(a.shape[0])
+    for i in range(a.shape[0]):
+        s = 0.0
+        for j in range(a.shape[1]):
+            s += a[i, j]
+        out[i] = s
+    return out
+
+
+@njit(cache=True)
+def beam_cells(particles, ranges, angles, ox, oy, x0, y0, inv_res, rows, cols):
+    """(n_particles, n_beams) flat index of the cell each beam's end falls in, seen from each
+    particle (beams of ``ranges`` at ``angles`` from the sensor at ``ox, oy`` in the robot
+    frame). In scalar loops: NumPy's vectorised cos and sin may take another code path for
+    the same value at another address, and one ulp moves a beam end across a cell edge now
+    and then (a same-seed run must stay bit-identical)."""
+    n, m = particles.shape[0], ranges.shape[0]
+    bx, by = np.empty(m), np.empty(m)
+    for k in range(m):
+        bx[k] = ox + ranges[k] * math.cos(angles[k])
+        by[k] = oy + ranges[k] * math.sin(angles[k])
+    out = np.empty((n, m), dtype=np.intp)
+    for i in range(n):
+        c, s = math.cos(particles[i, 2]), math.sin(particles[i, 2])
+        px, py = particles[i, 0], particles[i, 1]
+        for k in range(m):
+            ex = px + c * bx[k] - s * by[k]
+            ey = py + s * bx[k] + c * by[k]
+            # truncation equals floor here: anything below cell 1 is clipped to the ring anyway
+            j = int(min(max((ex - x0) * inv_res, 0.0), cols - 1))
+            r = int(min(max((ey - y0) * inv_res, 0.0), rows - 1))
+            out[i, k] = r * cols + j
+    return out
+
 
 UPDATE_MIN_D = 0.01  # [m] weights change only after this much travel (AMCL update_min_d) ...
 UPDATE_MIN_A = 0.02  # [rad] ... or this much turning: a repeated scan is not new evidence
@@ -53,7 +114,8 @@ def systematic_resample(weights: np.ndarray, n: int, u: float) -> np.ndarray:
 
 def effective_sample_size(weights: np.ndarray) -> float:
     """``1 / sum w_i^2`` of normalised weights (Liu 1996; PR sec. 4.3.4)."""
-    return float(1.0 / np.sum(np.square(weights)))
+    w = np.ascontiguousarray(weights, dtype=float)
+    return float(1.0 / ordered_dot(w, w))
 
 
 def kld_count(k: np.ndarray | int, err: float, z: float) -> np.ndarray:
@@ -184,23 +246,23 @@ class ParticleFilter:
     def beam_likelihoods(self, particles: np.ndarray, scan: Scan) -> np.ndarray:
         """(n_particles, n_beams) likelihood-field beam likelihoods [1/m] (PR table 6.3)."""
         idx = self.subsample(scan)
-        r, a = scan.ranges[idx], scan.angles[idx]
-        bx = scan.offset[0] + r * np.cos(a)
-        by = scan.offset[1] + r * np.sin(a)
-        c, s = np.cos(particles[:, 2:3]), np.sin(particles[:, 2:3])
-        ex = particles[:, 0:1] + c * bx - s * by
-        ey = particles[:, 1:2] + s * bx + c * by
-        return self._prob[self._flat(ex, ey)]
-
-    def _flat(self, ex: np.ndarray, ey: np.ndarray) -> np.ndarray:
+        r = np.ascontiguousarray(scan.ranges[idx], dtype=float)
+        a = np.ascontiguousarray(scan.angles[idx], dtype=float)
         g = self.grid
         rows, cols = g.shape
-        # truncation equals floor here: anything below cell 1 is clipped to the ring anyway
-        j = np.clip((ex - g.origin[0]) * self._inv_res, 0, cols - 1).astype(np.intp)
-        i = np.clip((ey - g.origin[1]) * self._inv_res, 0, rows - 1).astype(np.intp)
-        i *= cols
-        i += j
-        return i
+        cells = beam_cells(
+            np.ascontiguousarray(particles, dtype=float),
+            r,
+            a,
+            float(scan.offset[0]),
+            float(scan.offset[1]),
+            g.origin[0],
+            g.origin[1],
+            self._inv_res,
+            rows,
+            cols,
+        )
+        return self._prob[cells]
 
     def subsample(self, scan: Scan) -> np.ndarray:
         """Indices of an even subsample of ``beams`` beams, those with a finite return."""
@@ -222,8 +284,8 @@ class ParticleFilter:
             )  # fmt: skip
             return self.health
         p = self.beam_likelihoods(self.particles, scan)
-        logw = np.log(p).sum(axis=1)
-        w_avg = float(self.weights @ p.mean(axis=1))  # [1/m] mean beam likelihood
+        logw = ordered_row_sums(np.log(p))
+        w_avg = ordered_dot(self.weights, ordered_row_sums(p)) / p.shape[1]  # [1/m] mean beam
         if self._first or self.w_slow == 0.0:
             self.w_slow = self.w_fast = w_avg
         else:
@@ -239,7 +301,7 @@ class ParticleFilter:
         if moved:
             logw = logw + np.log(np.maximum(self.weights, 1e-300))
             w = np.exp(logw - logw.max())
-            self.weights = w / w.sum()
+            self.weights = w / ordered_sum(w)
             self._since[:] = 0.0
             self._first = False
             if self.ess < cfg.resample_ess * len(self.weights):
@@ -305,12 +367,15 @@ class ParticleFilter:
     def estimate(self) -> np.ndarray:
         """[m, m, rad] weighted mean pose (heading: circular mean)."""
         w, p = self.weights, self.particles
-        th = np.arctan2(w @ np.sin(p[:, 2]), w @ np.cos(p[:, 2]))
-        return np.array([w @ p[:, 0], w @ p[:, 1], th])
+        th = np.arctan2(ordered_dot(w, np.sin(p[:, 2])), ordered_dot(w, np.cos(p[:, 2])))
+        return np.array([ordered_dot(w, p[:, 0].copy()), ordered_dot(w, p[:, 1].copy()), th])
 
     def covariance(self) -> np.ndarray:
         w, p = self.weights, self.particles
         mu = self.estimate()
         d = p - mu
         d[:, 2] = wrap(d[:, 2])
-        return (d * w[:, None]).T @ d
+        wd = d * w[:, None]
+        return np.array(
+            [[ordered_dot(wd[:, i].copy(), d[:, j].copy()) for j in range(3)] for i in range(3)]
+        )
