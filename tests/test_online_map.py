@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mjnav.maps import DistanceField
-from mjnav.maps.field import _nodes
+from mjnav.maps.field import grid_nodes
 from mjnav.maps.online import LiveField, OnlineMap
 from mjnav.world import Shape
 
@@ -37,7 +37,7 @@ def _cast(x, y, angles, max_range):
 
 
 def _truth(res):
-    xs, ys = _nodes(BOUNDS, res)
+    xs, ys = grid_nodes(BOUNDS, res)
     gx, gy = np.meshgrid(xs, ys)
     return np.min([sh.signed_distance(gx, gy) for sh in SHAPES], axis=0) <= 0
 
@@ -62,7 +62,7 @@ def test_full_sweep_matches_the_known_map():
     # the obstacles' interiors are never seen and stay unknown (free for the planners): they
     # count as disagreements here
     assert m.agreement(truth, inner) >= 0.95
-    d = field.obstacle_distance(*np.meshgrid(*_nodes(BOUNDS, res)))
+    d = field.obstacle_distance(*np.meshgrid(*grid_nodes(BOUNDS, res)))
     assert m.agreement(truth, inner & (d > 0)) >= 0.99  # free space is seen free
     assert m.occupied[0].mean() > 0.9  # the wall along y = 0 is on the map
     # every obstacle's surface is on the map: an occupied cell next to each surface point
@@ -73,7 +73,7 @@ def test_full_sweep_matches_the_known_map():
             assert m.occupied[max(i - 1, 0) : i + 2, max(j - 1, 0) : j + 2].any(), (sh, px, py)
     # and the map's field keeps the robot off them: where the map says 0.5 m clear, the truth
     # is at least 0.5 m less one and a half cells
-    xs, ys = np.meshgrid(*_nodes(BOUNDS, res))
+    xs, ys = np.meshgrid(*grid_nodes(BOUNDS, res))
     clear = m.field.distance(xs, ys) >= 0.5
     assert field.distance(xs[clear], ys[clear]).min() >= 0.5 - 1.5 * res
 

@@ -55,8 +55,8 @@ def _scene(target, shapes, bounds=(-2.0, 10.0, -5.0, 5.0), velocities=None) -> S
 # --------------------------------------------------------------------------- 1. eqs. 6-11
 
 
-def _hand_forward(y, a, s3_prev, order, consequent, gamma, eta):
-    """eqs. 6-11 for one input vector, in plain Python."""
+def _hand_forward(y, a, s3_prev, order, consequent, gamma, eta, firing="normalised"):
+    """eqs. 6-11 for one input vector, in plain Python (eq. 7 normalised or as printed)."""
     col = COLUMN_OF_INPUT[order]
     c = [(TABLE1_C[0][col[i]], TABLE1_C[1][col[i]]) for i in range(4)]
     sg = [SIGMA[col[i]] for i in range(4)]
@@ -66,6 +66,8 @@ def _hand_forward(y, a, s3_prev, order, consequent, gamma, eta):
     mu = [[math.exp(-((x[i] - c[i][j]) ** 2) / sg[i] ** 2) for j in (0, 1)] for i in range(4)]
     rules = list(itertools.product((0, 1), repeat=4))  # first input most significant
     s2 = [math.prod(mu[i][rule[i]] for i in range(4)) for rule in rules]
+    if firing == "normalised":
+        s2 = [v / sum(s2) for v in s2]
     s3 = [(1.0 - gamma) * s2[r] + gamma * s3_prev[r] for r in range(16)]
     total = {"sum": sum(x), "sum_abs": sum(abs(v) for v in x), "constant": 1.0}[consequent]
     s4 = [total * sum(a[r][o] * s3[r] for r in range(16)) for o in range(2)]
@@ -73,6 +75,7 @@ def _hand_forward(y, a, s3_prev, order, consequent, gamma, eta):
     return x, mu, s2, s3, total, s4, out
 
 
+@pytest.mark.parametrize("firing", ["normalised", "product"])
 @pytest.mark.parametrize("consequent", ["sum", "sum_abs", "constant"])
 @pytest.mark.parametrize("order", ["dg_do_thg_tho", "eq53"])
 @pytest.mark.parametrize(
@@ -82,7 +85,7 @@ def _hand_forward(y, a, s3_prev, order, consequent, gamma, eta):
         (3.0, -0.2, 7.5, 2.9),  # d_o beyond the span of its centres
     ],
 )
-def test_network_layers_match_hand_computation(y, order, consequent):
+def test_network_layers_match_hand_computation(y, order, consequent, firing):
     gamma, eta = 0.35, (0.3, 0.7)
     cfg = RFNNConfig(
         centers=TABLE1_C,
@@ -91,12 +94,13 @@ def test_network_layers_match_hand_computation(y, order, consequent):
         gamma=gamma,
         eta=eta,
         consequent=consequent,
+        firing=firing,
     )
     rng = np.random.default_rng(12)
     a = rng.normal(0.0, 5.0, size=(16, 2))
     s3_prev = rng.uniform(0.0, 0.1, size=16)
     x, mu, s2, s3, total, s4, out = _hand_forward(
-        y, a.tolist(), s3_prev.tolist(), order, consequent, gamma, eta
+        y, a.tolist(), s3_prev.tolist(), order, consequent, gamma, eta, firing
     )
     layers = RFNN(cfg).forward(np.array([y]), a[None], s3_prev[None])
     np.testing.assert_allclose(layers.inputs[0], x, rtol=1e-14, atol=0)

@@ -74,7 +74,7 @@ class DistanceField:
         resolution: float,
     ) -> DistanceField:
         """The exact field of ``shapes`` in the arena ``bounds`` at ``resolution`` [m]."""
-        xs, ys = _nodes(bounds, resolution)
+        xs, ys = grid_nodes(bounds, resolution)
         gx, gy = np.meshgrid(xs, ys)
         values = np.full(gx.shape, FAR)
         labels = np.full(gx.shape, -1, dtype=np.int64)
@@ -98,7 +98,7 @@ class DistanceField:
         from scipy.ndimage import distance_transform_edt
 
         occ = np.asarray(occupied, dtype=bool)
-        xs, ys = _nodes(bounds, resolution)
+        xs, ys = grid_nodes(bounds, resolution)
         if occ.shape != (len(ys), len(xs)):
             raise ValueError(f"occupancy grid {occ.shape} != field grid {(len(ys), len(xs))}")
         # centre of a free cell to the nearest occupied cell's edge, and the reverse inside
@@ -128,7 +128,7 @@ class DistanceField:
 
     def nodes(self) -> tuple[np.ndarray, np.ndarray]:
         """[m] the nodes' x (columns) and y (rows): the arena's cell centres."""
-        return _nodes(self.bounds, self.res)
+        return grid_nodes(self.bounds, self.res)
 
     def arrays(self) -> FieldArrays:
         labels = self.labels if self.labels is not None else np.full(self.shape, -1, np.int64)
@@ -241,7 +241,8 @@ class DistanceField:
         return np.minimum(walls, self.values)
 
 
-def _nodes(bounds, res: float) -> tuple[np.ndarray, np.ndarray]:
+def grid_nodes(bounds, res: float) -> tuple[np.ndarray, np.ndarray]:
+    """[m] the field's node coordinates: x (columns) and y (rows), the centres of ``res`` cells."""
     xmin, xmax, ymin, ymax = bounds
     return np.arange(xmin + res / 2, xmax, res), np.arange(ymin + res / 2, ymax, res)
 

@@ -21,7 +21,7 @@ import math
 import numpy as np
 from numba import njit
 
-from mjnav.maps.field import DistanceField, _nodes
+from mjnav.maps.field import DistanceField, grid_nodes
 
 
 @njit(cache=True)
@@ -77,7 +77,7 @@ class OnlineMap:
     ) -> None:
         self.bounds = tuple(float(b) for b in bounds)
         self.res = float(resolution)
-        xs, ys = _nodes(self.bounds, self.res)
+        xs, ys = grid_nodes(self.bounds, self.res)
         # node (i, j) is the centre of the cell [x0 + (j - 1/2) res, ...): cells of the field
         self.x0, self.y0 = float(xs[0]) - 0.5 * self.res, float(ys[0]) - 0.5 * self.res
         self.logodds = np.zeros((len(ys), len(xs)))

@@ -34,6 +34,7 @@ from mjnav.config import LocalizationConfig
 from mjnav.sensing.lidar import Scan
 from mjnav.sensing.occupancy import OccupancyGrid
 
+
 @njit(cache=True)
 def ordered_sum(a: np.ndarray) -> float:
     """sum(a) in index order. NumPy's SIMD sums and BLAS dots may group the terms by the

@@ -216,7 +216,8 @@ class RFNNPlanner:
         S = z.shape[0]
         dt, W, R = self.dt, self.w_max, self.R
         dg, thg, do, _ = y.T
-        V = np.minimum(self.speeds, 0.5 * W * dg)  # turning radius <= d_g / 2 near the goal
+        speeds = np.resize(self.speeds, S)  # start s's reference speed
+        V = np.minimum(speeds, 0.5 * W * dg)  # turning radius <= d_g / 2 near the goal
         reach = self.cfg.threat_distance + self.robot.radius + R
         avoid = geo.first_blocking(z[:, :2], target, np.minimum(dg, reach + R), R, tau)
         surf = geo.surface_rows(z[:, :2], avoid, tau)
@@ -257,7 +258,7 @@ class RFNNPlanner:
             tha + np.clip(wrap_angle(t_star - tha), -W * dt, W * dt),
             thg - np.clip(thg, -W * dt, W * dt),
         )
-        desired[:, 2] = np.minimum(R, do + self.speeds * dt)
+        desired[:, 2] = np.minimum(R, do + speeds * dt)
         return _Context(z, y, avoid, desired, tau + dt)
 
     # ------------------------------------------------------------------ dynamics
