@@ -53,13 +53,24 @@ def deviation(plan: Plan, seen: Perception, t: float, loop: LoopConfig) -> float
 
 
 def blocked_ahead(plan: Plan, seen: Perception, t: float, horizon: float, radius: float) -> bool:
-    """True when the plan's next ``horizon`` seconds, against the scene as sensed now, pass
-    closer than ``radius`` to an obstacle surface (a moving obstacle crossed the plan)."""
-    if horizon <= 0 or not seen.scene.obstacles:
-        return False
+    """True when the plan's next ``horizon`` seconds pass closer than ``radius`` to an obstacle
+    surface: the static world as sensed now, each moving obstacle where its sensed velocity
+    takes it by then (a moving obstacle crossed the plan; a plan that passes where one is now
+    but will have left is not blocked)."""
+    scene = seen.scene
+    if horizon <= 0 or (not scene.obstacles and scene.field is None):
+        return False  # (an online map's obstacles are all in its field)
     ts = np.arange(t, min(t + horizon, plan.t_end) + 1e-9, 0.1)
     pts = np.array([plan.state_at(s)[:2] for s in ts])
-    d = seen.scene.obstacle_clearance(pts[:, 0], pts[:, 1])  # the field for the static ones
+    x, y = pts[:, 0], pts[:, 1]
+    d = np.full(len(ts), np.inf)
+    if scene.field is not None:  # the field for the static ones
+        d = np.minimum(d, scene.field.obstacle_distance(x, y))
+    vel = scene.dynamic_velocities()
+    for k, sh in enumerate(scene.dynamic()):
+        v = np.zeros(2) if vel is None else np.asarray(vel[k], dtype=float)
+        dx, dy = v[0] * (ts - scene.t), v[1] * (ts - scene.t)
+        d = np.minimum(d, sh.signed_distance(x - dx, y - dy))  # the shape moved by (dx, dy)
     return bool(np.any(d < radius))
 
 
