@@ -97,7 +97,9 @@ def test_experiment_barn_writes_its_table(tmp_path):
     )
     run = result["rows"]["astar-pid"]["runs"][0]
     assert run["world"] == 1 and run["optimal_length_m"] == 12.3125
-    assert run["score"] == pytest.approx(score(run["success"], run["sim_time_s"], 12.3125))
+    # AT: when it first came within the goal radius, before it braked to a stop there
+    assert 0 < run["arrival_time_s"] < run["sim_time_s"]
+    assert run["score"] == pytest.approx(score(run["success"], run["arrival_time_s"], 12.3125))
     assert run["plans_by"] == {"astar": run["plans"]}
     md = (out / "barn.md").read_text()
     assert re.search(r"\| astar-pid \| 1 \| 1\.000 \| 0\.000 \| reached 1 \|", md), md

@@ -9,7 +9,9 @@ run is not run again), one seed (the sweep's seed 0 of ``--seed``) and disturban
 
 Per world: outcome, time, path length, clearance, safety-margin violations, who planned
 (``plans_by``: a success the A* fallback carried says so), and BARN's score
-``success * OT / clip(AT, 2 OT, 8 OT)``, OT = optimal length / 2 m/s (the Jackal's top speed).
+``success * OT / clip(AT, 2 OT, 8 OT)``, OT = optimal length / 2 m/s (the Jackal's top speed),
+AT the time the robot first came within the loop's goal radius (``loop.beta``) of the goal
+(`arrival_time`: BARN's run.py stops its clock at its goal radius).
 Its ceiling is 0.5; mjnav's robot plans at 0.6 m/s, so a run that drives BARN's optimal path
 without a stop scores 0.6 / 2 = 0.3 (`score_ceiling`; the straight 10 m scores 0.36).
 Writes ``barn.json`` (every run), ``barn.md`` (one line per row) and ``barn.png`` (success and
@@ -108,16 +110,32 @@ def run_barn(
         summary = run_sweep(sweep, out / row, workers=workers, on_run=on_run)
         wall = time.perf_counter() - tic
         runs = []
-        for w, run in zip(worlds, summary["runs"], strict=True):
-            s = score(run["success"], run["sim_time_s"], optimal[str(w)])
+        for w, run, r in zip(worlds, summary["runs"], sweep.runs(), strict=True):
+            at = arrival_time(out / row / r.key) if run["success"] else None
+            s = score(run["success"], at if at is not None else run["sim_time_s"], optimal[str(w)])
             runs.append({"world": world_number(w), "optimal_length_m": optimal[str(w)],
-                         "score": s, **run})  # fmt: skip
+                         "arrival_time_s": at, "score": s, **run})  # fmt: skip
         result["rows"][row] = {"summary": row_summary(runs), "wall_time_s": wall, "runs": runs}
     write_json(out / "barn.json", result)
     (out / "barn.md").write_text(markdown(result))
     if plot and result["rows"]:
         figure(result, out / "barn.png")
     return result
+
+
+def arrival_time(run_dir: Path) -> float | None:
+    """[s] AT of BARN's score: when the robot's true position first came within the loop's goal
+    radius (``loop.beta``) of the target, as BARN's run.py stops its clock at its goal radius
+    (the run goes on to brake there); None if it never did."""
+    cfg = json.loads((run_dir / "config.json").read_text())
+    target = np.asarray(cfg["world"]["target"]["position"], dtype=float)
+    beta = float(cfg["loop"]["beta"])
+    with open(run_dir / "steps.jsonl") as f:
+        for line in f:
+            step = json.loads(line)
+            if np.hypot(*(np.asarray(step["pose"][:2]) - target)) <= beta:
+                return float(step["t"])
+    return None
 
 
 def row_summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
@@ -139,7 +157,7 @@ def row_summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
         "fallback_plans": fallback,
         "fallback_share": fallback / plans if plans else 0.0,
         "worlds_with_fallback": sum(int(r["fallback_plans"]) > 0 for r in runs),
-        "time_s_mean_success": float(np.mean([r["sim_time_s"] for r in ok])) if ok else None,
+        "time_s_mean_success": float(np.mean([r["arrival_time_s"] for r in ok])) if ok else None,
         "min_clearance_m": float(min(r["min_clearance_m"] for r in runs)),
         "clearance_violations": int(sum(int(r["clearance_violations"]) for r in runs)),
     }
@@ -148,7 +166,7 @@ def row_summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
 def markdown(result: dict[str, Any]) -> str:
     head = (
         "| row | worlds | success | collisions | outcomes | mean score | plans by a fallback "
-        "| worlds with a fallback plan | mean time of a success [s] | min clearance [m] "
+        "| worlds with a fallback plan | mean AT of a success [s] | min clearance [m] "
         "| margin violations [steps] |"
     )
     lines = [
@@ -156,8 +174,10 @@ def markdown(result: dict[str, Any]) -> str:
         f"(overrides: {', '.join(result['overrides']) or 'none'}). BARN's score "
         f"success x OT / clip(AT, 2 OT, 8 OT), OT = optimal length / {TOP_SPEED:g} m/s (the "
         "Jackal's top speed; BARN's ceiling is 0.5, mjnav's robot plans at 0.6 m/s and scores "
-        "0.3 on BARN's optimal path without a stop). A success a fallback planner carried "
-        "counts in `success` and is named in the fallback columns.",
+        "0.3 on BARN's optimal path without a stop), AT the time the robot first came within "
+        "the goal radius (loop.beta) of the goal, where BARN's run.py stops its clock (the run "
+        "goes on to brake). A success a fallback planner carried counts in `success` and is "
+        "named in the fallback columns.",
         "",
         head,
         "|" + "---|" * (head.count("|") - 1),
