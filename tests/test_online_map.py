@@ -21,19 +21,19 @@ SHAPES = (
 
 def _cast(x, y, angles, max_range):
     """Ranges by sphere tracing on the exact signed distance of the shapes and walls (the slow,
-    obvious reference; independent of MuJoCo's raycasts)."""
-    out = np.full(len(angles), max_range)
-    for k, a in enumerate(angles):
-        c, s, d = np.cos(a), np.sin(a), 0.0
-        while d < max_range:
-            px, py = x + d * c, y + d * s
-            walls = min(px - BOUNDS[0], BOUNDS[1] - px, py - BOUNDS[2], BOUNDS[3] - py)
-            step = min([walls, *[float(sh.signed_distance(px, py)) for sh in SHAPES]])
-            if step < 1e-4:
-                out[k] = d
-                break
-            d += step
-    return out
+    obvious reference, all beams at once; independent of MuJoCo's raycasts)."""
+    c, s = np.cos(angles), np.sin(angles)
+    d = np.zeros(len(angles))
+    done = np.zeros(len(angles), dtype=bool)
+    for _ in range(400):
+        px, py = x + d * c, y + d * s
+        walls = np.minimum.reduce([px - BOUNDS[0], BOUNDS[1] - px, py - BOUNDS[2], BOUNDS[3] - py])
+        step = np.minimum(walls, np.min([sh.signed_distance(px, py) for sh in SHAPES], axis=0))
+        done |= (step < 1e-4) | (d >= max_range)
+        if done.all():
+            break
+        d = np.where(done, d, d + step)
+    return np.minimum(d, max_range)
 
 
 def _truth(res):
