@@ -114,7 +114,9 @@ def build_navigator(cfg: Config, seed: int) -> Navigator:
             cfg.planner.rfnn, cfg.robot, cfg.planner.dt, cfg.sensing.max_range, rngs["planner"]
         )
         if cfg.planner.rfnn.route == "grid":  # the global layer; "none": the paper's alone
-            planner = RoutedPlanner(planner, cfg.planner.rfnn, cfg.robot, cfg.sensing.max_range)
+            planner = RoutedPlanner(
+                planner, astar, cfg.planner.rfnn, cfg.robot, cfg.sensing.max_range
+            )
         fallback = astar
     elif cfg.planner.kind == PlannerKind.OPTI:  # a failed OPTI plan falls back to A*, like rfnn
         from mjnav.planning.opti import OptiPlanner  # imports CasADi only when asked for

@@ -52,7 +52,9 @@ def deviation(plan: Plan, seen: Perception, t: float, loop: LoopConfig) -> float
     return float(e @ (q * e))
 
 
-def blocked_ahead(plan: Plan, seen: Perception, t: float, horizon: float, radius: float) -> bool:
+def blocked_ahead(
+    plan: Plan, seen: Perception, t: float, horizon: float, radius: float, predict: bool = True
+) -> bool:
     """True when the plan's next ``horizon`` seconds pass closer than ``radius`` to an obstacle
     surface: the static world as sensed now, each moving obstacle where its sensed velocity
     takes it by then (a moving obstacle crossed the plan; a plan that passes where one is now
@@ -66,7 +68,7 @@ def blocked_ahead(plan: Plan, seen: Perception, t: float, horizon: float, radius
     d = np.full(len(ts), np.inf)
     if scene.field is not None:  # the field for the static ones
         d = np.minimum(d, scene.field.obstacle_distance(x, y))
-    vel = scene.dynamic_velocities()
+    vel = scene.dynamic_velocities() if predict else None
     for k, sh in enumerate(scene.dynamic()):
         v = np.zeros(2) if vel is None else np.asarray(vel[k], dtype=float)
         dx, dy = v[0] * (ts - scene.t), v[1] * (ts - scene.t)
@@ -196,7 +198,9 @@ def _why_replan(
         return "tracker"
     if delta >= cfg.loop.delta_bound:
         return "delta"
-    if blocked_ahead(plan, seen, t, cfg.loop.check_ahead, cfg.robot.radius):
+    if blocked_ahead(
+        plan, seen, t, cfg.loop.check_ahead, cfg.robot.radius, cfg.loop.check_predicted
+    ):
         return "blocked"
     if t >= plan.t_end - 1e-9:
         return "plan_end"

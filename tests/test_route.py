@@ -6,8 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mjnav.config import RFNNConfig, RobotConfig
+from mjnav.config import AStarConfig, RFNNConfig, RobotConfig
 from mjnav.maps import DistanceField
+from mjnav.planning import AStarPlanner
 from mjnav.planning.rfnn import RFNNPlanner
 from mjnav.planning.route import RoutedPlanner, along, segment_clearance, subgoal
 from mjnav.types import Scene
@@ -58,7 +59,7 @@ def test_subgoal_is_the_farthest_point_in_line_of_sight():
     wall = Shape("box", 2.0, 0.5, hx=0.1, hy=1.5)  # from y = -1 to 2; the way is below it
     field = DistanceField.from_shapes(BOUNDS, (wall,), 0.05)
     path = np.array([[0.0, 0.0], [1.4, -1.6], [2.6, -1.6], [5.0, 0.0]])
-    goal, kept, final = subgoal(path, field, lookahead=6.0, sight=0.30, floor=0.275)
+    goal, kept, final = subgoal(path, field, lookahead=6.0, floor=0.30)
     assert not final
     assert kept >= 0.30
     # the farthest visible point lies past the first corner, before the wall's far side
@@ -73,7 +74,7 @@ def test_subgoal_is_the_farthest_point_in_line_of_sight():
 def test_subgoal_is_the_target_when_it_is_in_sight():
     field = DistanceField.from_shapes(BOUNDS, (), 0.05)
     path = np.array([[0.0, 0.0], [2.0, 0.0]])
-    goal, _, final = subgoal(path, field, lookahead=3.0, sight=0.3, floor=0.275)
+    goal, _, final = subgoal(path, field, lookahead=3.0, floor=0.3)
     assert final and np.allclose(goal, [2.0, 0.0])
 
 
@@ -84,7 +85,8 @@ def _rfnn(**kw) -> RFNNPlanner:
 def test_routed_plan_leaves_a_trap_the_single_layer_drives_into():
     scene = _scene(_trap())
     robot = RobotConfig()
-    routed = RoutedPlanner(_rfnn(), RFNNConfig(), robot, 10.0)
+    astar = AStarPlanner(AStarConfig(), robot, 0.2, 10.0)
+    routed = RoutedPlanner(_rfnn(), astar, RFNNConfig(), robot, 10.0)
     plan = routed.plan(np.zeros(3), 0.0, scene)
     assert plan.planner == "rfnn" and plan.info["route"] == "grid"
     goal = np.array([plan.info["subgoal_x"], plan.info["subgoal_y"]])
@@ -145,3 +147,21 @@ def test_starts_differ_in_speed_and_the_warm_start_carries_the_weights():
     again = planner.rollout(plan.states[8], scene, warm=warm)
     assert np.array_equal(again.weights[0, 0], warm)  # start 0 begins from the prior
     assert planner.warm_weights(plan.t_end + 1.0) is None  # outside the previous plan
+
+
+def test_subgoal_keeps_the_routes_inflation_through_a_door():
+    """A*'s shortcut rule: the line to the sub-goal enters no cell costlier than the route does,
+    so through a 0.8 m door it stays in the door's middle (clearance of the footprint >= the
+    safety margin and more), where the line of sight alone would graze the jamb."""
+    from mjnav.planning.grid import inflated_cost
+
+    wall = (Shape("box", 4.0, -1.7, hx=0.1, hy=1.3), Shape("box", 4.0, 1.7, hx=0.1, hy=1.3))
+    field = DistanceField.from_shapes(BOUNDS, wall, 0.05)  # the door: y in [-0.4, 0.4]
+    cost = inflated_cost(field.clearance_grid(), 0.05, radius=0.25, safety_margin=0.05)
+    start = np.array([2.6, -1.0])
+    path = np.array([start, [3.6, 0.0], [4.4, 0.0], [6.0, 1.0]])  # through the door's middle
+    near, kept, _ = subgoal(path, field, lookahead=6.0, floor=0.30, cost=cost)
+    far, kept_los, _ = subgoal(path, field, lookahead=6.0, floor=0.30)
+    assert kept >= 0.335 - 1e-6  # no margin-priced cell: r + margin + half a cell diagonal
+    assert kept_los < kept  # the line of sight alone passes nearer the jamb ...
+    assert np.hypot(*(far - start)) > np.hypot(*(near - start))  # ... toward a farther point

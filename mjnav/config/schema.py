@@ -626,6 +626,11 @@ class LoopConfig:
         " (ours, beside eq. 19; 0 disables)",
         ge=0,
     )
+    check_predicted: bool = _f(
+        True,
+        "the check_ahead test moves each moving obstacle along its sensed velocity (false: "
+        "where it is now, so a plan that passes behind it is blocked)",
+    )
     brake_on_entry: bool = _f(
         False,
         "brake as soon as the robot is within beta, instead of "

@@ -165,9 +165,11 @@ class AStarPlanner:
                 shapes.append(replace(sh, cx=sh.cx + v[0] * tau, cy=sh.cy + v[1] * tau))
         return shapes
 
-    def plan(self, pose: np.ndarray, t: float, scene: Scene) -> Plan:
+    def path(self, pose: np.ndarray, scene: Scene) -> tuple[np.ndarray, np.ndarray, int]:
+        """[m] (k, 2) the shortcut grid path from the pose to the target (the first point the
+        pose, the last the target), the cost grid it was found on, and its cell count. Raises
+        `StartOccupied`, `GoalOccupied` or `NoValidPath`."""
         res = self.cfg.resolution
-        t_start = time.perf_counter()
         xs, ys, _, cost = self.grid(scene, pose[:2])
 
         def cell(p: np.ndarray) -> tuple[int, int]:
@@ -194,6 +196,11 @@ class AStarPlanner:
         pts[0], pts[-1] = pose[:2], scene.target
         if self.cfg.smooth:
             pts = grid_kernels.shortcut_path(pts, cost, (scene.bounds[0], scene.bounds[2]), res)
+        return pts, cost, len(cells)
+
+    def plan(self, pose: np.ndarray, t: float, scene: Scene) -> Plan:
+        t_start = time.perf_counter()
+        pts, cost, n_cells = self.path(pose, scene)
         times, states, commands = time_path(
             pts, pose, t, self.cfg.cruise_speed, self.dt, self.robot.omega_max
         )
@@ -207,7 +214,7 @@ class AStarPlanner:
             self.max_range,
             wall,
             grid_cells=int(cost.size),
-            path_cells=len(cells),
+            path_cells=n_cells,
         )
 
 

@@ -4,14 +4,18 @@ The paper's RFNN is a local planner: eq. 53 shows it the target and the single n
 obstacle, so behind a concave obstacle, down a corridor or through clutter no rollout finds
 the way. `RoutedPlanner` gives it a global layer that does not change what it is:
 
-1. **Route.** A* on the static distance field inflated for the footprint and the safety
-   margin (`mjnav.planning.grid.route`, compiled; about 2 ms on a BARN world), from the pose
-   to the target, made anew at every plan: Algorithm 1 plans again when the plan is blocked,
+1. **Route.** The A* planner's path (`AStarPlanner.path`: the static distance field inflated
+   for the footprint and the safety margin, moving obstacles where they are and where they are
+   heading; compiled, about 2 ms on a BARN world), from the pose to the target, made anew at
+   every plan: Algorithm 1 plans again when the plan is blocked,
    when Delta leaves its bound or when the plan is renewed, so the route follows the map and
    the robot.
 2. **Sub-goal** (`subgoal`). The farthest point of the route, within ``lookahead`` metres of
-   path, that the robot sees in a straight line with its footprint at least ``safety_margin``
-   clear of every static surface; the target itself when that is it.
+   path, that the robot reaches in a straight line through no cell costlier than the route
+   itself crosses on its way there (A*'s own shortcut rule on its cost grid, so the line keeps
+   the inflation and the margin the route keeps: a doorway's middle); else the farthest it
+   sees with the footprint ``safety_margin`` clear (`in_sight`); the target itself when that is
+   it.
 3. **The paper's plan.** The RFNN plans its moving horizon toward the sub-goal: d_g and
    theta_g of eq. 53 are measured to it; the obstacles (static from the field, moving with
    their predicted motion) are as before. In a passage narrower than the RFNN's safety
@@ -40,7 +44,7 @@ from mjnav.config import RFNNConfig, RobotConfig
 from mjnav.errors import NoValidPath
 from mjnav.maps import DistanceField
 from mjnav.measurement import measure_along
-from mjnav.planning import grid
+from mjnav.planning.astar import AStarPlanner
 from mjnav.planning.rfnn.planner import RFNNPlanner
 from mjnav.types import Plan, Scene
 
@@ -51,10 +55,25 @@ PATH_STEP = 0.1  # [m] spacing of the candidate sub-goals along the route
 def segment_clearance(field: DistanceField, a: np.ndarray, b: np.ndarray) -> float:
     """[m] the least clearance (static obstacles and walls) along the segment a-b, sampled every
     `SIGHT_STEP` (the field is 1-Lipschitz: between samples it is at most half a step lower)."""
+    return float(np.min(_sight_samples(field, a, b)[1]))
+
+
+def _sight_samples(field: DistanceField, a: np.ndarray, b: np.ndarray):
+    """(distance from ``a`` [m], clearance [m]) at samples every `SIGHT_STEP` along a-b."""
     n = max(2, int(np.ceil(np.hypot(*(b - a)) / SIGHT_STEP)) + 1)
-    s = np.linspace(0.0, 1.0, n)
-    pts = a[None] + s[:, None] * (b - a)[None]
-    return float(np.min(field.distance(pts[:, 0], pts[:, 1])))
+    t = np.linspace(0.0, 1.0, n)
+    pts = a[None] + t[:, None] * (b - a)[None]
+    return t * float(np.hypot(*(b - a))), field.distance(pts[:, 0], pts[:, 1])
+
+
+def in_sight(field: DistanceField, a: np.ndarray, b: np.ndarray, level: float):
+    """Whether the segment a-b keeps clearance ``level`` [m], where a robot at ``a`` that is
+    nearer than that to a surface may start from its own clearance and must gain it back as it
+    goes (at most one metre per metre, as the field); and the least clearance along it (the
+    plan's safety circle is sized on it)."""
+    s, d = _sight_samples(field, a, b)
+    ok = bool(np.all(d >= np.minimum(level, d[0] + s) - 1e-9))
+    return ok, float(np.min(d))
 
 
 def along(path: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
@@ -66,39 +85,64 @@ def along(path: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
     return np.column_stack([np.interp(s, cum, path[:, 0]), np.interp(s, cum, path[:, 1])]), s
 
 
+def cost_at(cost: np.ndarray, origin: tuple[float, float], res: float, pts: np.ndarray):
+    """The cost of the grid cells holding points (n, 2) (outside the grid: the nearest cell's)."""
+    rows, cols = cost.shape
+    j = np.clip(np.floor((pts[:, 0] - origin[0]) / res), 0, cols - 1).astype(int)
+    i = np.clip(np.floor((pts[:, 1] - origin[1]) / res), 0, rows - 1).astype(int)
+    return cost[i, j]
+
+
 def subgoal(
     path: np.ndarray,
     field: DistanceField,
     lookahead: float,
-    sight: float,
     floor: float,
     nearest: float = 0.5,
+    cost: np.ndarray | None = None,
+    cost_res: float | None = None,
 ) -> tuple[np.ndarray, float, bool]:
     """The sub-goal on a route ``path`` (k, 2) that starts at the robot: the farthest point
-    within ``lookahead`` of path length whose straight segment from the robot keeps clearance
-    >= ``sight``; if none does, the farthest that keeps >= ``floor``; if none does either, the
+    within ``lookahead`` of path length whose straight segment from the robot enters no grid
+    cell costlier than the costliest the route crosses on its way there (the A* cost grid
+    ``cost`` of the route, cells of ``cost_res`` from the arena's corner: the shortcut rule of
+    A*'s smoother, so the segment keeps the inflation the route keeps, e.g. a doorway's
+    middle); without ``cost``, or
+    if no point passes, the farthest `in_sight` at clearance ``floor``; if none is either, the
     first point ``nearest`` [m] along. No sub-goal is nearer than ``nearest`` along the path
-    except the route's end. Returns (point, the clearance its segment keeps, whether it is the
-    route's end)."""
+    except the route's end. Returns (point, the least clearance along its segment, whether it
+    is the route's end)."""
     pts, s = along(path, PATH_STEP)
     start = pts[0]
     end = len(pts) - 1
     inside = np.flatnonzero((s <= lookahead + 1e-9) & ((s >= nearest) | (np.arange(len(s)) == end)))
+    origin = (field.bounds[0], field.bounds[2])
+    res = field.res if cost_res is None else cost_res
+    limit = None
+    if cost is not None:
+        limit = np.maximum.accumulate(cost_at(cost, origin, res, pts))
     best: tuple[int, float] | None = None
     fallback: tuple[int, float] | None = None
     for i in inside[::-1]:  # farthest first
         if i == 0:
             break
-        c = segment_clearance(field, start, pts[i])
-        if c >= sight:
-            best = (int(i), c)
-            break
-        if fallback is None and c >= floor:
-            fallback = (int(i), c)
+        if limit is not None:
+            n = max(2, int(np.ceil(np.hypot(*(pts[i] - start)) / SIGHT_STEP)) + 1)
+            seg = start[None] + np.linspace(0.0, 1.0, n)[:, None] * (pts[i] - start)[None]
+            c_seg = cost_at(cost, origin, res, seg)
+            if np.all(c_seg <= limit[i]) and np.isfinite(c_seg[1:]).all():
+                best = (int(i), in_sight(field, start, pts[i], floor)[1])
+                break
+        if fallback is None:
+            ok, c = in_sight(field, start, pts[i], floor)
+            if ok:
+                fallback = (int(i), c)
+                if limit is None:
+                    break
     pick = best or fallback
     if pick is None:
         i = min(int(np.searchsorted(s, nearest)), end)
-        pick = (i, segment_clearance(field, start, pts[i]))
+        pick = (i, in_sight(field, start, pts[i], floor)[1])
     i, c = pick
     return pts[i].copy(), c, i == end
 
@@ -109,27 +153,29 @@ class RoutedPlanner:
     name = "rfnn"
 
     def __init__(
-        self, local: RFNNPlanner, cfg: RFNNConfig, robot: RobotConfig, max_range: float
+        self,
+        local: RFNNPlanner,
+        astar: AStarPlanner,
+        cfg: RFNNConfig,
+        robot: RobotConfig,
+        max_range: float,
     ) -> None:
-        self.local, self.cfg, self.robot, self.max_range = local, cfg, robot, max_range
-        grid.warm_up()
+        self.local, self.astar = local, astar
+        self.cfg, self.robot, self.max_range = cfg, robot, max_range
 
-    def route(self, pose: np.ndarray, scene: Scene) -> np.ndarray:
-        """[m] (k, 2) the route from the pose to the target on the static field."""
+    def route(self, pose: np.ndarray, scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+        """[m] (k, 2) the route from the pose to the target, and the A* cost grid it was
+        planned on: the A* planner's own path (the static field inflated, moving obstacles
+        where they are and, for ``planner.astar.sweep_moving`` seconds, where they are heading)."""
         if scene.field is None:
             raise NoValidPath("planner.rfnn.route = 'grid' needs the static world's field")
-        return grid.route(
-            scene.field,
-            np.asarray(pose, dtype=float)[:2],
-            np.asarray(scene.target, dtype=float),
-            radius=self.robot.radius,
-            safety_margin=self.robot.safety_margin,
-        )
+        path, cost, _ = self.astar.path(np.asarray(pose, dtype=float), scene)
+        return path, cost
 
     def plan(self, pose: np.ndarray, t: float, scene: Scene) -> Plan:
         tic = time.perf_counter()
         pose = np.asarray(pose, dtype=float)
-        path = self.route(pose, scene)
+        path, cost = self.route(pose, scene)
         route_s = time.perf_counter() - tic
         r, margin = self.robot.radius, self.robot.safety_margin
         goal, kept, final = subgoal(
@@ -137,10 +183,19 @@ class RoutedPlanner:
             scene.field,
             self.cfg.lookahead,
             r + margin,
-            r + 0.5 * margin,
             nearest=min(self.cfg.lookahead, 2.5 * self.cfg.terminal_radius),
+            cost=cost,
+            cost_res=self.astar.cfg.resolution,
         )
-        circle = min(self.local.R0, max(kept - SIGHT_STEP, r + 0.5 * margin))
+        # the circle: what the line keeps (sampled every SIGHT_STEP of a 1-Lipschitz field: at
+        # most half a step lower between), but not below twice the margin where the route's
+        # tightest point ahead (past the robot's own half metre) leaves that much (the margin
+        # and as much again for the tracking error), and never below the margin
+        pts, s_along = along(path, PATH_STEP)
+        ahead = pts[(s_along <= self.cfg.lookahead + 1e-9) & (s_along >= min(0.5, s_along[-1]))]
+        passage = float(np.min(scene.field.distance(ahead[:, 0], ahead[:, 1])))
+        floor = max(r + margin, min(r + 2.0 * margin, passage - 0.5 * SIGHT_STEP))
+        circle = min(self.local.R0, max(kept - 0.5 * SIGHT_STEP, floor))
         target = np.asarray(scene.target, dtype=float)
         if final:
             goal = target
