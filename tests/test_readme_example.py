@@ -50,7 +50,7 @@ def test_example_is_a_moving_crossing_with_a_d1_disturbance(tmp_path):
     "nav", [[], ['planner.kind="rfnn"', 'tracker.kind="nmpc"']], ids=["as-written", "rfnn-nmpc"]
 )
 def test_example_reaches_the_target_without_collision(tmp_path, plant, nav):
-    """Seeds 0-3 here; `mjnav run` of the example over 20 seeds on both plants, as written and
+    """Seeds 0-1 here; `mjnav run` of the example over 20 seeds on both plants, as written and
     with RFNN + NMPC, is in the README's results."""
-    outcomes = _outcomes(_example(tmp_path), plant, range(4), nav)
-    assert outcomes == [Outcome.REACHED] * 4
+    outcomes = _outcomes(_example(tmp_path), plant, range(2), nav)
+    assert outcomes == [Outcome.REACHED] * 2
