@@ -82,7 +82,6 @@ class OnlineMap:
         self.x0, self.y0 = float(xs[0]) - 0.5 * self.res, float(ys[0]) - 0.5 * self.res
         self.logodds = np.zeros((len(ys), len(xs)))
         self.l_hit, self.l_free, self.l_max = l_hit, l_free, l_max
-        self.seen = np.zeros(self.logodds.shape, dtype=bool)
         self._field = DistanceField.from_mask(self.occupied, self.bounds, self.res)
         self._dirty = False
         self.scans = 0
@@ -109,7 +108,6 @@ class OnlineMap:
         angles, ranges = np.asarray(angles, dtype=float)[ok], ranges[ok]
         hit = ranges < max_range - 1e-6
         r = np.minimum(ranges, max_range)
-        before = self.logodds != 0
         changed = _integrate(
             self.logodds,
             self.x0,
@@ -124,7 +122,6 @@ class OnlineMap:
             self.l_hit,
             self.l_max,
         )
-        self.seen |= before | (self.logodds != 0)
         self.scans += 1
         if changed:
             self._dirty = True

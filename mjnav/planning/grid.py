@@ -230,21 +230,18 @@ def route(
     radius: float,
     safety_margin: float = 0.0,
     inflation: float = 0.15,
-    cost: np.ndarray | None = None,
 ) -> np.ndarray:
     """[m] (k, 2) a collision-free path from ``start`` to ``goal`` through a
     `mjnav.maps.DistanceField`: A* on its nodes inflated for a footprint of ``radius``
-    (`inflated_cost`, or the given ``cost`` grid of it, changed here), shortcut by line of
-    sight; the first point is ``start``, the last ``goal``. Raises `StartOccupied`,
-    `GoalOccupied` or `NoValidPath`."""
-    if cost is None:
-        cost = inflated_cost(
-            field.clearance_grid(),
-            field.res,
-            radius=radius,
-            safety_margin=safety_margin,
-            inflation=inflation,
-        )
+    (`inflated_cost`), shortcut by line of sight; the first point is ``start``, the last
+    ``goal``. Raises `StartOccupied`, `GoalOccupied` or `NoValidPath`."""
+    cost = inflated_cost(
+        field.clearance_grid(),
+        field.res,
+        radius=radius,
+        safety_margin=safety_margin,
+        inflation=inflation,
+    )
     origin = (field.bounds[0], field.bounds[2])
     rows, cols = cost.shape
 
