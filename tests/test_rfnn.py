@@ -206,12 +206,12 @@ def test_observation_jacobian_matches_finite_differences(case):
     rng = np.random.default_rng(1)
     a = rng.normal(0.0, 1.0, size=(S, 32))
     s3_prev = rng.uniform(0.0, 0.2, size=(S, 16))
-    s4 = planner.net.forward(y, a.reshape(S, 16, 2), s3_prev).s4
+    s4 = planner.net.forward(ctx.y, a.reshape(S, 16, 2), s3_prev).s4
     a *= 0.4 / np.abs(s4).max(axis=1, keepdims=True)  # commands well inside their limits
     o, Ojac, mask = planner.observation_jacobian(ctx, a, s3_prev, geo, target)
     assert Ojac.shape == (S, 32, 3)
     assert mask[:, 2].tolist() == active and mask[:, :2].all()
-    layers = planner.net.forward(y, a.reshape(S, 16, 2), s3_prev)
+    layers = planner.net.forward(ctx.y, a.reshape(S, 16, 2), s3_prev)
     z1 = planner.step_model(z, planner.out_scale * layers.out)
     progress = np.sum(
         (z1[:, :2] - z[:, :2]) * np.column_stack([np.cos(z[:, 2]), np.sin(z[:, 2])]), 1

@@ -411,6 +411,24 @@ class RFNNConfig:
     updates_per_step: int = _f(
         3, "EKF updates of the weights before each rollout step is taken", ge=1, le=10
     )
+    obstacle_input: str = _f(
+        "threat",
+        "the network's d_o, theta_o (eq. 53's obstacle inputs): 'threat' those of the obstacle "
+        "the plan avoids at that step (the first on the straight way to the goal within reach, "
+        "moving ones along their predicted motion), the nearest one's when none threatens; "
+        "'nearest' the nearest obstacle's always, as eq. 53 prints it. The sensed y and the "
+        "Delta of eq. 18 use the nearest in both",
+        choices=("threat", "nearest"),
+    )
+    first_updates: int = _f(
+        20,
+        "EKF updates before a plan's first step: the initial weights (eq. 42's random ones, or "
+        "the warm start) trained to the plan's context before its first command, so that a "
+        "plan does not start slow (with 3, the first step of a plan in the open ran at 0.33 of "
+        "0.6 m/s; with 20 at 0.59)",
+        ge=1,
+        le=100,
+    )
     route: str = _f(
         "grid",
         "the global layer (mjnav/planning/route.py): 'grid' plans a route on the inflated "

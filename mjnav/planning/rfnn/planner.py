@@ -86,7 +86,7 @@ class _Context:
     """What the observation of one step needs, fixed during the EKF updates of the step."""
 
     z: np.ndarray  # (S, 3) z_k
-    y: np.ndarray  # (S, 4) y_k
+    y: np.ndarray  # (S, 4) the network's input at z_k: y_k, d_o and theta_o the threat's
     avoid: np.ndarray  # (S,) index of the threatening obstacle, -1 if none
     desired: np.ndarray  # (S, 3) o_d
     tau: float  # [s] time of z_{k+1} since the plan's start (moving obstacles)
@@ -215,7 +215,7 @@ class RFNNPlanner:
         """
         S = z.shape[0]
         dt, W, R = self.dt, self.w_max, self.R
-        dg, thg, do, _ = y.T
+        dg, thg, do, tho = y.T
         speeds = np.resize(self.speeds, S)  # start s's reference speed
         V = np.minimum(speeds, 0.5 * W * dg)  # turning radius <= d_g / 2 near the goal
         reach = self.cfg.threat_distance + self.robot.radius + R
@@ -258,8 +258,12 @@ class RFNNPlanner:
             tha + np.clip(wrap_angle(t_star - tha), -W * dt, W * dt),
             thg - np.clip(thg, -W * dt, W * dt),
         )
-        desired[:, 2] = np.minimum(R, do + speeds * dt)
-        return _Context(z, y, avoid, desired, tau + dt)
+        desired[:, 2] = np.minimum(R, do + speeds * dt * np.maximum(np.cos(tho), 0.0))
+        y_in = y.copy()  # the network's input: its d_o, theta_o the threatening obstacle's
+        if self.cfg.obstacle_input == "threat":
+            y_in[:, 2] = np.where(threat, np.clip(da, 0.0, self.max_range), y[:, 2])
+            y_in[:, 3] = np.where(threat, tha, y[:, 3])
+        return _Context(z, y_in, avoid, desired, tau + dt)
 
     # ------------------------------------------------------------------ dynamics
     def command(self, out: np.ndarray) -> np.ndarray:
@@ -373,6 +377,8 @@ class RFNNPlanner:
             scale_v=float(self.out_scale[0]),
             scale_w=float(self.out_scale[1]),
             updates=int(cfg.updates_per_step),
+            first_updates=int(cfg.first_updates),
+            threat_input=cfg.obstacle_input == "threat",
         )
         bounds = np.asarray(scene.bounds, dtype=float)
         set_threads()  # fewer threads on a busy machine: the same result, sooner
@@ -426,13 +432,13 @@ class RFNNPlanner:
             if not active.any():
                 break
             ctx = self.context(z, y, geo, target, side, side_of, tau, coins[k])
-            for _ in range(cfg.updates_per_step):
+            for _ in range(cfg.first_updates if k == 0 else cfg.updates_per_step):
                 o, Jv, G, mask = self.linearise(ctx, a, s3, geo, target)
                 mask &= active[:, None]
                 a_new, P_new, _ = ekf_update_factored(a, P, G, Jv, o - ctx.desired, mask, cfg.q_ekf)
                 a = np.where(active[:, None], a_new, a)
                 P = np.where(active[:, None, None], P_new, P)
-            layers = self.net.forward(y, a.reshape(S, N_RULES, N_OUT), s3)
+            layers = self.net.forward(ctx.y, a.reshape(S, N_RULES, N_OUT), s3)
             v = self.command(self.out_scale * layers.out)
             z1 = self.step_model(z, v)
             v = np.where(active[:, None], v, 0.0)

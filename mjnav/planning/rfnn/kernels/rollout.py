@@ -48,6 +48,8 @@ class RolloutParams(NamedTuple):
     scale_v: float  # network output -> command (eq. 11's bound mapped onto the box)
     scale_w: float
     updates: int  # EKF updates per rollout step
+    first_updates: int  # EKF updates before the first step
+    threat_input: bool  # the network's d_o, theta_o: the threatening obstacle's (else nearest)
 
 
 @njit(cache=True)
@@ -105,6 +107,7 @@ def rollout_one(
     Jv = np.zeros((3, 2))
     o = np.zeros(3)
     mask = np.zeros(3, dtype=np.bool_)
+    yin = np.zeros(4)
     reach = threat_d + radius + R
     while k < max_steps:
         if y[0] <= term_r:
@@ -112,7 +115,7 @@ def rollout_one(
             break
         # ---- context: threat test, side, desired observations
         px, py, th = z[0], z[1], z[2]
-        dg, thg, do = y[0], y[1], y[2]
+        dg, thg, do, tho = y[0], y[1], y[2], y[3]
         V = min(speed, 0.5 * W * dg)
         avoid = first_blocking(px, py, tx, ty, min(dg, reach + R), R, tau, -1, G)
         tha, da = 0.0, np.inf
@@ -146,17 +149,22 @@ def rollout_one(
             avoid = other
             t_star = side * math.asin(min(max(R / max(da, 1e-9), 0.0), 1.0))
         err = wrap(tha - t_star) if avoid >= 0 else thg
+        # the network's input: eq. 53's y, its d_o, theta_o the threatening obstacle's
+        yin[:] = y
+        if params.threat_input and avoid >= 0:
+            yin[2] = min(max(da, 0.0), max_range)
+            yin[3] = tha
         desired[0] = min(V * dt, dg) * max(math.cos(err), 0.0)
         if avoid >= 0:
             desired[1] = tha + min(max(wrap(t_star - tha), -W * dt), W * dt)
         else:
             desired[1] = thg - min(max(thg, -W * dt), W * dt)
-        desired[2] = min(R, do + speed * dt)
+        desired[2] = min(R, do + speed * dt * max(math.cos(tho), 0.0))
         tau1 = tau + dt
         c0, s0 = math.cos(th), math.sin(th)
         # ---- EKF training of the weights (updates per step)
-        for _ in range(updates):
-            forward(y, a, s3, net, gamma, s3_new, out, gain)
+        for _ in range(params.first_updates if k == 0 else updates):
+            forward(yin, a, s3, net, gamma, s3_new, out, gain)
             v0, w0 = scale_v * out[0], scale_w * out[1]
             x1 = px + dt * v0 * c0
             y1 = py + dt * v0 * s0
@@ -203,7 +211,7 @@ def rollout_one(
                 e[i] = (o[i] - desired[i]) if mask[i] else 0.0
             ekf_update(a, P, Gm, Jv, e, mask, q)
         # ---- take the step with the trained network
-        forward(y, a, s3, net, gamma, s3_new, out, gain)
+        forward(yin, a, s3, net, gamma, s3_new, out, gain)
         v = min(max(scale_v * out[0], 0.0), v_max)
         w = min(max(scale_w * out[1], -w_max), w_max)
         z = np.array([px + dt * v * c0, py + dt * v * s0, wrap(th + dt * w)])
