@@ -37,10 +37,24 @@ row 1, heading: free:      o_1 = theta_g(z_{k+1})
 
 row 2, clearance (one-sided, active when the step would end closer than R):
                            o_2 = d_o(z_{k+1})
-    o_d2 = min(R, d_o,k + V dt)
-    Keep clearance, recovering at a reachable rate. A bearing-only avoidance term still grazes
-    obstacles (method notes); this row is what keeps the footprint off them. Inactive rows do
-    not enter the update (``ekf.ekf_update`` masks them).
+    o_d2 = min(R, d_o,k + V dt max(cos theta_o,k, 0))
+    Keep clearance, recovering at a reachable rate toward an obstacle ahead; one abeam or
+    behind is held at the clearance it has (do not regress) rather than pushed away from,
+    which made the plan sidestep and slow down along every surface it passed. A bearing-only
+    avoidance term still grazes obstacles (method notes); this row is what keeps the footprint
+    off them. Inactive rows do not enter the update (``ekf.ekf_update`` masks them).
+
+The network's input (``planner.rfnn.obstacle_input``). Eq. 53 gives the network the nearest
+obstacle; in clutter that is often one beside the robot, not the one in the way. With
+``"threat"`` (the default) the network's d_o, theta_o are those of the obstacle the step avoids
+(the threat test of row 1, moving obstacles along their predicted motion), the nearest one's
+when none threatens; ``"nearest"`` is eq. 53 as printed. The plan's predicted y (for the Delta
+of eq. 18) is eq. 53's in both, as the sensing measures it.
+
+A plan's first step trains the initial weights (eq. 42) with ``first_updates`` EKF updates
+(``updates_per_step`` at every later step): from fresh weights three updates leave the first
+command at about half the reference speed, and a plan renewed every second would start slow
+every second.
 
 The Jacobian ``O = d o / d a`` is analytic by the chain rule of eq. 38,
 ``(d o / d z_{k+1}) (d z_{k+1} / d v_k) (d v_k / d a)``, with the distances, bearings and
