@@ -24,8 +24,9 @@ from mjnav.sensing import Sensing, TruthSensing
 from mjnav.world import World
 
 
-def check_available(cfg: Config) -> None:
-    """Reject, before anything is built, a combination that cannot run (one line, exit 2)."""
+def check_available(cfg: Config, source: str | None = None) -> None:
+    """Reject, before anything is built, a combination that cannot run (one line, exit 2);
+    ``source`` names the scenario in the message (`mjnav.config.scenario_source`)."""
     if cfg.sensing.kind == SensingKind.LIDAR and cfg.plant.kind == PlantKind.KINEMATIC:
         raise NotAvailableError(
             "--sensing lidar: needs --plant mujoco or serial (rays and wheel encoders); got "
@@ -34,7 +35,7 @@ def check_available(cfg: Config) -> None:
     if cfg.plant.kind in (PlantKind.MUJOCO, PlantKind.SERIAL):  # control period, geometry
         from mjnav.plants.mujoco import check_config
 
-        check_config(cfg)
+        check_config(cfg, source=source)
 
 
 def component_rngs(seed: int) -> dict[str, np.random.Generator]:

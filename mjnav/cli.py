@@ -54,6 +54,11 @@ def _parser() -> argparse.ArgumentParser:
         help="write video.mp4 of each run, rendered in MuJoCo (default: on with --plant mujoco)",
     )
     r.add_argument("--no-plot", action="store_true", help="skip the trajectory PNG")
+    r.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="--out holds an earlier run: remove its records, plots and videos first",
+    )
 
     sc = sub.add_parser("scenarios", help="list the built-in scenarios; import BARN's worlds")
     sc_sub = sc.add_subparsers(dest="action")
@@ -141,6 +146,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         out=args.out,
         plot=not args.no_plot,
         video=args.video,
+        overwrite=args.overwrite,
+        port=args.port,
     )
 
 

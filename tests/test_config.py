@@ -141,7 +141,10 @@ def test_out_of_range():
             {"planner": {"astar": {"resolution": 2.0}}},
             "<dict>: planner.astar.resolution = 2.0: allowed: > 0 and <= 1.0",
         ),
-        ({"loop": {"max_plan_failures": 0}}, "<dict>: loop.max_plan_failures = 0: allowed: >= 1"),
+        (
+            {"loop": {"max_plan_failures": 0}},
+            "<dict>: loop.max_plan_failures = 0: allowed: >= 1 and <= 100000",
+        ),
         (
             {"loop": {"q_delta_far": [0.2, -1.0, 0.0, 0.0]}},
             "<dict>: loop.q_delta_far[1] = -1.0: allowed: >= 0",
@@ -199,7 +202,7 @@ def test_start_inside_obstacle():
     assert "the start is inside obstacle world.obstacles[0]" in str(e)
     assert str(e) == (
         "<dict>: world.start = [0.0, 0.0, 0.0]: the start is inside obstacle "
-        "world.obstacles[0] (clearance -0.200 m < robot radius 0.25 m)"
+        "world.obstacles[0] (clearance -0.2 m < robot radius 0.25 m)"
     )
 
 
@@ -212,12 +215,12 @@ def test_start_within_robot_radius_of_second_obstacle():
             }
         }
     )
-    assert "the start is inside obstacle world.obstacles[1] (clearance 0.100 m" in str(e)
+    assert "the start is inside obstacle world.obstacles[1] (clearance 0.1 m" in str(e)
 
 
 def test_start_against_the_wall():
     e = _error({"world": {"start": [-0.9, 0.0, 0.0], "target": {"position": [5.0, 5.0]}}})
-    assert "the start is inside the arena wall (clearance 0.100 m < robot radius 0.25 m)" in str(e)
+    assert "the start is inside the arena wall (clearance 0.1 m < robot radius 0.25 m)" in str(e)
 
 
 def test_target_inside_obstacle():
@@ -249,13 +252,16 @@ def test_target_close_to_obstacle_is_allowed():
 
 def test_start_outside_bounds():
     e = _error({"world": {"start": [20.0, 0.0, 0.0], "target": {"position": [5.0, 5.0]}}})
-    assert str(e) == "<dict>: world.start = [20.0, 0.0]: the start must lie inside world.bounds"
+    assert str(e) == (
+        "<dict>: world.start = [20.0, 0.0, 0.0]: the start must lie inside world.bounds "
+        "[-1.0, 9.0, -1.0, 9.0]"
+    )
 
 
 def test_target_outside_bounds():
     e = _error({"world": {"target": {"position": [5.0, -3.0]}}})
     assert e.key == "world.target.position"
-    assert str(e).endswith(": the target must lie inside world.bounds")
+    assert str(e).endswith(": the target must lie inside world.bounds [-1.0, 9.0, -1.0, 9.0]")
 
 
 @pytest.mark.parametrize(
@@ -268,7 +274,8 @@ def test_target_outside_bounds():
         ),
         (
             {"target": {"position": [5.0, -3.0]}},
-            "<dict>: world.target.position = [5.0, -3.0]: the target must lie inside world.bounds",
+            "<dict>: world.target.position = [5.0, -3.0]: the target must lie inside world.bounds "
+            "[-1.0, 9.0, -1.0, 9.0]",
         ),
     ],
 )

@@ -10,6 +10,7 @@ from mjnav.config.load import (
     config_to_dict,
     load_config,
     parse_override,
+    scenario_source,
     validate_world,
 )
 from mjnav.config.schema import (
@@ -70,5 +71,6 @@ __all__ = [
     "config_to_dict",
     "load_config",
     "parse_override",
+    "scenario_source",
     "validate_world",
 ]

@@ -43,6 +43,8 @@ def _type_name(tp: Any) -> str:
 def _check_number(v: Any, src: str, key: str, meta: dict[str, Any], integer: bool) -> float:
     if isinstance(v, bool) or not isinstance(v, int | float) or (integer and isinstance(v, float)):
         raise ConfigError(src, key, v, "expected an integer" if integer else "expected a number")
+    if isinstance(v, int) and abs(v) > 2**63:  # float(v) would overflow, no count is this big
+        raise ConfigError(src, key, v, "expected a number of at most 2**63 in magnitude")
     if not math.isfinite(v):
         raise ConfigError(src, key, v, "expected a finite number")
     checks = (
@@ -129,12 +131,34 @@ def builtin_scenarios() -> dict[str, str]:
     return out
 
 
+def _is_path(scenario: str) -> bool:
+    return scenario.endswith(".toml") or "/" in scenario
+
+
+def scenario_source(scenario: str) -> str:
+    """How messages name a scenario: its file path, or ``<built-in NAME>``."""
+    return str(Path(scenario)) if _is_path(scenario) else f"<built-in {scenario}>"
+
+
 def _read_source(scenario: str) -> tuple[str, dict[str, Any]]:
-    if scenario.endswith(".toml") or "/" in scenario:
+    if _is_path(scenario):
         path = Path(scenario)
+        if path.is_dir():
+            raise UserError(
+                f"{scenario}: is a directory; a scenario is a built-in name or a .toml file"
+            )
         if not path.is_file():
             raise UserError(f"{scenario}: no such scenario file")
-        src, text = str(path), path.read_text()
+        src = str(path)
+        try:
+            text = path.read_bytes().decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise UserError(
+                f"{src}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset "
+                f"{exc.start}); a scenario file is TOML, in UTF-8"
+            ) from None
+        except OSError as exc:
+            raise UserError(f"{src}: cannot read: {exc.strerror}") from None
     else:
         names = builtin_scenarios()
         if scenario not in names:
@@ -184,6 +208,24 @@ def config_from_dict(raw: dict[str, Any], source: str = "<dict>") -> Config:
     return cfg
 
 
+REQUIRED = (("world", "start"), ("world", "target"))  # every other table is optional
+
+
+def _check_required(raw: dict[str, Any], src: str) -> None:
+    """The world's start and target must be given (a default target at the origin would be a
+    run that "succeeds" at once wherever the start is)."""
+    for path in REQUIRED:
+        node: Any = raw
+        for i, part in enumerate(path):
+            if not isinstance(node, dict) or part not in node:
+                key = ".".join(path[: i + 1])
+                raise UserError(
+                    f"{src}: {key}: missing; a scenario must give world.start = [x, y, theta] "
+                    "and world.target (position = [x, y], or a path); every other key is optional"
+                )
+            node = node[part]
+
+
 def load_config(scenario: str, overrides: list[str] | None = None) -> Config:
     """Load a built-in scenario by name or a TOML file by path, apply ``--set`` overrides."""
     src, raw = _read_source(scenario)
@@ -191,7 +233,10 @@ def load_config(scenario: str, overrides: list[str] | None = None) -> Config:
     meta = raw.setdefault("scenario", {})
     if isinstance(meta, dict) and "name" not in meta:  # else _build says "expected a table"
         meta["name"] = Path(scenario).stem
-    return config_from_dict(raw, src)
+    cfg = _build(Config, raw, src, "")  # every given key's type and range first
+    _check_required(raw, src)
+    validate_world(cfg, src)
+    return cfg
 
 
 def validate_world(cfg: Config, source: str) -> None:
@@ -205,6 +250,7 @@ def validate_world(cfg: Config, source: str) -> None:
             raise ConfigError(
                 source, f"world.obstacles[{i}].path.waypoints", [], "need at least one waypoint"
             )
+    _check_sizes(cfg, source)
     world = World(cfg.world)
     r = cfg.robot.radius
     sx, sy, _ = w.start
@@ -214,7 +260,10 @@ def validate_world(cfg: Config, source: str) -> None:
         ("target", "world.target.position", (tx, ty)),
     ):
         if not (xmin < px < xmax and ymin < py < ymax):
-            raise ConfigError(source, key, [px, py], f"the {label} must lie inside world.bounds")
+            value = list(w.start) if label == "start" else [px, py]
+            raise ConfigError(
+                source, key, value, f"the {label} must lie inside world.bounds {list(w.bounds)}"
+            )
         clearance, idx = world.clearance((px, py), 0.0)
         if label == "start" and clearance < r:
             what = f"obstacle world.obstacles[{idx}]" if idx >= 0 else "the arena wall"
@@ -222,11 +271,69 @@ def validate_world(cfg: Config, source: str) -> None:
                 source,
                 key,
                 list(w.start),
-                f"the start is inside {what} (clearance {clearance:.3f} m < robot radius {r} m)",
+                f"the start is inside {what} (clearance {clearance:.4g} m < robot radius {r} m)",
             )
         if label == "target" and clearance < 0:
             what = f"obstacle world.obstacles[{idx}]" if idx >= 0 else "the arena wall"
             raise ConfigError(source, key, [px, py], f"the target is inside {what}")
+
+
+MAX_CELLS = 2001 * 2001  # nodes of any one grid: a 100 m square at 5 cm, ~100 MB of field
+MAX_STEPS = 1_000_000  # control steps of one run (scenario.time_limit / loop.control_period)
+
+
+def _check_sizes(cfg: Config, source: str) -> None:
+    """Values that size an allocation or a render: the arena in grid cells, the obstacles
+    against the arena, the run's control steps."""
+    w = cfg.world
+    xmin, xmax, ymin, ymax = w.bounds
+    width, height = xmax - xmin, ymax - ymin
+    grids = (
+        ("world.field_resolution", w.field_resolution),
+        ("planner.astar.resolution", cfg.planner.astar.resolution),
+        ("sensing.localization.resolution", cfg.sensing.localization.resolution),
+    )
+    for key, res in grids:
+        cells = (width / res + 1.0) * (height / res + 1.0)  # float: a huge arena is inf
+        if not cells <= MAX_CELLS:
+            raise ConfigError(
+                source,
+                "world.bounds",
+                list(w.bounds),
+                f"the arena is {width:.4g} m x {height:.4g} m, {cells:.3g} cells at {key} = "
+                f"{res} m; allowed: at most {MAX_CELLS} cells per grid (a 100 m square at 0.05 m)",
+            )
+    diag = math.hypot(width, height)
+    for i, ob in enumerate(w.obstacles):
+        sizes = [("radius", ob.radius)] if ob.shape == "circle" else [("size", max(ob.size))]
+        for name, v in sizes:
+            if v > diag:
+                raise ConfigError(
+                    source,
+                    f"world.obstacles[{i}].{name}",
+                    ob.radius if name == "radius" else list(ob.size),
+                    f"allowed: at most the arena's diagonal ({diag:.4g} m)",
+                )
+        points = [("center", ob.center)]
+        if ob.path is not None:
+            points += [(f"path.waypoints[{k}]", p) for k, p in enumerate(ob.path.waypoints)]
+        for name, (px, py) in points:
+            if not (xmin - diag <= px <= xmax + diag and ymin - diag <= py <= ymax + diag):
+                raise ConfigError(
+                    source,
+                    f"world.obstacles[{i}].{name}",
+                    [px, py],
+                    f"allowed: within the arena's diagonal ({diag:.4g} m) of world.bounds",
+                )
+    steps = cfg.scenario.time_limit / cfg.loop.control_period
+    if steps > MAX_STEPS:
+        raise ConfigError(
+            source,
+            "scenario.time_limit",
+            cfg.scenario.time_limit,
+            f"{steps:.3g} control steps of loop.control_period = {cfg.loop.control_period} s; "
+            f"allowed: at most {MAX_STEPS} steps per run",
+        )
 
 
 def config_to_dict(cfg: Any) -> Any:

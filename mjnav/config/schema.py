@@ -38,7 +38,9 @@ def _nested(cls: type, doc: str) -> Any:
 class ScenarioMeta:
     name: str = _f("custom", "scenario name, shown in listings and run records")
     description: str = _f("", "one line on what the scenario is")
-    time_limit: float = _f(60.0, "[s] the run stops (unsuccessfully) at this simulated time", gt=0)
+    time_limit: float = _f(
+        60.0, "[s] the run stops (unsuccessfully) at this simulated time", gt=0, le=86400
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -46,7 +48,7 @@ class PathConfig:
     """A waypoint path followed at constant speed (moving obstacles and targets)."""
 
     waypoints: tuple[tuple[float, float], ...] = _f((), "[m] (x, y) points, the first is t=0")
-    speed: float = _f(0.0, "[m/s] speed along the path", ge=0)
+    speed: float = _f(0.0, "[m/s] speed along the path", ge=0, le=100)
     mode: str = _f("pingpong", "what happens at the end", choices=("pingpong", "loop", "stop"))
 
 
@@ -211,7 +213,7 @@ class LidarConfig:
     min_range: float = _f(0.05, "[m] nearer surfaces give no return", ge=0)
     noise: float = _f(0.01, "[m] std of the Gaussian range noise (0: exact ranges)", ge=0)
     dropout: float = _f(0.01, "[-] probability that a beam gives no return", ge=0, lt=1)
-    rate: float = _f(10.0, "[1/s] scans per second (a scan is held between updates)", gt=0)
+    rate: float = _f(10.0, "[1/s] scans per second (a scan is held between updates)", gt=0, le=1000)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -219,7 +221,7 @@ class LocalizationConfig:
     """The AMCL-style particle filter (mjnav/sensing/particle_filter.py) and scan obstacles."""
 
     resolution: float = _f(0.05, "[m] cell size of the static occupancy grid", gt=0, le=0.5)
-    particles_min: int = _f(200, "[-] fewest particles KLD sampling may keep", ge=10)
+    particles_min: int = _f(200, "[-] fewest particles KLD sampling may keep", ge=10, le=100000)
     particles_max: int = _f(2000, "[-] most particles KLD sampling may keep", ge=10, le=100000)
     kld_err: float = _f(0.02, "[-] KLD sampling bound epsilon", gt=0, lt=1)
     kld_z: float = _f(2.33, "[-] upper standard normal quantile of KLD sampling (0.99)", gt=0)
@@ -233,7 +235,9 @@ class LocalizationConfig:
         length=4,
         ge=0,
     )
-    beams: int = _f(60, "[-] beams of the scan the filter weighs (evenly subsampled)", ge=1)
+    beams: int = _f(
+        60, "[-] beams of the scan the filter weighs (evenly subsampled)", ge=1, le=4096
+    )
     z_hit: float = _f(0.95, "[-] weight of the Gaussian hit term (likelihood field)", ge=0, le=1)
     z_rand: float = _f(0.05, "[-] weight of the uniform random term", ge=0, le=1)
     sigma_hit: float = _f(0.05, "[m] std of the hit term", gt=0)
@@ -384,7 +388,7 @@ class RFNNConfig:
         0.2, "[m] wanted gap between the footprint and an obstacle surface", ge=0
     )
     terminal_radius: float = _f(0.2, "[m] a plan ends this close to the target", gt=0)
-    max_steps: int = _f(600, "longest plan [steps]", ge=1)
+    max_steps: int = _f(600, "longest plan [steps]", ge=1, le=20000)
     time_budget: float = _f(0.5, "[s] t of eq. 17: a plan taking longer is a failure", gt=0)
     predict_moving: float = _f(
         3.0,
@@ -461,7 +465,7 @@ class OptiConfig:
     predict_moving: bool = _f(
         True, "extrapolate moving obstacles at their sensed velocity over the plan"
     )
-    max_iter: int = _f(3000, "[-] ipopt iteration limit", ge=1)
+    max_iter: int = _f(3000, "[-] ipopt iteration limit", ge=1, le=100000)
     tolerance: float = _f(1e-6, "[-] ipopt tol", gt=0)
     max_cpu_time: float = _f(0.0, "[s] ipopt time limit (0: none)", ge=0)
     violation_tol: float = _f(
@@ -496,7 +500,7 @@ class PIDConfig:
 class NMPCConfig:
     """Tube NMPC of eqs. 20-25 (section 3.2.1); the conventions are in mjnav/control/nmpc.py."""
 
-    horizon: int = _f(20, "[steps] N, the prediction horizon", ge=1)
+    horizon: int = _f(20, "[steps] N, the prediction horizon", ge=1, le=200)
     dt: float = _f(0.0, "[s] NMPC step; 0: the control period", ge=0)
     solver: str = _f(
         "auto",
@@ -531,6 +535,7 @@ class NMPCConfig:
         "[-] nearest obstacles taken as circle constraints (0: none): with static = field the "
         "moving and scan-detected ones, else every obstacle",
         ge=0,
+        le=64,
     )
     obstacle_margin: float = _f(
         0.02, "[m] clearance always kept beyond the robot radius (the hard floor)", ge=0
@@ -557,7 +562,7 @@ class NMPCConfig:
         "tracker then keeps no distance from them at all (only the plan's clearance does)",
         choices=("skip", "bounding_circle"),
     )
-    max_iter: int = _f(50, "[-] solver iteration limit per step", ge=1)
+    max_iter: int = _f(50, "[-] solver iteration limit per step", ge=1, le=10000)
     tolerance: float = _f(1e-5, "[-] solver convergence tolerance (fatrop and ipopt ``tol``)", gt=0)
     max_cpu_time: float = _f(
         0.0, "[s] ipopt's time limit per step (0: none; fatrop has none, max_iter caps it)", ge=0
@@ -582,7 +587,7 @@ class LearningConfig:
     """PD-type iterative learning of the disturbance (eqs. 26-33); see mjnav/control/ilc.py."""
 
     enabled: bool = _f(True, "learn the disturbance and add the estimate to the NMPC model")
-    window: int = _f(10, "[steps] k, the length of the moving window (Fig. 4)", ge=2)
+    window: int = _f(10, "[steps] k, the length of the moving window (Fig. 4)", ge=2, le=1000)
     lambda_f: float = _f(1.0, "[-] forgetting factor of eq. 30 (Table 1: 0.9)", ge=0, le=1)
     lambda_p: float = _f(0.002, "[-] proportional gain of eq. 30 (Table 1: 0.1)", ge=0)
     lambda_d: float = _f(0.15, "[-] derivative gain of eq. 30 (Table 1: 3)", ge=0)
@@ -654,7 +659,9 @@ class LoopConfig:
         "brake as soon as the robot is within beta, instead of "
         "when the current plan ends within beta (Algorithm 1)",
     )
-    max_plan_failures: int = _f(20, "consecutive failed plans before the run gives up", ge=1)
+    max_plan_failures: int = _f(
+        20, "consecutive failed plans before the run gives up", ge=1, le=100000
+    )
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -42,7 +42,7 @@ from mjnav.sim import mujoco
 from mjnav.sim.world_model import WorldModel, build_world, robot_name
 from mjnav.types import PlantState
 
-SOURCE = "plant.kind = mujoco"
+_SOURCE = "plant.kind = mujoco"
 _TOL = 1e-9
 
 
@@ -51,24 +51,28 @@ def _whole_multiple(value: float, period: float) -> int:
     return n if n >= 1 and abs(n * period - value) <= _TOL * max(1.0, value) else 0
 
 
-def check_config(cfg: Config, wm: WorldModel | None = None) -> WorldModel:
-    """Reject a configuration the MuJoCo vehicle cannot run, with the key that is wrong.
+def check_config(
+    cfg: Config, wm: WorldModel | None = None, source: str | None = None
+) -> WorldModel:
+    """Reject a configuration the MuJoCo vehicle cannot run, with the key that is wrong;
+    ``source`` names the scenario in the message.
 
     Returns the compiled world (built here when not given).
     """
+    where = f"{source} (plant.kind = {cfg.plant.kind})" if source else _SOURCE
     mj = cfg.plant.mujoco
     wm = wm or build_world(cfg)
     ts = float(wm.model.opt.timestep)
     if not _whole_multiple(mj.wheel_loop_period, ts):
         raise ConfigError(
-            SOURCE,
+            where,
             "plant.mujoco.wheel_loop_period",
             mj.wheel_loop_period,
             f"must be a whole multiple of the physics timestep {ts} s",
         )
     if not _whole_multiple(cfg.loop.control_period, mj.wheel_loop_period):
         raise ConfigError(
-            SOURCE,
+            where,
             "loop.control_period",
             cfg.loop.control_period,
             "the MuJoCo vehicle needs a whole multiple of its wheel-loop period "
@@ -80,7 +84,7 @@ def check_config(cfg: Config, wm: WorldModel | None = None) -> WorldModel:
     ):
         if abs(ours - model_value) > 1e-6:
             raise ConfigError(
-                SOURCE,
+                where,
                 key,
                 ours,
                 f"the MuJoCo diffbot has {model_value:g} m ({what}, models/diffbot); allowed: "

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import shutil
 import sys
 import time
 from collections.abc import Callable
@@ -11,8 +12,8 @@ from typing import Any
 
 import mjnav
 from mjnav.build import build_navigator, check_available
-from mjnav.config import Config, load_config
-from mjnav.errors import UserError
+from mjnav.config import Config, load_config, scenario_source
+from mjnav.errors import UserError, short
 from mjnav.loop import Episode, run_episode
 from mjnav.metrics import aggregate, run_metrics
 from mjnav.record import RunRecord, write_json
@@ -164,6 +165,58 @@ def video_wanted(flag: bool | None, plant: str) -> bool:
     return False
 
 
+SEED_MAX = 2**32 - 1  # numpy's SeedSequence takes any non-negative integer; a run dir's name too
+SEEDS_MAX = 100_000
+
+
+def check_seeds(first: int, count: int | None) -> None:
+    """``--seed`` and ``--seeds``: a seed from 0 to `SEED_MAX`, at most `SEEDS_MAX` of them."""
+    if not 0 <= first <= SEED_MAX:
+        raise UserError(f"--seed {short(first)}: allowed: an integer from 0 to {SEED_MAX}")
+    if count is None:
+        return
+    if not 1 <= count <= SEEDS_MAX:
+        raise UserError(f"--seeds {short(count)}: allowed: an integer from 1 to {SEEDS_MAX}")
+    if first + count - 1 > SEED_MAX:
+        raise UserError(
+            f"--seed {first} --seeds {count}: the last seed {first + count - 1} is above {SEED_MAX}"
+        )
+
+
+RUN_OUTPUTS = ("summary.json", "seed-*", "*.png", "*.mp4", "*.avi")  # what `run_seeds` writes
+
+
+def prepare_out(out: Path, overwrite: bool) -> Path:
+    """``--out`` of ``mjnav run``: a new or empty directory, or an earlier run's with
+    ``--overwrite`` (its records, plots and videos removed first, so nothing stale stays beside
+    the new ones). Anything else is refused with one line."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: exists and is not a directory")
+    if out.is_dir() and any(out.iterdir()):
+        earlier = sorted({p for pattern in RUN_OUTPUTS for p in out.glob(pattern)})
+        if not earlier:
+            raise UserError(
+                f"--out {out}: is not empty and holds no mjnav run; give a new or empty directory"
+            )
+        if not overwrite:
+            runs = sum(p.is_dir() for p in earlier)
+            raise UserError(
+                f"--out {out}: holds an earlier run ({runs} seed record(s)); give --overwrite to "
+                "replace it, or another --out"
+            )
+        for p in earlier:
+            shutil.rmtree(p) if p.is_dir() else p.unlink()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".mjnav-write-test"
+        probe.touch()
+        probe.unlink()
+    except OSError as exc:
+        raise UserError(f"--out {out}: cannot write there: {exc.strerror}") from None
+    return out
+
+
 def run_command(
     scenario: str,
     overrides: list[str],
@@ -173,14 +226,24 @@ def run_command(
     out: Path | None,
     plot: bool,
     video: bool | None,
+    overwrite: bool = False,
+    port: str | None = None,
 ) -> int:
-    """``mjnav run``: the runs with a progress bar on a terminal, then the metrics table."""
-    if seeds < 1:
-        raise UserError(f"--seeds {seeds}: need at least 1")
+    """``mjnav run``: the runs with a progress bar on a terminal, then the metrics table.
+    ``port``: the ``--port`` option (already among the overrides); only for the serial plant."""
+    check_seeds(first_seed, seeds)
     cfg = load_config(scenario, overrides)
-    check_available(cfg)
+    if port is not None and cfg.plant.kind != "serial":
+        raise UserError(f"--port {port}: applies to --plant serial only (the plant is "
+                        f"{cfg.plant.kind})")  # fmt: skip
+    if video and cfg.plant.kind != "mujoco":
+        raise UserError(
+            f"--video: needs --plant mujoco (the {cfg.plant.kind} plant has no scene to render)"
+        )
+    check_available(cfg, scenario_source(scenario))
     with_video = video_wanted(video, cfg.plant.kind)
     out = out or Path("runs") / f"{cfg.scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    out = prepare_out(out, overwrite)
     seed_list = list(range(first_seed, first_seed + seeds))
 
     from tqdm import tqdm
