@@ -70,7 +70,8 @@ def test_a_target_given_by_set_counts(capsys, tmp_path):
             "world.bounds=[-1e6,1e6,-1e6,1e6]",
             "<built-in paper-static>: world.bounds = [-1000000.0, 1000000.0, -1000000.0, "
             "1000000.0]: the arena is 2e+06 m x 2e+06 m, 1.6e+15 cells at "
-            "world.field_resolution = 0.05 m; allowed: at most 4004001 cells per grid (a 100 m square at 0.05 m)",
+            "world.field_resolution = 0.05 m; allowed: at most 4004001 cells per grid (a 100 m "
+            "square at 0.05 m)",
         ),
         (
             "world.bounds=[-1e300,1e300,-1e300,1e300]",
