@@ -245,11 +245,10 @@ def validate_world(cfg: Config, source: str) -> None:
     xmin, xmax, ymin, ymax = w.bounds
     if not (xmin < xmax and ymin < ymax):
         raise ConfigError(source, "world.bounds", list(w.bounds), "need xmin < xmax, ymin < ymax")
-    for i, ob in enumerate(w.obstacles):
-        if ob.path is not None and len(ob.path.waypoints) < 1:
-            raise ConfigError(
-                source, f"world.obstacles[{i}].path.waypoints", [], "need at least one waypoint"
-            )
+    paths = [(f"world.obstacles[{i}].path", ob.path) for i, ob in enumerate(w.obstacles)]
+    for key, path in [*paths, ("world.target.path", w.target.path)]:
+        if path is not None and len(path.waypoints) < 1:
+            raise ConfigError(source, f"{key}.waypoints", [], "need at least one waypoint")
     _check_sizes(cfg, source)
     world = World(cfg.world)
     r = cfg.robot.radius

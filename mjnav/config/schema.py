@@ -96,9 +96,11 @@ class WorldConfig:
 class RobotConfig:
     radius: float = _f(0.25, "[m] footprint radius used for collisions and inflation", gt=0)
     half_track: float = _f(0.2, "[m] b of eqs. 50-51 (Table 1)", gt=0)
-    wheel_speed_max: float = _f(1.0, "[m/s] limit on each wheel's rim speed |v_r|, |v_l|", gt=0)
-    v_max: float = _f(0.8, "[m/s] limit on the body linear speed", gt=0)
-    omega_max: float = _f(2.0, "[rad/s] limit on the body angular speed", gt=0)
+    wheel_speed_max: float = _f(
+        1.0, "[m/s] limit on each wheel's rim speed |v_r|, |v_l|", ge=0.01, le=20
+    )
+    v_max: float = _f(0.8, "[m/s] limit on the body linear speed", ge=0.01, le=20)
+    omega_max: float = _f(2.0, "[rad/s] limit on the body angular speed", ge=0.01, le=50)
     safety_margin: float = _f(
         0.05,
         "[m] planners and tracker keep the footprint this far from every surface where they "
@@ -141,7 +143,9 @@ class MujocoConfig:
     be a whole number of wheel-loop periods.
     """
 
-    wheel_loop_period: float = _f(0.02, "[s] period of the vehicle's wheel-speed PI loop", gt=0)
+    wheel_loop_period: float = _f(
+        0.02, "[s] period of the vehicle's wheel-speed PI loop", ge=0.001, le=1.0
+    )
     kp: float = _f(
         0.5, "[N m s/rad] wheel PI proportional gain (torque per wheel-speed error)", ge=0
     )
@@ -306,7 +310,7 @@ class SensingConfig:
 class AStarConfig:
     resolution: float = _f(0.05, "[m] occupancy grid cell size", gt=0, le=1.0)
     clearance: float = _f(0.15, "[m] extra inflation beyond the robot radius", ge=0)
-    cruise_speed: float = _f(0.5, "[m/s] speed used to time the path", gt=0)
+    cruise_speed: float = _f(0.5, "[m/s] speed used to time the path", ge=0.01, le=20)
     smooth: bool = _f(True, "shortcut the grid path by line-of-sight")
     sweep_moving: float = _f(
         2.0,
@@ -377,8 +381,10 @@ class RFNNConfig:
     init_scale: float = _f(0.1, "std of the random initial weights", gt=0)
     p0: float = _f(1000.0, "initial EKF covariance P = p0 I", gt=0)
     q_ekf: float = _f(10.0, "EKF process noise Q = q_ekf I (eq. 15), keeps P from collapsing", ge=0)
-    speed: float = _f(0.6, "[m/s] reference speed of the progress observation", gt=0)
-    turn_rate: float = _f(1.5, "[rad/s] reference turn rate of the heading observations", gt=0)
+    speed: float = _f(0.6, "[m/s] reference speed of the progress observation", ge=0.01, le=20)
+    turn_rate: float = _f(
+        1.5, "[rad/s] reference turn rate of the heading observations", ge=0.01, le=50
+    )
     threat_distance: float = _f(
         1.2,
         "[m] an obstacle surface closer than this, ahead, brings in the obstacle constraint",
@@ -476,7 +482,7 @@ class OptiConfig:
 @dataclass(frozen=True, kw_only=True)
 class PlannerConfig:
     kind: str = _f("rfnn", "which planner", choices=choices("planner"))
-    dt: float = _f(0.2, "[s] time step of a plan", gt=0)
+    dt: float = _f(0.2, "[s] time step of a plan", ge=0.01, le=2.0)
     astar: AStarConfig = _nested(AStarConfig, "A* options")
     rfnn: RFNNConfig = _nested(RFNNConfig, "RFNN options")
     opti: OptiConfig = _nested(OptiConfig, "OPTI (numerical optimisation baseline) options")
@@ -501,7 +507,7 @@ class NMPCConfig:
     """Tube NMPC of eqs. 20-25 (section 3.2.1); the conventions are in mjnav/control/nmpc.py."""
 
     horizon: int = _f(20, "[steps] N, the prediction horizon", ge=1, le=200)
-    dt: float = _f(0.0, "[s] NMPC step; 0: the control period", ge=0)
+    dt: float = _f(0.0, "[s] NMPC step; 0: the control period", ge=0, le=1.0)
     solver: str = _f(
         "auto",
         "NLP solver; auto: fatrop if CasADi has it, else ipopt",
@@ -626,7 +632,7 @@ class TrackerConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class LoopConfig:
-    control_period: float = _f(0.1, "[s] period of the control loop", gt=0, le=1.0)
+    control_period: float = _f(0.1, "[s] period of the control loop", ge=0.001, le=1.0)
     beta: float = _f(0.5, "[m] brake radius around the target (Table 1)", gt=0)
     delta_bound: float = _f(0.5, "Delta_bound of eq. 19 (Table 1)", gt=0)
     q_delta_far: tuple[float, float, float, float] = _f(
