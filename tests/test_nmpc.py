@@ -431,3 +431,33 @@ def test_without_the_field_the_tracker_skipping_boxes_runs_into_it():
     """What ``static = circles, boxes = skip`` gives up (its help says so)."""
     _, gap, _ = _box_pass(NMPCConfig(static="circles", boxes="skip"))
     assert gap.min() < -0.1  # the footprint cut into the box
+
+
+def test_a_robot_pushed_inside_the_hard_floor_moves_off_instead_of_stopping():
+    """Footprint 0.01 m from a box face, inside the 0.02 m hard floor (a disturbance put it
+    there): every stage of the problem would be infeasible and the tracker would stop there for
+    good; the floor is lowered to what the robot has, and the soft margin draws it off."""
+    from mjnav.maps import DistanceField
+
+    box = Shape("box", 1.0, 0.76, hx=1.5, hy=0.5)  # lower face at y = 0.26, x from -0.5
+    bounds = (-1.0, 5.0, -2.0, 2.0)
+    world = World(
+        load_config(
+            "paper-static",
+            ["world.bounds=[-1.0, 5.0, -2.0, 2.0]",
+             'world.obstacles=[{shape="box", center=[1.0, 0.76], size=[3.0, 1.0]}]',
+             "world.target.position=[4.0, -0.3]"],
+        ).world
+    )  # fmt: skip
+    field = DistanceField.from_shapes(bounds, (box,), 0.05)
+    tracker = NMPCTracker(NMPCConfig(), NO_LEARNING, ROBOT, DT, field=field)
+    out = drive(tracker, straight_plan(speed=0.4, steps=100, y=-0.05), 30, world=world)
+    first = out[0][0]
+    assert first.info["rung"] == "solution" and not first.brake
+    assert [e["event"] for e in first.events] == ["nmpc_floor_lowered"]
+    assert first.events[0]["deficit_m"] == pytest.approx(0.02 + 0.002 - 0.01, abs=0.002)
+    poses = np.array([s.pose for _, s in out])
+    gap = box.signed_distance(poses[:, 0], poses[:, 1]) - ROBOT.radius
+    assert all(c.info["rung"] == "solution" for c, _ in out)
+    assert gap[-1] >= ROBOT.safety_margin - 0.01  # off the face, at the margin
+    assert poses[-1, 0] > 1.0  # and on its way

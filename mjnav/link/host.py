@@ -29,7 +29,13 @@ import numpy as np
 from mjnav.config import SerialConfig
 from mjnav.link import protocol as p
 from mjnav.link.framelog import FrameLog
-from mjnav.link.timing import PERIOD, WARMUP, period_stats, realtime_priority
+from mjnav.link.timing import (
+    PERIOD,
+    WARMUP,
+    exit_with_parent,
+    period_stats,
+    realtime_priority,
+)
 
 BACKOFF = (0.1, 2.0)  # [s] first and largest reconnection delay
 DECODE_GUARD = 0.005  # [s] bytes read closer than this to a send deadline wait until after it
@@ -246,9 +252,10 @@ class LinkIO:
         }
 
 
-def run_link(url: str, sc: SerialConfig, setpoint, reset, stop, out) -> None:
-    """Entry point of the link process (multiprocessing, spawn)."""
+def run_link(url: str, sc: SerialConfig, setpoint, reset, stop, out, parent: int) -> None:
+    """Entry point of the link process (multiprocessing, spawn); it dies with ``parent``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C: the parent stops us (zero command)
+    tie = exit_with_parent(parent)
     io = LinkIO(url, sc, setpoint, reset, stop, out)
-    io.event("link_priority", granted=realtime_priority())
+    io.event("link_priority", granted=realtime_priority(), parent_tie=tie)
     io.run()

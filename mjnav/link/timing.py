@@ -1,10 +1,14 @@
 """Timing shared by both ends of the serial link (docs/protocol.md): the 50 Hz period, the
-watchdog, the period statistics of a send or arrival log, real-time scheduling."""
+watchdog, the period statistics of a send or arrival log, real-time scheduling, and the tie of
+a child process (link, emulator, sweep worker) to the life of its parent."""
 
 from __future__ import annotations
 
+import ctypes
 import math
 import os
+import signal
+import sys
 
 import numpy as np
 
@@ -44,3 +48,31 @@ def realtime_priority() -> str:
         return "nice -10"
     except OSError:
         return "normal"
+
+
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def exit_with_parent(parent: int, *, quiet: bool = True) -> str:
+    """Tie this (child) process to ``parent``: the kernel sends it SIGKILL the moment the parent
+    dies, for any reason, SIGKILL included (Linux ``prctl(PR_SET_PDEATHSIG)``); elsewhere, and
+    as a second line, callers also poll ``os.getppid()``. If the parent is already gone, exit
+    now. ``quiet``: point the inherited stdout and stderr at /dev/null, so that a reader of the
+    parent's output sees its end when the parent ends (the parent's records are on disk).
+    Returns how the tie was made ("pdeathsig" or "poll")."""
+    how = "poll"
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            if libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0:
+                how = "pdeathsig"
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent:  # died before the tie was made
+        os._exit(1)
+    if quiet:
+        null = os.open(os.devnull, os.O_WRONLY)
+        for fd in (1, 2):
+            os.dup2(null, fd)
+        os.close(null)
+    return how

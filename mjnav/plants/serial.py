@@ -159,7 +159,7 @@ class SerialPlant(Plant):
         self._queue = ctx.Queue()
         self._proc = ctx.Process(
             target=run_link,
-            args=(url, sc, self._setpoint, self._reset, self._stop, self._queue),
+            args=(url, sc, self._setpoint, self._reset, self._stop, self._queue, os.getpid()),
             name="mjnav-link",
             daemon=True,
         )

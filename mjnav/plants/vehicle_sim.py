@@ -31,7 +31,15 @@ from mjnav.config import Config, config_from_dict, load_config
 from mjnav.errors import UserError
 from mjnav.link import protocol as p
 from mjnav.link.framelog import FrameLog
-from mjnav.link.timing import NOMINAL, PERIOD, WARMUP, WATCHDOG, period_stats, realtime_priority
+from mjnav.link.timing import (
+    NOMINAL,
+    PERIOD,
+    WARMUP,
+    WATCHDOG,
+    exit_with_parent,
+    period_stats,
+    realtime_priority,
+)
 from mjnav.sensing.remote import message_from_scan
 
 
@@ -373,6 +381,7 @@ def main(argv: list[str] | None = None) -> int:
         emu.fault_at = args.motor_fault_at
     if args.exit_with_parent:
         emu.parent = os.getppid()
+        exit_with_parent(emu.parent, quiet=False)  # its stdout: the pty name, read by the host
 
     def stop(*_: Any) -> None:
         emu.running = False

@@ -240,7 +240,10 @@ def _local_worker_init(parent: int) -> None:
     import threading
     import time
 
+    from mjnav.link.timing import exit_with_parent
+
     _worker_init()
+    exit_with_parent(parent, quiet=False)  # the kernel's tie; the poll below as a second line
 
     def watch() -> None:
         while os.getppid() == parent:

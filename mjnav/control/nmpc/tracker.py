@@ -54,6 +54,7 @@ from mjnav.types import Control, Plan, wrap_angle
 from mjnav.world import Shape
 
 GUESS_NEAR = 0.1  # [m] a warm start whose first state is farther from the pose is not trusted
+FLOOR_GAP = 0.002  # [m] a lowered hard floor stays this far below the robot's own clearance
 
 
 class Rung(StrEnum):
@@ -130,6 +131,7 @@ class NMPCTracker:
         self._braked = False  # the last period was a brake: no disturbance acted, skip it
         self.strict = strict()  # errors that are not the solver's raise (tests)
         self._moving: tuple[Sequence[Shape], np.ndarray | None] = ((), None)
+        self._floor_shift = 0.0  # [m] how far the surfaces were moved back (see _planes)
 
     def reset(self, plan: Plan) -> None:
         self._failures = 0
@@ -235,7 +237,10 @@ class NMPCTracker:
                 shapes, pose, self.cfg.obstacles, self._keep_out, self.cfg.boxes, vel
             )
         guess, warm = self._guess_vector(pose, t, z, v)
+        lowered = self._floor_shift > 0.0
         planes = self._planes(guess, pose, warm) if self.field is not None else None
+        if self._floor_shift > 0.0 and not lowered:
+            events.append({"event": "nmpc_floor_lowered", "deficit_m": self._floor_shift})
         p = self.problem.params(pose, self._u_prev, z, v, dist, obs, planes)
         sol = self.problem.solve(p, guess)
         info: dict[str, Any] = {
@@ -311,7 +316,12 @@ class NMPCTracker:
         p, the field gives the distance d to the nearest surface and its normal n; the surface
         point is p - d n, and the stage keeps ``n . x - (n . p - d)`` at least the margin.
         Without a warm start that still describes the robot's motion, every stage takes the
-        pose's own half-plane (a stale guess could put one across the robot)."""
+        pose's own half-plane (a stale guess could put one across the robot).
+
+        A robot already nearer a surface than the hard floor (pushed there by a disturbance)
+        would make every stage infeasible, the tracker would stop where it is, and stay there:
+        the surfaces are then moved back by the deficit (plus `FLOOR_GAP`), so that staying is
+        feasible and the soft margin draws the robot off; the shift is gone once it is clear."""
         lay = self.problem.layout
         n_st = self.problem.n
         if warm:
@@ -319,7 +329,11 @@ class NMPCTracker:
         else:
             pts = np.tile(np.asarray(pose, float)[:2], (n_st, 1))
         d, n = self.field.surface(pts[:, 0], pts[:, 1])  # the nearest shape's, or wall's
-        return np.column_stack([n, np.sum(n * pts, axis=1) - d])
+        here = float(
+            self.field.distance(np.asarray(pose[:1], float), np.asarray(pose[1:2], float))[0]
+        )
+        self._floor_shift = max(0.0, self.problem.hard + FLOOR_GAP - here)
+        return np.column_stack([n, np.sum(n * pts, axis=1) - d - self._floor_shift])
 
     def _space(self) -> str:
         return self.learner.cfg.space if self.learner is not None else "velocity"
