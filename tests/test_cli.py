@@ -57,7 +57,7 @@ def test_missing_file(capsys, tmp_path):
 def test_unknown_builtin(capsys):
     code, _, err = run_cli(capsys, "run", "paper-nowhere")
     assert code == 2
-    assert "paper-nowhere: no such built-in scenario; built-in: doorway, paper-dynamic" in err
+    assert "paper-nowhere: no such built-in scenario; built-in: crossing-traffic, doorway, paper-dynamic" in err
 
 
 def test_set_override_is_validated(capsys):
@@ -96,6 +96,7 @@ def test_scenarios_lists_one_line_each(capsys):
     assert code == 0
     lines = out.strip().splitlines()
     assert [ln.split()[0] for ln in lines] == [
+        "crossing-traffic",
         "doorway",
         "paper-dynamic",
         "paper-indoor",
