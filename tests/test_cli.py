@@ -57,7 +57,10 @@ def test_missing_file(capsys, tmp_path):
 def test_unknown_builtin(capsys):
     code, _, err = run_cli(capsys, "run", "paper-nowhere")
     assert code == 2
-    assert "paper-nowhere: no such built-in scenario; built-in: crossing-traffic, doorway, paper-dynamic" in err
+    assert (
+        "paper-nowhere: no such built-in scenario; built-in: crossing-traffic, doorway, "
+        "paper-dynamic" in err
+    )
 
 
 def test_set_override_is_validated(capsys):
