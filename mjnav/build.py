@@ -118,14 +118,14 @@ def build_navigator(cfg: Config, seed: int) -> Navigator:
             planner = RoutedPlanner(
                 planner, astar, cfg.planner.rfnn, cfg.robot, cfg.sensing.max_range
             )
-        fallback = astar
+        fallback = astar if cfg.loop.fallback == "astar" else None
     elif cfg.planner.kind == PlannerKind.OPTI:  # a failed OPTI plan falls back to A*, like rfnn
         from mjnav.planning.opti import OptiPlanner  # imports CasADi only when asked for
 
         planner = OptiPlanner(
             cfg.planner.opti, cfg.robot, cfg.planner.dt, cfg.sensing.max_range, astar
         )
-        fallback = astar
+        fallback = astar if cfg.loop.fallback == "astar" else None
     if cfg.tracker.kind == TrackerKind.NMPC:
         tracker = NMPCTracker(
             cfg.tracker.nmpc, cfg.tracker.learning, cfg.robot, dt, obstacles=obstacles, field=field

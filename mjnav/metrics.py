@@ -97,6 +97,11 @@ def _tracking_errors(ep: Episode) -> np.ndarray:
     return np.hypot(poses[:, 0] - refs[:, 0], poses[:, 1] - refs[:, 1])
 
 
+def own_planner_success(runs: list[dict[str, Any]]) -> float:
+    """The share of runs that succeeded with every plan made by the configured planner."""
+    return float(np.mean([bool(r["success"]) and not r.get("fallback_plans", 0) for r in runs]))
+
+
 def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
     """``success_rate`` and the mean of every numeric run key (booleans excluded)."""
     if not runs:
@@ -104,6 +109,10 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {
         "runs": len(runs),
         "success_rate": float(np.mean([r["success"] for r in runs])),
+        # the runs the configured planner carried alone: a success with a fallback's plan in it
+        # is the navigator's, not the planner's (say who did the work)
+        "success_rate_own_planner": own_planner_success(runs),
+        "runs_with_fallback": sum(int(r.get("fallback_plans", 0)) > 0 for r in runs),
     }
     for key, val in runs[0].items():
         if key == "seed" or isinstance(val, bool) or not isinstance(val, int | float):

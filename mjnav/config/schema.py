@@ -668,6 +668,12 @@ class LoopConfig:
     max_plan_failures: int = _f(
         20, "consecutive failed plans before the run gives up", ge=1, le=100000
     )
+    fallback: str = _f(
+        "astar",
+        "what plans when the configured planner (rfnn, opti) fails: 'astar', or 'none' so that a "
+        "run measures the planner alone (its failures end the run as plan_failed)",
+        choices=("astar", "none"),
+    )
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -26,6 +26,7 @@ import numpy as np
 from mjnav.build import check_available
 from mjnav.config import Config, config_to_dict, load_config
 from mjnav.loop import Episode
+from mjnav.metrics import own_planner_success
 from mjnav.record import write_json
 from mjnav.study.batch import run_seeds, summary_header
 from mjnav.study.plotting import draw_shape
@@ -113,6 +114,8 @@ def mean_row(label: str, runs: list[dict[str, Any]], keys: tuple[str, ...]) -> d
     """A table row: the label, the run count, the success rate and the mean of each key."""
     row: dict[str, Any] = {"row": label, "runs": len(runs)}
     row["success_rate"] = float(np.mean([r["success"] for r in runs])) if runs else None
+    row["success_rate_own_planner"] = own_planner_success(runs) if runs else None
+    row["fallback_plans"] = mean(runs, "fallback_plans")
     for k in keys:
         row[k] = mean(runs, k)
     return row

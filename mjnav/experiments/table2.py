@@ -33,6 +33,8 @@ T2_COLUMNS = (
     ("source", "source", "{}"),
     ("runs", "runs", "{}"),
     ("success_rate", "success", "{:.2f}"),
+    ("success_rate_own_planner", "success, own planner", "{:.2f}"),
+    ("fallback_plans", "fallback plans", "{:.1f}"),
     ("prediction_cost_s", "prediction cost [s]", "{:.3f}"),
     ("plan_steps", "plan steps", "{:.1f}"),
     ("steps", "control steps", "{:.1f}"),

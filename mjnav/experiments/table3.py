@@ -30,6 +30,8 @@ T3_COLUMNS = (
     ("source", "source", "{}"),
     ("runs", "runs", "{}"),
     ("success_rate", "success", "{:.2f}"),
+    ("success_rate_own_planner", "success, own planner", "{:.2f}"),
+    ("fallback_plans", "fallback plans", "{:.1f}"),
     ("path_length_m", "distance [m]", "{:.3f}"),
     ("steps", "control steps", "{:.1f}"),
     ("plan_steps", "plan steps", "{:.1f}"),

@@ -143,7 +143,9 @@ def run_table4(
     ]
     agg = summary["aggregate"]
     md += [
-        f"Over {len(seeds)} seed(s): success {agg.get('success_rate', 0):.2f}, plans per run "
+        f"Over {len(seeds)} seed(s): success {agg.get('success_rate', 0):.2f} (with every plan "
+        f"by the configured planner: {agg.get('success_rate_own_planner', 0):.2f}; plans by "
+        f"the fallback per run {cell(agg.get('fallback_plans_mean'), '{:.1f}')}), plans per run "
         f"{cell(agg.get('plans_mean'), '{:.1f}')} (paper: 6), distance "
         f"{cell(agg.get('path_length_m_mean'), '{:.2f}')} m, terminal error "
         f"{cell(agg.get('terminal_error_m_mean'), '{:.3f}')} m.",

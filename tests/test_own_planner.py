@@ -1,0 +1,42 @@
+"""M13: a success the fallback carried is not the planner's. With the RFNN's EKF disabled (no
+initial covariance, no process noise: the random weights of eq. 42 never learn) the RFNN cannot
+plan; with the A* fallback the run still reaches, and says A* did it; with `loop.fallback =
+none` it ends as plan_failed."""
+
+from __future__ import annotations
+
+import json
+
+from mjnav.cli import main
+
+NO_EKF = ["--set", "planner.rfnn.p0=1e-12", "--set", "planner.rfnn.q_ekf=0"]
+BASE = ["run", "paper-static", "--plant", "kinematic", "--no-plot", *NO_EKF]
+
+
+def _summary(out) -> dict:
+    return json.loads((out / "summary.json").read_text())
+
+
+def test_without_the_ekf_the_fallback_carries_the_run_and_says_so(capsys, tmp_path):
+    assert main([*BASE, "--out", str(tmp_path / "o")]) == 0
+    capsys.readouterr()
+    s = _summary(tmp_path / "o")
+    run, agg = s["runs"][0], s["aggregate"]
+    assert run["success"] and run["plans_by"] == {"astar": run["plans"]}
+    assert run["fallback_plans"] == run["plans"] >= 1
+    assert agg["success_rate"] == 1.0
+    assert agg["success_rate_own_planner"] == 0.0 and agg["runs_with_fallback"] == 1
+
+
+def test_with_no_fallback_the_planner_alone_fails(capsys, tmp_path):
+    argv = [*BASE, "--set", 'loop.fallback="none"', "--out", str(tmp_path / "o")]
+    assert main(argv) == 0
+    capsys.readouterr()
+    s = _summary(tmp_path / "o")
+    run = s["runs"][0]
+    assert run["outcome"] == "plan_failed" and not run["success"]
+    assert run["plans"] == 0 and run["fallback_plans"] == 0
+    events = [json.loads(line) for line in (tmp_path / "o" / "seed-0" / "events.jsonl").open()]
+    kinds = [e["event"] for e in events]
+    assert "fallback" not in kinds and kinds.count("plan_failure") == 20  # max_plan_failures
+    assert s["aggregate"]["success_rate_own_planner"] == 0.0
