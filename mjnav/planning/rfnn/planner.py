@@ -56,6 +56,27 @@ A plan's first step trains the initial weights (eq. 42) with ``first_updates`` E
 command at about half the reference speed, and a plan renewed every second would start slow
 every second.
 
+Two constants of the EKF and the moving horizon
+-----------------------------------------------
+``q_ekf`` is eq. 15's Q = q_ekf I, added to the covariance at every update. Without it P only
+shrinks (every update takes information away) and the weights stop following the context a
+few steps into a rollout; with P's start also near zero the EKF does nothing at all
+(``p0 = 1e-12, q_ekf = 0``: the RFNN cannot plan, `tests/test_own_planner.py`). Its value 10
+dates from the product firing of eq. 7, where smaller values let paper-static's rollouts
+collide; with the normalised firing of M11 the value hardly matters there: q_ekf = 0.1, 1, 3,
+10 and 30 each reach paper-static in 3 of 3 seeds with one plan of 8 clear starts and 184-186
+control steps (``mjnav run paper-static --plant kinematic --seeds 3 --set
+planner.rfnn.q_ekf=Q --set 'loop.fallback="none"' --set 'planner.rfnn.route="none"'``). 10 is
+kept so that the tables stay comparable across versions.
+
+Eq. 17 asks that a plan take less time than the interval it plans for. That interval is not
+fixed here (a plan lasts until Delta leaves its bound, it is blocked, renewed or runs out), so
+the bound is a fixed budget, ``time_budget`` (0.5 s, five control periods at 10 Hz): a plan that
+takes longer is a `PlannerTimedOut` failure and the loop's fallback plans. An adaptive bound
+would need a forecast of the time to the next replan (e.g. the previous plans' lifetimes, or
+the time to the renewal point of the route layer) and a planner that can stop early with the
+best rollout so far; neither is built. Plans take 5-30 ms on the scenes here, far inside it.
+
 The Jacobian ``O = d o / d a`` is analytic by the chain rule of eq. 38,
 ``(d o / d z_{k+1}) (d z_{k+1} / d v_k) (d v_k / d a)``, with the distances, bearings and
 their gradients of ``geometry.py``; tests check it against finite differences.
