@@ -211,12 +211,26 @@ def test_table5_writes_both_columns_with_paper_values(tmp_path):
     sim = rows[("simulation (MuJoCo)", "mjnav")]
     link = rows[("over the serial link", "mjnav")]
     assert sim["host_period_mean_ms"] is None  # no link in simulation
-    assert link["host_period_mean_ms"] == pytest.approx(20.0, abs=1.0)  # met on average
-    assert link["host_period_p99_jitter_ms"] < HALF_PERIOD_MS
+    assert link["host_period_mean_ms"] > 0  # measured (its figure: the realtime tests)
     assert link["sim_time_s"] == pytest.approx(2.0, abs=0.11)
-    assert rows[("over the serial link", "paper")]["computation_s"] == 0.539
+    paper_sim, paper_link = (
+        rows[("simulation (MuJoCo)", "paper")],
+        rows[("over the serial link", "paper")],
+    )
+    assert [paper_sim[k] for k in ("predicted_distance_m", "path_length_m", "plan_steps")] == [
+        15.186,
+        15.606,
+        153,
+    ]
+    assert paper_link["computation_s"] == 0.539 and paper_link["sim_time_s"] == 65
+    assert (
+        paper_sim["prediction_cost"] == "7.253 (6)" and paper_link["prediction_cost"] == "0.727 (2)"
+    )
+    assert sim["prediction_cost"] == f"{sim['prediction_cost_s']:.3f} ({sim['plans']:.0f})"
     md = (tmp_path / "table5.md").read_text()
-    assert "0.551" in md and "0.539" in md and "actual distance [m]" in md
+    for text in ("0.551", "0.539", "15.606", "7.577", "0.230", "0.156", "102.00", "65.00"):
+        assert text in md, text
+    assert "scenario paper-indoor" in md  # section 5.5's world, not paper-static
 
 
 @pytest.mark.slow

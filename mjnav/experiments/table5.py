@@ -1,10 +1,14 @@
 """``mjnav experiment table5``: simulation vs over the link (the paper's "hardware" column).
 
-The same scenario, planner (RFNN) and tracker (NMPC) run twice per seed: on the MuJoCo plant
-(simulated time, as fast as it computes) and on the MuJoCo vehicle behind the 50 Hz serial
-link (`mjnav vehicle-sim` on a pty, real time). The paper reports only the average
-computation cost per step for both columns (0.551 s and 0.539 s, Matlab on a 2.3 GHz i5);
-its other Table 5 values are not in our notes and show as "-".
+The paper's Table 5 compares the run of its section 5.5 (the indoor world of Fig. 18, two
+tracked robots crossing, in simulation) with the same world on its vehicle. Here the same
+scenario (default ``paper-indoor``, our reconstruction of Fig. 18), planner (RFNN) and tracker
+(NMPC) run twice per seed: on the MuJoCo plant (simulated time, as fast as it computes) and on
+the MuJoCo vehicle behind the 50 Hz serial link (`mjnav vehicle-sim` on a pty, real time), the
+paper's 14 values beside them: predicted and actual distance, predicted steps, the total
+prediction cost in seconds with the number of predictions in brackets, the average
+computation cost per step, the total time, the average tracking error (Matlab on a 2.3 GHz
+i5; ours on this machine). Predicted distance and steps are the first plan's, as in Table 2.
 """
 
 from __future__ import annotations
@@ -18,8 +22,7 @@ from mjnav.experiments import paper
 from mjnav.experiments.common import finish, header, markdown_table, mean, row_config, run_set
 
 DEFAULT_SEEDS = 1
-# the paper's average computation cost per step, beside ours (the rest of its Table 5: M13)
-PAPER_TABLE5 = {k: paper.row("table5", k, ("computation_s",)) for k in ("simulation", "link")}
+PAPER_TABLE5 = {k: paper.row("table5", k) for k in ("simulation", "link")}  # all 8 values
 
 KEYS = (
     "predicted_distance_m",
@@ -49,7 +52,7 @@ COLUMNS = (
     ("predicted_distance_m", "predicted distance [m]", "{:.3f}"),
     ("path_length_m", "actual distance [m]", "{:.3f}"),
     ("plan_steps", "predicted steps", "{:.1f}"),
-    ("plans", "total prediction cost [count]", "{:.1f}"),
+    ("prediction_cost", "total prediction cost [s] (count)", "{}"),
     ("computation_s", "average computation cost [s/step]", "{:.4f}"),
     ("sim_time_s", "total time [s]", "{:.2f}"),
     ("tracking_error_m", "average tracking error [m]", "{:.3f}"),
@@ -72,11 +75,19 @@ def _computation_s(run: dict[str, Any], ep) -> float | None:
     )
 
 
+def _cost_cell(total_s: float | None, count: float | None) -> str:
+    """The paper's "7.253(6)": total prediction cost [s] and, in brackets, how many."""
+    if total_s is None or count is None:
+        return "-"
+    n = f"{count:.0f}" if float(count).is_integer() else f"{count:.1f}"
+    return f"{total_s:.3f} ({n})"
+
+
 def run_table5(
     seeds: list[int],
     out: Path,
     *,
-    scenario: str = "paper-static",
+    scenario: str = "paper-indoor",
     overrides: list[str] | None = None,
     args_text: str = "",
 ) -> dict[str, Any]:
@@ -101,16 +112,27 @@ def run_table5(
                 run["rejects"] = run["link"]["crc_rejects"] + run["link"]["framing_rejects"]
         row: dict[str, Any] = {"row": labels[key], "source": "mjnav", "runs": len(runs)}
         row["success_rate"] = float(np.mean([r["success"] for r in runs]))
-        for k in (*KEYS, *LINK_KEYS, "rejects"):
+        for k in (*KEYS, *LINK_KEYS, "rejects", "plan_time_s_total"):
             row[k] = mean(runs, k)
+        row["prediction_cost_s"] = row.pop("plan_time_s_total")
+        row["prediction_cost"] = _cost_cell(row["prediction_cost_s"], row["plans"])
         rows.append(row)
-        rows.append({"row": labels[key], "source": "paper", **PAPER_TABLE5[key]})
+        ref = PAPER_TABLE5[key]
+        rows.append(
+            {
+                "row": labels[key],
+                "source": "paper",
+                **ref,
+                "prediction_cost": _cost_cell(ref["prediction_cost_s"], ref["plans"]),
+            }
+        )
         sets[key] = runs
     md = header("table5", cfgs["link"], seeds, args_text)
     md += [markdown_table(rows, COLUMNS), ""]
     md += [
-        "- total prediction cost is the number of predictions (plans) in the run; computation "
-        "cost is planning plus tracking wall time per control step; total time is the run's "
+        "- total prediction cost is the planners' wall time summed over the run's predictions, "
+        "their number in brackets (the paper's 7.253(6)); computation cost is planning plus "
+        "tracking wall time per control step; total time is the run's "
         "time (simulated for the MuJoCo column, the host's clock stepped by the control "
         "period over the link).",
         "- the link column's vehicle is the MuJoCo diffbot in `mjnav vehicle-sim` on a pty, run "
