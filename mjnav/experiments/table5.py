@@ -135,6 +135,14 @@ def run_table5(
         "tracking wall time per control step; total time is the run's "
         "time (simulated for the MuJoCo column, the host's clock stepped by the control "
         "period over the link).",
+        "- predicted distance and steps are the first plan's: with the route layer "
+        "(`planner.rfnn.route = \"grid\"`, the default) a plan reaches a sub-goal at most "
+        "`planner.rfnn.lookahead` ahead, so they are a stretch of the way; the paper's single "
+        "layer (`--set 'planner.rfnn.route=\"none\"'`) predicts the whole way, as its Table 5 "
+        "does.",
+        "- the link column runs in real time: on a busy machine the 50 Hz link misses "
+        "deadlines (its host period and p99 jitter are in the row) and the run suffers; the "
+        "simulation column does not.",
         "- the link column's vehicle is the MuJoCo diffbot in `mjnav vehicle-sim` on a pty, run "
         "in real time; its pose in the record is the emulator's simulation-only SimTruth "
         "(docs/protocol.md), the navigator's sensing is the same as in the other column.",
