@@ -136,7 +136,7 @@ def run_table5(
         "time (simulated for the MuJoCo column, the host's clock stepped by the control "
         "period over the link).",
         "- predicted distance and steps are the first plan's: with the route layer "
-        "(`planner.rfnn.route = \"grid\"`, the default) a plan reaches a sub-goal at most "
+        '(`planner.rfnn.route = "grid"`, the default) a plan reaches a sub-goal at most '
         "`planner.rfnn.lookahead` ahead, so they are a stretch of the way; the paper's single "
         "layer (`--set 'planner.rfnn.route=\"none\"'`) predicts the whole way, as its Table 5 "
         "does.",
