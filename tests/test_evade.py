@@ -78,3 +78,25 @@ def test_a_failing_tracker_evades_a_crossing_obstacle_and_stops_when_nothing_com
     else:
         assert set(rungs) == {"safe_stop"}
         np.testing.assert_array_equal(pose, np.zeros(3))  # it stood still
+
+
+def test_a_threatened_robot_evades_at_the_first_failure_not_on_the_stale_fallback():
+    """The solver fails once while a feasible earlier solution still has inputs left (the
+    fallback rung would apply them): with an obstacle coming at the robot the rung is evade
+    at that very step, not the fallback planned before the obstacle came."""
+    vel = UP
+
+    def obstacles(t):
+        return [replace(CROSSER, cy=CROSSER.cy + vel[0, 1] * t)]
+
+    tracker = NMPCTracker(NMPCConfig(), LearningConfig(enabled=False), ROBOT, DT,
+                          obstacles=obstacles)  # fmt: skip
+    plan = _hold_plan()
+    tracker.reset(plan)
+    first = tracker.track(np.zeros(3), 0.0, plan)
+    assert first.info["rung"] == "solution"  # a feasible solution, inputs for N steps
+    failed = replace(tracker._last, ok=False, success=False)
+    tracker.problem.solve = lambda p, guess: failed  # every later solve fails
+    c = tracker.track(np.zeros(3), DT, plan)
+    assert c.info["rung"] == "evade"
+    assert [e["event"] for e in c.events] == ["nmpc_evade"]

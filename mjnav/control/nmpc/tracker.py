@@ -275,10 +275,11 @@ class NMPCTracker:
                 "failures": self._failures,
                 "error": sol.error,
             }
-            out_of_way = None
-            if fallback is None or self._failures >= self.cfg.max_failures:
-                out_of_way = self._escape(pose)
-            if out_of_way is not None:  # stopping here would be in a moving obstacle's path
+            # a moving obstacle whose predicted path reaches a robot standing here: the fan's
+            # command that keeps farthest from it, rather than the stale fallback input (it was
+            # planned before the obstacle came) or a stop in its path
+            out_of_way = self._escape(pose)
+            if out_of_way is not None:
                 u, clear = out_of_way
                 replan = True
                 self._last = self._guess = None  # no solution describes this motion
