@@ -187,9 +187,10 @@ def test_interrupt_keeps_the_estimate_and_drops_the_window():
 
 # ------------------------------------------------------------------ closed loop (Fig. 10)
 
-SHORT = [
+SHORT = [  # the paper's navigator: RFNN plans (no fallback: a failed plan fails the test)
     'tracker.kind="nmpc"',
-    'planner.kind="astar"',
+    'planner.kind="rfnn"',
+    'loop.fallback="none"',
     'plant.kind="kinematic"',
     "world.obstacles=[]",
     "world.target.position=[4.0, 2.0]",

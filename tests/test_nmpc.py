@@ -321,17 +321,22 @@ def test_a_bug_raises_when_strict_and_is_a_safe_stop_otherwise(monkeypatch):
 # ------------------------------------------------------------------ closed loop
 
 
+PAPERS = ['planner.kind="rfnn"', 'loop.fallback="none"']  # the paper's planner, alone
+
+
 @pytest.mark.slow
 def test_paper_static_d1_closed_loop_and_metrics():
+    """The paper's navigator (RFNN plans, no fallback; tube NMPC with learning) under d1
+    against Table 3's "ours": tracking error 0.040 m, terminal error 0.251 m."""
     cfg = load_config(
-        "paper-static",
-        ['tracker.kind="nmpc"', 'disturbance.model="d1"', 'planner.kind="astar"', KIN],
+        "paper-static", ['tracker.kind="nmpc"', 'disturbance.model="d1"', *PAPERS, KIN]
     )
     runs = []
     for seed in range(3):
         ep = run_episode(cfg, build_navigator(cfg, seed))
         runs.append(run_metrics(cfg, ep, seed))
     assert all(r["success"] for r in runs)
+    assert all(r["plans_by"] == {"rfnn": r["plans"]} for r in runs)  # the RFNN made every plan
     assert np.mean([r["tracking_error_m"] for r in runs]) <= 0.040  # Table 3, "ours"
     assert np.mean([r["terminal_error_m"] for r in runs]) <= 0.25
     for r in runs:
@@ -351,14 +356,14 @@ def test_fifty_hertz_succeeds():
         "paper-static",
         [
             'tracker.kind="nmpc"',
-            'planner.kind="astar"',
+            *PAPERS,
             KIN,
             'disturbance.model="d1"',
             "loop.control_period=0.02",
         ],
     )
     m = run_metrics(cfg, run_episode(cfg, build_navigator(cfg, 0)), 0)
-    assert m["success"]
+    assert m["success"] and m["fallback_plans"] == 0
     assert m["tracking_error_m"] <= 0.040
 
 
