@@ -405,25 +405,17 @@ def _numba_against_numpy(cfg: Config, scene: Scene) -> None:
     nb_planner, np_planner = _pair(*args)
     nb, ref = nb_planner.rollout(pose, scene), np_planner.rollout(pose, scene)
     S = cfg.planner.rfnn.starts
-    agree = 0
+    # every start agrees, all the way (measured: at most 7e-13 over the 13 cases here); none is
+    # excluded (before M11 a start that chattered, bang-bang with r_k ~ 1e-4, could part at
+    # rounding level and the test let half the starts go)
     for s in range(S):
         d = _gap(nb, ref, s)
-        if d.max() <= 1e-8:
-            agree += 1
-            # every start runs in full, as in the reference
-            assert (nb.steps[s], nb.reached[s], nb.collided[s]) == (
-                ref.steps[s],
-                ref.reached[s],
-                ref.collided[s],
-            ), s
-            continue
-        # Otherwise the start went through a chattering stretch (bang-bang commands, r_k ~
-        # 1e-4) that amplifies rounding differences (LU vs Cholesky solve, summation order)
-        # ~10x per step: where the gap first passes 1e-8 it must have grown there gradually,
-        # not jumped from rounding level as a different branch of the logic would make it.
-        k = int(np.argmax(d > 1e-8))
-        assert k > 0 and d[k - 1] > 1e-11, (s, k, d[max(k - 3, 0) : k + 1])
-    assert agree >= S // 2
+        assert d.max() <= 1e-10, (s, int(np.argmax(d > 1e-10)), d.max())
+        assert (nb.steps[s], nb.reached[s], nb.collided[s]) == (
+            ref.steps[s],
+            ref.reached[s],
+            ref.collided[s],
+        ), s
     # the chosen plans (fresh planners, the same seed) are the same
     nb_planner, np_planner = _pair(*args)
     p_nb = _plan_or_failure(nb_planner, pose, scene)
