@@ -222,6 +222,22 @@ def run_bench(
             goal="plan_barn",
         )
     )
+    from mjnav.planning.route import RoutedPlanner  # M11: the RFNN toward the route's sub-goal
+
+    routed = RoutedPlanner(rf, astar, rf.cfg, barn.robot, barn.sensing.max_range)
+    plan_stats(routed, barn, 1)
+    rr = plan_stats(routed, barn, repeats)
+    rows.append(
+        bench_row(
+            "RFNN plan on the route (M11: A* route + sub-goal + RFNN), BARN-like",
+            "ms",
+            1e3 * rr["time"],
+            "A*",
+            a["ms"],
+            a["ms"] / (1e3 * rr["time"]),
+            goal="plan_barn",
+        )
+    )
     for name, cfg in (("paper-static", load_config("paper-static")), ("BARN-like", barn)):
         t = a if cfg is barn else astar_times(cfg, repeats)
         rows.append(
