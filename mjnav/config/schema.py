@@ -431,11 +431,11 @@ class RFNNConfig:
         choices=("threat", "nearest"),
     )
     first_updates: int = _f(
-        20,
+        10,
         "EKF updates before a plan's first step: the initial weights (eq. 42's random ones, or "
         "the warm start) trained to the plan's context before its first command, so that a "
-        "plan does not start slow (with 3, the first step of a plan in the open ran at 0.33 of "
-        "0.6 m/s; with 20 at 0.59)",
+        "plan does not start slow (the first step of a plan in the open: 0.33 of 0.6 m/s with "
+        "3, 0.55 with 10, 0.59 with 20; 20 lets doorway's plans graze the margin)",
         ge=1,
         le=100,
     )
