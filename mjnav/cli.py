@@ -188,8 +188,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["vehicle-sim"]:  # its own parser (mjnav/plants/vehicle_sim.py)
-        from mjnav.plants.vehicle_sim import main as vehicle_sim
-
+        try:
+            from mjnav.plants.vehicle_sim import main as vehicle_sim
+        except UserError as exc:  # e.g. MUJOCO_GL, checked when MuJoCo is imported
+            print(f"mjnav: error: {exc}", file=sys.stderr)
+            return 2
         return vehicle_sim(argv[1:])
     args = _parser().parse_args(argv)
     try:

@@ -231,3 +231,22 @@ def test_an_unknown_experiment_lists_the_experiments(capsys):
         "experiment nosuch: no such experiment; available: table2, table3, table4, all, plants, "
         "table5, barn"
     )
+
+
+@pytest.mark.parametrize("argv", [["run", "--no-plot"], ["vehicle-sim", "--pty"]])
+def test_an_environment_variable_mujoco_cannot_use(tmp_path, argv):
+    """MUJOCO_GL is read when MuJoCo is imported: a value MuJoCo refuses is one line, exit 2."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "MUJOCO_GL": "bogus"}
+    cmd = [sys.executable, "-m", "mjnav", *argv]
+    if argv[0] == "run":
+        cmd += ["--out", str(tmp_path / "o")]
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2
+    assert out.stderr == (
+        "mjnav: error: environment variable MUJOCO_GL = 'bogus': allowed: egl (mjnav's default "
+        "when unset), osmesa, glfw, glx, or disable\n"
+    )

@@ -12,7 +12,16 @@ from __future__ import annotations
 
 import os
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+from mjnav.errors import UserError
+
+# what mujoco.rendering accepts on Linux (it raises a RuntimeError at import for anything else)
+GL_BACKENDS = ("egl", "osmesa", "glfw", "glx", "disable", "disabled", "off", "false", "0")
+_gl = os.environ.setdefault("MUJOCO_GL", "egl")
+if _gl.lower().strip() not in (*GL_BACKENDS, "enable", "enabled", "on", "true", "1", ""):
+    raise UserError(
+        f"environment variable MUJOCO_GL = {_gl!r}: allowed: egl (mjnav's default when unset), "
+        "osmesa, glfw, glx, or disable"
+    )
 
 import mujoco  # after MUJOCO_GL on purpose
 
