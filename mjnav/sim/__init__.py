@@ -23,8 +23,8 @@ if _gl.lower().strip() not in (*GL_BACKENDS, "enable", "enabled", "on", "true", 
         "osmesa, glfw, glx, or disable"
     )
 
-import mujoco  # after MUJOCO_GL on purpose
+import mujoco  # noqa: E402  (after MUJOCO_GL on purpose)
 
-from mjnav.sim.assets import model_path
+from mjnav.sim.assets import model_path  # noqa: E402
 
 __all__ = ["model_path", "mujoco"]
