@@ -250,3 +250,19 @@ def test_an_environment_variable_mujoco_cannot_use(tmp_path, argv):
         "mjnav: error: environment variable MUJOCO_GL = 'bogus': allowed: egl (mjnav's default "
         "when unset), osmesa, glfw, glx, or disable\n"
     )
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (["--out", "README.md"], "--out README.md: exists and is not a directory"),
+        (["--out", "/proc/x"], "--out /proc/x: cannot write there: No such file or directory"),
+        (["--seed", "-5"], "--seed -5: allowed: an integer from 0 to 4294967295"),
+        (["--seeds", "0"], "--seeds 0: allowed: an integer from 1 to 100000"),
+    ],
+)
+def test_experiment_options_out_of_range(capsys, tmp_path, monkeypatch, argv, expected):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "README.md").write_text("mine\n")
+    assert _one_line(*_run(capsys, "experiment", "table2", *argv)) == expected
+    assert (tmp_path / "README.md").read_text() == "mine\n"

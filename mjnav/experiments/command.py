@@ -79,6 +79,11 @@ def main(args: argparse.Namespace) -> int:
         raise UserError(
             f"experiment {args.name}: no such experiment; available: {', '.join(EXPERIMENTS)}"
         )
+    from mjnav.study.batch import check_seeds, writable_dir
+
+    check_seeds(args.seed, args.seeds)
+    if args.out is not None:  # an experiment resumes or rewrites in an existing directory
+        writable_dir(args.out)
     if args.name == "plants":
         return _plants(args)
     if args.name == "table5":

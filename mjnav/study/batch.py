@@ -186,6 +186,21 @@ def check_seeds(first: int, count: int | None) -> None:
 RUN_OUTPUTS = ("summary.json", "seed-*", "*.png", "*.mp4", "*.avi")  # what `run_seeds` writes
 
 
+def writable_dir(out: Path) -> Path:
+    """``--out``: a directory that exists or can be made, and can be written; else one line."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: exists and is not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".mjnav-write-test"
+        probe.touch()
+        probe.unlink()
+    except OSError as exc:
+        raise UserError(f"--out {out}: cannot write there: {exc.strerror}") from None
+    return out
+
+
 def prepare_out(out: Path, overwrite: bool) -> Path:
     """``--out`` of ``mjnav run``: a new or empty directory, or an earlier run's with
     ``--overwrite`` (its records, plots and videos removed first, so nothing stale stays beside
@@ -207,14 +222,7 @@ def prepare_out(out: Path, overwrite: bool) -> Path:
             )
         for p in earlier:
             shutil.rmtree(p) if p.is_dir() else p.unlink()
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".mjnav-write-test"
-        probe.touch()
-        probe.unlink()
-    except OSError as exc:
-        raise UserError(f"--out {out}: cannot write there: {exc.strerror}") from None
-    return out
+    return writable_dir(out)
 
 
 def run_command(
