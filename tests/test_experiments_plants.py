@@ -37,4 +37,6 @@ def test_experiment_plants_writes_table_json_and_overlay(capsys, write_toml, tmp
 
 def test_experiment_plants_rejects_zero_seeds(capsys):
     assert main(["experiment", "plants", "--seeds", "0"]) == 2
-    assert capsys.readouterr().err == "mjnav: error: --seeds 0: need at least 1\n"
+    assert capsys.readouterr().err == (
+        "mjnav: error: --seeds 0: allowed: an integer from 1 to 100000\n"
+    )
