@@ -19,7 +19,10 @@ def _summary(out) -> dict:
 
 def test_without_the_ekf_the_fallback_carries_the_run_and_says_so(capsys, tmp_path):
     assert main([*BASE, "--out", str(tmp_path / "o")]) == 0
-    capsys.readouterr()
+    printed = capsys.readouterr().out
+    assert "success 1.00; with every plan by rfnn: 0.00 (1 of 1 run(s) needed the fallback)" in (
+        printed
+    )
     s = _summary(tmp_path / "o")
     run, agg = s["runs"][0], s["aggregate"]
     assert run["success"] and run["plans_by"] == {"astar": run["plans"]}

@@ -287,6 +287,13 @@ def run_command(
         f"disturbance={cfg.disturbance.model}"
     )
     print_table(summary)
+    agg = summary["aggregate"]
+    if cfg.planner.kind != "astar":  # say who did the work: a fallback's success is not ours
+        print(
+            f"success {agg['success_rate']:.2f}; with every plan by {cfg.planner.kind}: "
+            f"{agg['success_rate_own_planner']:.2f} ({agg['runs_with_fallback']} of "
+            f"{agg['runs']} run(s) needed the fallback)"
+        )
     videos = " with video" if with_video else ""
     print(f"wrote {out / 'summary.json'} and {len(seed_list)} run record(s){videos} under {out}")
     return 0
