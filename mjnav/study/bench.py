@@ -208,36 +208,17 @@ def run_bench(
     barn = barn_like_field(np.random.default_rng(0))
     rf, astar = planners(barn, 0)
     rf.cfg = dataclasses.replace(rf.cfg, time_budget=60.0)
-    plan_stats(rf, barn, 1)
-    r = plan_stats(rf, barn, repeats)
-    a = astar_times(barn, repeats)
-    rows.append(
-        bench_row(
-            f"RFNN plan, BARN-like ({len(barn.world.obstacles)} cylinders)",
-            "ms",
-            1e3 * r["time"],
-            "A*",
-            a["ms"],
-            a["ms"] / (1e3 * r["time"]),
-            goal="plan_barn",
-        )
-    )
     from mjnav.planning.route import RoutedPlanner  # M11: the RFNN toward the route's sub-goal
 
+    a = astar_times(barn, repeats)
     routed = RoutedPlanner(rf, astar, rf.cfg, barn.robot, barn.sensing.max_range)
-    plan_stats(routed, barn, 1)
-    rr = plan_stats(routed, barn, repeats)
-    rows.append(
-        bench_row(
-            "RFNN plan on the route (M11: A* route + sub-goal + RFNN), BARN-like",
-            "ms",
-            1e3 * rr["time"],
-            "A*",
-            a["ms"],
-            a["ms"] / (1e3 * rr["time"]),
-            goal="plan_barn",
-        )
-    )
+    for label, planner in (
+        (f"RFNN plan, BARN-like ({len(barn.world.obstacles)} cylinders)", rf),
+        ("RFNN plan on the route (M11: A* route + sub-goal + RFNN), BARN-like", routed),
+    ):
+        plan_stats(planner, barn, 1)  # compile and warm up
+        ms = 1e3 * plan_stats(planner, barn, repeats)["time"]
+        rows.append(bench_row(label, "ms", ms, "A*", a["ms"], a["ms"] / ms, goal="plan_barn"))
     for name, cfg in (("paper-static", load_config("paper-static")), ("BARN-like", barn)):
         t = a if cfg is barn else astar_times(cfg, repeats)
         rows.append(
