@@ -562,6 +562,13 @@ class NMPCConfig:
     predict_obstacles: bool = _f(
         True, "extrapolate moving obstacles along their velocity over the horizon"
     )
+    obstacle_speed_uncertainty: float = _f(
+        0.5,
+        "[-] the soft keep-out of a moving obstacle grows by this fraction of its speed times "
+        "the prediction's age (at most 0.2 m over the horizon), on top of robot.safety_margin",
+        ge=0,
+        le=10,
+    )
     boxes: str = _f(
         "bounding_circle",
         "box obstacles among the circle constraints: their bounding circle, or skip: the "

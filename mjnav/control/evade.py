@@ -4,7 +4,7 @@ When the tracker can no longer follow its plan (no feasible solution, the last o
 stopping is safe only if nothing is coming. `threatened` extrapolates the moving obstacles
 along their measured velocities over the horizon and asks whether one would reach a robot that
 stood still; if so, `escape` rolls out a fan of constant commands (eq. 52, within the body and
-wheel limits) and takes the one whose predicted footprint clearance, against the moving
+wheel limits, reached from the present command within the rate limits) and takes the one whose predicted footprint clearance, against the moving
 obstacles where they will be and the static world's distance field, stays largest over the
 horizon (ties: the smaller command change). Pure functions of arrays; every candidate is
 scored, nothing random.
@@ -70,11 +70,15 @@ def escape(
     dt: float,
     steps: int,
     field=None,
+    accel: tuple[float, float] | None = None,
 ) -> tuple[np.ndarray, float]:
     """(command [m/s, rad/s], its predicted least footprint clearance [m]) of the fan of
     constant commands rolled out over ``steps`` steps of ``dt``: the one that keeps farthest
     from the moving obstacles (moved along ``velocities``) and the static world (``field``, a
-    `mjnav.maps.DistanceField`, walls included; without it the obstacles' shapes only)."""
+    `mjnav.maps.DistanceField`, walls included; without it the obstacles' shapes only).
+    With ``accel`` = (linear [m/s^2], angular [rad/s^2]) rate limits the rollout's speeds
+    start at ``u_prev`` and reach each command within them (a robot moving fast cannot
+    reverse at once); without it they take the command at once."""
     vs = np.linspace(-robot.v_max, robot.v_max, SPEEDS)
     ws = np.linspace(-robot.omega_max, robot.omega_max, TURNS)
     v, w = (a.ravel() for a in np.meshgrid(vs, ws))
@@ -83,8 +87,14 @@ def escape(
     x, y, th = (np.full(len(v), float(c)) for c in pose[:3])
     path = np.empty((len(v), steps + 1, 2))
     path[:, 0] = np.column_stack([x, y])
-    for k in range(steps):  # eq. 52
-        x, y, th = x + dt * v * np.cos(th), y + dt * v * np.sin(th), th + dt * w
+    vk, wk = np.full(len(v), float(u_prev[0])), np.full(len(v), float(u_prev[1]))
+    for k in range(steps):  # eq. 52, the speeds reaching the command within the rate limits
+        if accel is None:
+            vk, wk = v, w
+        else:
+            vk = vk + np.clip(v - vk, -accel[0] * dt, accel[0] * dt)
+            wk = wk + np.clip(w - wk, -accel[1] * dt, accel[1] * dt)
+        x, y, th = x + dt * vk * np.cos(th), y + dt * vk * np.sin(th), th + dt * wk
         path[:, k + 1] = np.column_stack([x, y])
     times = dt * np.arange(steps + 1)
     vel = np.asarray(velocities, dtype=float).reshape(-1, 2)
@@ -93,5 +103,6 @@ def escape(
         clear = np.minimum(clear, field.distance(path[..., 0], path[..., 1]))
     least = clear.min(axis=1) - robot.radius
     change = np.hypot(v - u_prev[0], w - u_prev[1])
-    best = np.lexsort((change, -np.round(least, 3)))[0]  # largest clearance, then least change
+    # largest clearance (to the centimetre), then the least change of command
+    best = np.lexsort((change, -np.round(least, 2)))[0]
     return np.array([v[best], w[best]]), float(least[best])

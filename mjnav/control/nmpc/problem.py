@@ -8,9 +8,18 @@ Model (eq. 52 plus the estimate, eq. 26): with ``A(theta) = [[cos, 0], [sin, 0],
 ``w_hat_vel`` [m/s, rad/s] or ``w_hat_state`` [m/s, m/s, rad/s] is the learner's estimate
 (whichever space it learns in; the other is zero). The state is augmented with the previous
 input so that the acceleration bounds are stage-wise (fatrop's structure needs every
-constraint to touch one stage only). Each stage's controls carry a third entry, the slack s
-of the safety margin towards the static world (`mjnav.control.nmpc.tracker` says how its
-half-planes are made); J_min, the reported optimum, is eq. 22's cost without the slack's price.
+constraint to touch one stage only). Each stage's controls carry two slacks: s, of the safety
+margin towards the static world (`mjnav.control.nmpc.tracker` says how its half-planes are
+made), and s_o, of the margin towards the obstacle circles; J_min, the reported optimum, is
+eq. 22's cost without the slacks' price.
+
+Obstacle circles (cx, cy, R = radius + robot radius + obstacle_margin, velocity vx, vy) are
+extrapolated along their velocity to each stage k, and kept out twice: hard, ``|p_k - c_k| >=
+R``; soft, ``|p_k - c_k| >= R + (soft - hard) + g_k - s_o``, where ``g_k = min(rho |v| k dt,
+GROWTH_MAX)`` grows the keep-out with the prediction's age (``rho`` =
+``obstacle_speed_uncertainty``: the obstacle may be that fraction faster, slower or turned
+than measured). A robot passing in front of a mover thus keeps more room the later it passes;
+giving it up costs margin_weight, as the static margin does.
 
 Cost (eq. 22), Q:R = 25:15:1 on position error : linear-velocity deviation : angular-velocity
 deviation (section 5.2):
@@ -64,12 +73,13 @@ from mjnav.config import NMPCConfig, RobotConfig
 
 NX = 5  # [x, y, theta, v_prev, omega_prev]
 NU = 2  # [v, omega]
-NW = NU + 1  # a stage's controls: [v, omega, s], s the slack of the safety margin
+NW = NU + 2  # a stage's controls: [v, omega, s, s_o], the slacks of the two margins
 N_DIST = 5  # [w_v, w_omega, w_x, w_y, w_theta]
 FAR = 100.0  # [m] where unused obstacle slots are put, relative to the robot
 OBS_ROW = 5  # obstacle parameter row: cx, cy, keep-out radius, vx, vy
 PLANE_ROW = 3  # a stage's static-world half-plane: nx, ny, c
 SLACK_LINEAR = 0.01  # [m] the margin's price is margin_weight (s^2 + SLACK_LINEAR s)
+GROWTH_MAX = 0.2  # [m] the most the soft keep-out of a moving obstacle grows over the horizon
 
 
 class SolveStatus(StrEnum):
@@ -131,7 +141,8 @@ class Solution:
     states: np.ndarray  # (N+1, 3)
     inputs: np.ndarray  # (N, 2)
     error: str = ""
-    slack: np.ndarray | None = None  # [m] (N,) margin given up per stage
+    slack: np.ndarray | None = None  # [m] (N,) static margin given up per stage
+    obstacle_slack: np.ndarray | None = None  # [m] (N,) obstacle margin given up per stage
 
     @property
     def verdict(self) -> SolveStatus:
@@ -210,12 +221,19 @@ class NMPCProblem:
             ubg.extend(hi)
             eq.extend([equality] * len(lo))
 
-        def keep_out(x: Any, k: int) -> None:
+        rho = cfg.obstacle_speed_uncertainty
+
+        def keep_out(x: Any, k: int, slack: Any) -> None:
             for j in range(m):  # a moving obstacle extrapolated along its velocity (stage k)
                 cx = obs[0, j] + k * dt * obs[3, j]
                 cy = obs[1, j] + k * dt * obs[4, j]
-                d2 = (x[0] - cx) ** 2 + (x[1] - cy) ** 2 - obs[2, j] ** 2
-                add(d2, [0.0], [math.inf], False)
+                r2 = (x[0] - cx) ** 2 + (x[1] - cy) ** 2
+                add(r2 - obs[2, j] ** 2, [0.0], [math.inf], False)  # hard
+                if slack is not None and (self.soft > self.hard or rho > 0):
+                    speed = ca.sqrt(obs[3, j] ** 2 + obs[4, j] ** 2 + 1e-12)
+                    grow = ca.fmin(rho * speed * k * dt, GROWTH_MAX)
+                    reach = ca.fmax(obs[2, j] + self.soft - self.hard + grow - slack, 0.0)
+                    add(r2 - reach**2, [0.0], [math.inf], False)  # soft
 
         def keep_off_surfaces(x: Any, k: int, slack: Any) -> None:
             """The static world (walls included) as the half-plane that the distance field
@@ -240,7 +258,7 @@ class NMPCProblem:
             if k == 0:
                 add(xk - ca.vertcat(x_init, u_prev), [0.0] * NX, [0.0] * NX, True)
             else:
-                keep_out(xk, k)
+                keep_out(xk, k, uk[NU + 1])
                 keep_off_surfaces(xk, k, uk[NU])
             # wheel limits |v +- b omega| <= wheel_speed_max (eqs. 49-50), linear
             add(ca.vertcat(uk[0] + b * uk[1], uk[0] - b * uk[1]), [-wmax] * 2, [wmax] * 2, False)
@@ -254,8 +272,9 @@ class NMPCProblem:
             f += c.r_linear * du[0] ** 2 + c.r_angular * du[1] ** 2
             # the margin given up at this stage; the linear part makes s = 0 a strict optimum
             # (a purely quadratic price leaves an interior-point solver's s off its bound)
-            f += c.margin_weight * (uk[NU] ** 2 + SLACK_LINEAR * uk[NU])
-        keep_out(xs[n], n)
+            for s_k in (uk[NU], uk[NU + 1]):
+                f += c.margin_weight * (s_k**2 + SLACK_LINEAR * s_k)
+        keep_out(xs[n], n, None)
         keep_off_surfaces(xs[n], n, None)
         th_f = z[2, n]
         dx, dy = xs[n][0] - z[0, n], xs[n][1] - z[1, n]
@@ -272,8 +291,9 @@ class NMPCProblem:
         self.ubx = np.full(lay.size, np.inf)
         v_lo = -robot.v_max if c.allow_reverse else 0.0
         for k, s in enumerate(lay.u_idx):  # stage 0 has no surface constraint: no slack
-            self.lbx[s] = [v_lo, -robot.omega_max, 0.0]
-            self.ubx[s] = [robot.v_max, robot.omega_max, 0.0 if k == 0 else self.soft - self.hard]
+            give = 0.0 if k == 0 else self.soft - self.hard
+            self.lbx[s] = [v_lo, -robot.omega_max, 0.0, 0.0]
+            self.ubx[s] = [robot.v_max, robot.omega_max, give, 0.0 if k == 0 else give + GROWTH_MAX]
         nlp = {"x": w, "f": f, "g": ca.vertcat(*g), "p": p}
         self._solver = ca.nlpsol("nmpc", self.solver_name, nlp, self._options(eq))
         self.tube_level = self._tube_level()
@@ -365,7 +385,7 @@ class NMPCProblem:
             s = self.layout.x_idx[k]
             out[s] = [*states[k], *prev]
             if k < self.n:
-                out[self.layout.u_idx[k]] = [*inputs[k][:NU], 0.0]  # no margin given up
+                out[self.layout.u_idx[k]] = [*inputs[k][:NU], 0.0, 0.0]  # no margin given up
                 prev = inputs[k][:NU]
         out[self.layout.x_idx[0]] = [*x0[:3], *u_prev]
         return out
@@ -409,9 +429,10 @@ class NMPCProblem:
         success = bool(stats.get("success", False))
         states = np.array([wopt[s][:3] for s in self.layout.x_idx])
         controls = np.array([wopt[s] for s in self.layout.u_idx])
-        inputs, slack = controls[:, :NU], controls[:, NU]
-        # J_min of eq. 24 is eq. 22's cost: the price of the margin given up is not in it
-        cost -= float(self.cfg.margin_weight * np.sum(slack**2 + SLACK_LINEAR * slack))
+        inputs, slack, slack_o = controls[:, :NU], controls[:, NU], controls[:, NU + 1]
+        # J_min of eq. 24 is eq. 22's cost: the price of the margins given up is not in it
+        for sl in (slack, slack_o):
+            cost -= float(self.cfg.margin_weight * np.sum(sl**2 + SLACK_LINEAR * sl))
         return Solution(
             success and viol <= self.cfg.violation_tol,
             success,
@@ -423,6 +444,7 @@ class NMPCProblem:
             states,
             inputs,
             slack=slack,
+            obstacle_slack=slack_o,
         )
 
     def _tube_level(self) -> float:

@@ -256,6 +256,12 @@ class NMPCTracker:
             "estimate": dist[:2].tolist() if self._space() == "velocity" else dist[2:].tolist(),
             # [m] the most of robot.safety_margin the solution gives up at a stage
             "margin_slack": float(sol.slack.max()) if sol.ok and sol.slack is not None else None,
+            # [m] the most of the moving obstacles' soft keep-out it gives up at a stage
+            "obstacle_slack": (
+                float(sol.obstacle_slack.max())
+                if sol.ok and sol.obstacle_slack is not None
+                else None
+            ),
         }
         if self.learner is not None:
             info.update(self.learner.info())
@@ -309,7 +315,15 @@ class NMPCTracker:
             return None
         field = self.field if self.field is not None else None
         return evade.escape(
-            pose, self._u_prev, shapes, vel, self.robot, dt=self.dt, steps=steps, field=field
+            pose,
+            self._u_prev,
+            shapes,
+            vel,
+            self.robot,
+            dt=self.dt,
+            steps=steps,
+            field=field,
+            accel=(self.cfg.accel_max, self.cfg.alpha_max),
         )
 
     def _planes(self, guess: np.ndarray, pose: np.ndarray, warm: bool) -> np.ndarray:
