@@ -45,6 +45,20 @@ def test_escape_leaves_the_path_and_keeps_off_the_static_world():
     np.testing.assert_array_equal(u, again[0])  # deterministic
 
 
+def test_a_fast_robot_escapes_forwards_it_cannot_reverse_in_time():
+    """Driving at 0.8 m/s with a mover coming down just ahead: a robot that could reverse at
+    once would back away; within the rate limits (1.5 m/s^2) reversing first carries it on
+    under the mover while it brakes, so the fan keeps going forwards and turns away."""
+    down = Shape("circle", 0.3, 1.1, radius=0.35)
+    vel = np.array([[0.0, -0.5]])
+    moving = np.array([0.8, 0.0])
+    kw = dict(dt=DT, steps=20)
+    u_instant, _ = evade.escape(np.zeros(3), moving, [down], vel, ROBOT, **kw)
+    u, clear = evade.escape(np.zeros(3), moving, [down], vel, ROBOT, accel=(1.5, 6.0), **kw)
+    assert u_instant[0] < 0  # the instant model backs away
+    assert u[0] > 0.5 and u[1] < 0 and clear > 0.25  # the rate-limited one drives on, right
+
+
 def _hold_plan(steps=50):
     t = DT * np.arange(steps + 1)
     return Plan(t, np.zeros((steps + 1, 3)), np.zeros((steps, 2)), np.zeros((steps + 1, 4)),

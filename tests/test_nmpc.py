@@ -189,6 +189,40 @@ def test_obstacle_constraint_keeps_clear(problem):
     assert np.min(np.hypot(free.states[1:, 0] - 1.5, free.states[1:, 1] + 0.1)) < keep
 
 
+def _crossing_pass(problem):
+    """A mover coming down across the reference at 0.3 m/s, ahead: the solution's least gap
+    [m] at each stage (centre distance minus the hard keep-out) and the solution."""
+    n = problem.n
+    z, v = straight_reference(n, speed=0.5)
+    keep = 0.35 + ROBOT.radius + problem.cfg.obstacle_margin
+    cx, cy, vy = 0.6, 0.9, -0.3  # reaches the reference's line at 3 s: after the horizon
+    sol = solve_once(problem, z[0], v[0], z, v, obstacles=np.array([[cx, cy, keep, 0.0, vy]]))
+    t = DT * np.arange(n + 1)
+    gaps = np.hypot(sol.states[:, 0] - cx, sol.states[:, 1] - (cy + vy * t)) - keep
+    return gaps[1:], sol
+
+
+def test_a_moving_obstacle_is_kept_at_the_soft_margin_that_grows_with_the_prediction(problem):
+    grown = NMPCProblem(replace(NMPCConfig(), obstacle_speed_uncertainty=1.0), ROBOT, DT)
+    flat = NMPCProblem(replace(NMPCConfig(), obstacle_speed_uncertainty=0.0), ROBOT, DT)
+    g_flat, s_flat = _crossing_pass(flat)
+    g_grown, s_grown = _crossing_pass(grown)
+    assert s_flat.ok and s_grown.ok
+    soft = max(ROBOT.safety_margin, NMPCConfig().obstacle_margin) - NMPCConfig().obstacle_margin
+    # without growth the soft margin (0.03 m beyond the hard floor) holds at every stage
+    assert g_flat.min() >= soft - 1e-3
+    # with growth (1.0 x 0.3 m/s x t, at most 0.2 m) the robot keeps more room the later it
+    # passes: every stage with controls (the last has the hard floor only) keeps the grown
+    # keep-out, and the closest approach is farther than without growth
+    # short of it only by the slack the solution reports (a few mm near the end, where the
+    # terminal cost pulls towards the reference)
+    grow = np.minimum(0.3 * DT * np.arange(1, len(g_grown)), 0.2)
+    given_up = s_grown.obstacle_slack[1:]
+    assert np.all(g_grown[:-1] >= soft + grow - given_up - 1e-4)
+    assert given_up.max() < 0.01
+    assert g_grown.min() > g_flat.min() + 0.05
+
+
 # ------------------------------------------------------------------ the failure ladder
 
 

@@ -24,7 +24,7 @@ import numpy as np
 
 from mjnav.build import build_navigator
 from mjnav.config import NMPCConfig, RobotConfig, load_config
-from mjnav.control.nmpc.problem import SLACK_LINEAR
+from mjnav.control.nmpc.problem import GROWTH_MAX, SLACK_LINEAR
 from mjnav.errors import PlanningFailure
 from mjnav.loop import run_episode
 from mjnav.planning.astar import AStarPlanner
@@ -35,8 +35,8 @@ from mjnav.world import World
 
 
 class OptiNMPC:
-    """The OCP of `NMPCProblem` (eqs. 22-25, the static world's half-planes and the margin's
-    slack), stated with ``casadi.Opti``."""
+    """The OCP of `NMPCProblem` (eqs. 22-25, the static world's half-planes, the obstacles'
+    hard and soft keep-outs and the margins' slacks), stated with ``casadi.Opti``."""
 
     def __init__(self, cfg: NMPCConfig, robot: RobotConfig, dt: float, p_mat: np.ndarray):
         import casadi as ca  # only when asked for
@@ -46,6 +46,7 @@ class OptiNMPC:
         x = opti.variable(3, n + 1)
         u = opti.variable(2, n)
         slack = opti.variable(1, n)  # the safety margin given up at stages 1..N-1
+        slack_o = opti.variable(1, n)  # the obstacles' soft keep-out given up there
         self.x0, self.u_prev = opti.parameter(3), opti.parameter(2)
         self.z, self.v = opti.parameter(3, n + 1), opti.parameter(2, n)
         self.dist, self.obs = opti.parameter(5), opti.parameter(5, m)  # cx, cy, r, vx, vy
@@ -83,6 +84,10 @@ class OptiNMPC:
             cost += cfg.r_linear * du[0] ** 2 + cfg.r_angular * du[1] ** 2
             cost += cfg.margin_weight * (slack[k] ** 2 + SLACK_LINEAR * slack[k])
             opti.subject_to(opti.bounded(0.0, slack[k], 0.0 if k == 0 else soft - hard))
+            cost += cfg.margin_weight * (slack_o[k] ** 2 + SLACK_LINEAR * slack_o[k])
+            opti.subject_to(
+                opti.bounded(0.0, slack_o[k], 0.0 if k == 0 else soft - hard + GROWTH_MAX)
+            )
         for k in range(1, n + 1):
             pl = self.planes[:, k - 1]
             h = pl[0] * x[0, k] + pl[1] * x[1, k] - pl[2]
@@ -92,6 +97,11 @@ class OptiNMPC:
                 cx, cy = ob[0, j] + k * dt * ob[3, j], ob[1, j] + k * dt * ob[4, j]
                 gap = (x[0, k] - cx) ** 2 + (x[1, k] - cy) ** 2
                 opti.subject_to(gap >= self.obs[2, j] ** 2)
+                if k < n:  # the soft keep-out, grown with the prediction's age
+                    speed = ca.sqrt(ob[3, j] ** 2 + ob[4, j] ** 2 + 1e-12)
+                    grow = ca.fmin(cfg.obstacle_speed_uncertainty * speed * k * dt, GROWTH_MAX)
+                    reach = ca.fmax(ob[2, j] + soft - hard + grow - slack_o[k], 0.0)
+                    opti.subject_to(gap >= reach**2)
         th_f = self.z[2, n]
         dx, dy = x[0, n] - self.z[0, n], x[1, n] - self.z[1, n]
         e_f = ca.vertcat(
