@@ -63,7 +63,7 @@ def blocked_ahead(
     if horizon <= 0 or (not scene.obstacles and scene.field is None):
         return False  # (an online map's obstacles are all in its field)
     ts = np.arange(t, min(t + horizon, plan.t_end) + 1e-9, 0.1)
-    pts = np.array([plan.state_at(s)[:2] for s in ts])
+    pts = plan.states_at(ts)[:, :2]
     x, y = pts[:, 0], pts[:, 1]
     d = np.full(len(ts), np.inf)
     if scene.field is not None:  # the field for the static ones

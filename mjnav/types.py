@@ -169,6 +169,36 @@ class Plan:
         th = z0[2] + a * wrap_angle(z1[2] - z0[2])
         return np.array([z0[0] + a * (z1[0] - z0[0]), z0[1] + a * (z1[1] - z0[1]), wrap_angle(th)])
 
+    def _indices(self, ts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`_index` of every time in ``ts`` at once."""
+        tt = np.clip(np.asarray(ts, dtype=float), self.times[0], self.times[-1])
+        i = np.clip(np.searchsorted(self.times, tt, side="right") - 1, 0, len(self.times) - 2)
+        span = self.times[i + 1] - self.times[i]
+        a = np.where(span > 0, (tt - self.times[i]) / np.where(span > 0, span, 1.0), 0.0)
+        return i, a
+
+    def states_at(self, ts: np.ndarray) -> np.ndarray:
+        """(len(ts), 3) `state_at` of every time in ``ts``, in one pass (the tracker asks for
+        a horizon's worth every control step)."""
+        ts = np.asarray(ts, dtype=float)
+        if len(self.times) == 1:
+            return np.tile(self.states[0], (len(ts), 1))
+        i, a = self._indices(ts)
+        z0, z1 = self.states[i], self.states[i + 1]
+        out = z0 + a[:, None] * (z1 - z0)
+        out[:, 2] = wrap_angle(z0[:, 2] + a * wrap_angle(z1[:, 2] - z0[:, 2]))
+        return out
+
+    def commands_at(self, ts: np.ndarray) -> np.ndarray:
+        """(len(ts), 2) `command_at` of every time in ``ts``."""
+        ts = np.asarray(ts, dtype=float)
+        if self.steps == 0:
+            return np.zeros((len(ts), 2))
+        i, _ = self._indices(ts)
+        out = self.commands[i].copy()
+        out[ts >= self.t_end] = 0.0
+        return out
+
     def command_at(self, t: float) -> np.ndarray:
         """Reference command held over its step (zero after the plan's end)."""
         if self.steps == 0 or t >= self.t_end:

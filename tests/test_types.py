@@ -159,3 +159,26 @@ def test_single_state_plan_holds():
     np.testing.assert_array_equal(p.measurement_at(7.0), (3.0, 0.1, 4.0, -0.1))
     assert p.steps == 0
     assert p.length_m == 0.0
+
+
+def test_states_and_commands_at_many_times_equal_the_one_at_a_time_reference():
+    """The tracker's horizon lookup (one vectorised pass) against `state_at` / `command_at`
+    called per time: before, inside, at the knots and after the plan, heading across +-pi."""
+    rng = np.random.default_rng(3)
+    n = 30
+    times = 2.0 + np.cumsum(rng.uniform(0.05, 0.2, n + 1))
+    heading = np.cumsum(rng.uniform(-0.6, 0.6, n + 1)) + 3.0  # crosses pi
+    states = np.column_stack([rng.normal(size=(n + 1, 2)).cumsum(axis=0), heading])
+    states[:, 2] = (states[:, 2] + np.pi) % (2 * np.pi) - np.pi
+    plan = Plan(times, states, rng.normal(size=(n, 2)), np.zeros((n + 1, 4)), "test", 0.0)
+    ts = np.concatenate([rng.uniform(times[0] - 1, times[-1] + 1, 500), times, [times[-1]]])
+    z = plan.states_at(ts)
+    v = plan.commands_at(ts)
+    for k, t in enumerate(ts):
+        ref = plan.state_at(float(t))
+        np.testing.assert_allclose(z[k, :2], ref[:2], rtol=0, atol=1e-12)
+        assert abs(np.angle(np.exp(1j * (z[k, 2] - ref[2])))) < 1e-12
+        np.testing.assert_array_equal(v[k], plan.command_at(float(t)))
+    one = Plan(times[:1], states[:1], np.zeros((0, 2)), np.zeros((1, 4)), "test", 0.0)
+    np.testing.assert_array_equal(one.states_at([0.0, 5.0]), np.tile(states[0], (2, 1)))
+    np.testing.assert_array_equal(one.commands_at([0.0]), np.zeros((1, 2)))

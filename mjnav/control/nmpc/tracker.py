@@ -139,9 +139,7 @@ class NMPCTracker:
     # ------------------------------------------------------------------ helpers
     def _reference(self, t: float, plan: Plan) -> tuple[np.ndarray, np.ndarray]:
         ts = t + self.dt * np.arange(self.cfg.horizon + 1)
-        z = np.array([plan.state_at(s) for s in ts])
-        v = np.array([plan.command_at(s) for s in ts[:-1]])
-        return z, v
+        return plan.states_at(ts), plan.commands_at(ts[:-1])
 
     def _shifted(self, sol: Solution, t_sol: float, t: float) -> tuple[np.ndarray, np.ndarray]:
         """``sol``'s trajectories re-timed to start at ``t`` (held at their ends)."""
