@@ -4,10 +4,10 @@ When the tracker can no longer follow its plan (no feasible solution, the last o
 stopping is safe only if nothing is coming. `threatened` extrapolates the moving obstacles
 along their measured velocities over the horizon and asks whether one would reach a robot that
 stood still; if so, `escape` rolls out a fan of constant commands (eq. 52, within the body and
-wheel limits, reached from the present command within the rate limits) and takes the one whose predicted footprint clearance, against the moving
-obstacles where they will be and the static world's distance field, stays largest over the
-horizon (ties: the smaller command change). Pure functions of arrays; every candidate is
-scored, nothing random.
+wheel limits, reached from the present command within the rate limits) and takes the one whose
+predicted footprint clearance, against the moving obstacles where they will be and the static
+world's distance field, stays largest over the horizon (to the centimetre; ties: the smaller
+command change). Pure functions of arrays; every candidate is scored, nothing random.
 """
 
 from __future__ import annotations
