@@ -6,17 +6,20 @@ kinds are those of `mjnav.config.kinds`.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Any
+
 import numpy as np
 
 from mjnav.config import Config
 from mjnav.config.kinds import PlannerKind, PlantKind, SensingKind, TrackerKind
-from mjnav.control import NMPCTracker, PIDTracker
+from mjnav.control import NMPCTracker, PIDTracker, Tracker
 from mjnav.disturbance import Disturbance
 from mjnav.errors import NotAvailableError
 from mjnav.loop import Navigator
 from mjnav.maps import DistanceField, static_field
 from mjnav.maps.online import LiveField, OnlineMap
-from mjnav.planning import AStarPlanner
+from mjnav.planning import AStarPlanner, Planner
 from mjnav.planning.rfnn import RFNNPlanner
 from mjnav.planning.route import RoutedPlanner
 from mjnav.plants import KinematicPlant, Plant
@@ -85,11 +88,24 @@ def build_plant(
     return KinematicPlant(cfg.robot, World(cfg.world), disturbance, cfg.loop.control_period)
 
 
-def build_navigator(cfg: Config, seed: int) -> Navigator:
+@dataclass
+class Surroundings:
+    """The side of a run that is not the navigator's decision: the plant, the sensing, the
+    static world's field the tracker keeps off, and the tracker's circle obstacles (a function
+    of time). `build_navigator` puts the navigator's parts on top of it; the Gymnasium
+    environment (`mjnav.gym`) steps it with an agent's commands."""
+
+    world: World
+    plant: Plant
+    sensing: Sensing
+    field: Any
+    obstacles: Any
+
+
+def build_surroundings(cfg: Config, rngs: dict[str, np.random.Generator]) -> Surroundings:
+    """Plant and sensing from the run's streams (`component_rngs`)."""
     check_available(cfg)
-    rngs = component_rngs(seed)
     world = World(cfg.world)
-    dt = cfg.loop.control_period
     disturbance = Disturbance(cfg.disturbance, rngs["disturbance"])
     # the emulator's own draws (its LIDAR's noise) come from the run's seed too
     vehicle_seed = int(rngs["vehicle"].integers(2**31)) if cfg.plant.kind == "serial" else 0
@@ -108,8 +124,17 @@ def build_navigator(cfg: Config, seed: int) -> Navigator:
         lidar = build_lidar_sensing(cfg, world, plant, rngs["sensing"], field, online)
         sensing = lidar
         obstacles = lidar.detected_at if with_field else lidar.obstacles_at
+    return Surroundings(world, plant, sensing, field, obstacles)
+
+
+def build_deciders(
+    cfg: Config, rngs: dict[str, np.random.Generator], around: Surroundings
+) -> tuple[Planner, Tracker, Planner | None]:
+    """(planner, tracker, fallback) of ``cfg``, the tracker seeing ``around``'s obstacles."""
+    dt = cfg.loop.control_period
     astar = AStarPlanner(cfg.planner.astar, cfg.robot, cfg.planner.dt, cfg.sensing.max_range)
-    planner, fallback = astar, None
+    planner: Planner = astar
+    fallback: Planner | None = None
     if cfg.planner.kind == PlannerKind.RFNN:  # a failed RFNN plan falls back to A* (issue M2)
         planner = RFNNPlanner(
             cfg.planner.rfnn, cfg.robot, cfg.planner.dt, cfg.sensing.max_range, rngs["planner"]
@@ -126,14 +151,31 @@ def build_navigator(cfg: Config, seed: int) -> Navigator:
             cfg.planner.opti, cfg.robot, cfg.planner.dt, cfg.sensing.max_range, astar
         )
         fallback = astar if cfg.loop.fallback == "astar" else None
+    tracker: Tracker
     if cfg.tracker.kind == TrackerKind.NMPC:
         tracker = NMPCTracker(
-            cfg.tracker.nmpc, cfg.tracker.learning, cfg.robot, dt, obstacles=obstacles, field=field
+            cfg.tracker.nmpc,
+            cfg.tracker.learning,
+            cfg.robot,
+            dt,
+            obstacles=around.obstacles,
+            field=around.field,
         )
     else:
         tracker = PIDTracker(cfg.tracker.pid, cfg.robot, dt)
+    return planner, tracker, fallback
+
+
+def build_navigator(cfg: Config, seed: int) -> Navigator:
+    rngs = component_rngs(seed)
+    around = build_surroundings(cfg, rngs)
+    planner, tracker, fallback = build_deciders(cfg, rngs, around)
     return Navigator(
-        plant=plant, sensing=sensing, planner=planner, tracker=tracker, fallback=fallback
+        plant=around.plant,
+        sensing=around.sensing,
+        planner=planner,
+        tracker=tracker,
+        fallback=fallback,
     )
 
 

@@ -109,7 +109,9 @@ class Navigator:
     fallback: Planner | None = None
 
 
-class _Log:
+class EventLog:
+    """The run's events and steps, in memory (the episode) and in the record as they come."""
+
     def __init__(self, ep: Episode, record: RunRecord | None) -> None:
         self.ep, self.record = ep, record
 
@@ -124,7 +126,11 @@ class _Log:
             self.record.step(rec)
 
 
-def _plan(nav: Navigator, seen: Perception, t: float, log: _Log, reason: str) -> Plan | None:
+def make_plan(
+    nav: Navigator, seen: Perception, t: float, log: EventLog, reason: str
+) -> Plan | None:
+    """Prediction of Algorithm 1: the planner's plan, the fallback's when it fails (logged),
+    None when both fail."""
     for planner in (nav.planner, nav.fallback):
         if planner is None:
             continue
@@ -162,10 +168,18 @@ def _brake(nav: Navigator, state: PlantState, limit: float) -> PlantState:
     return state
 
 
-def _hold(nav: Navigator, seen: Perception, state: PlantState, log: _Log) -> PlantState:
+def _hold(nav: Navigator, seen: Perception, state: PlantState, log: EventLog) -> PlantState:
     """One control period without a plan: the tracker on a plan that stays at the pose (a
     tracker that sees a moving obstacle coming moves out of its way), braking if it says so."""
-    t, pose = state.t, np.asarray(seen.pose, dtype=float)
+    u, brake = hold_command(nav, seen, state.t, log)
+    return nav.plant.step(u, brake=brake)
+
+
+def hold_command(
+    nav: Navigator, seen: Perception, t: float, log: EventLog
+) -> tuple[np.ndarray, bool]:
+    """(command, brake) of `_hold`."""
+    pose = np.asarray(seen.pose, dtype=float)
     hold = Plan(
         np.array([t, t + HOLD_S]), np.vstack([pose, pose]), np.zeros((1, 2)),
         np.vstack([seen.y, seen.y]), "hold", 0.0,
@@ -176,10 +190,10 @@ def _hold(nav: Navigator, seen: Perception, state: PlantState, log: _Log) -> Pla
         log.event(ev.get("event", "tracker"), t, **{k: v for k, v in ev.items() if k != "event"})
     # a tracker that only holds asks for (about) nothing: then brake, as without a tracker
     moving = not control.brake and bool(np.any(np.abs(control.u) > HOLD_STILL))
-    return nav.plant.step(control.u if moving else np.zeros(2), brake=not moving)
+    return (control.u if moving else np.zeros(2)), not moving
 
 
-def _sense(nav: Navigator, state: PlantState, log: _Log) -> Perception | None:
+def _sense(nav: Navigator, state: PlantState, log: EventLog) -> Perception | None:
     """Sensor + Location of Algorithm 1; None when the localiser gave up (logged)."""
     for ev in state.events:  # the plant's own (serial link: faults, stale)
         log.event(ev["event"], state.t, **{k: v for k, v in ev.items() if k != "event"})
@@ -190,7 +204,7 @@ def _sense(nav: Navigator, state: PlantState, log: _Log) -> Perception | None:
         return None
 
 
-def _why_replan(
+def why_replan(
     cfg: Config, control: Control, plan: Plan, seen: Perception, delta: float, t: float
 ) -> str | None:
     """Why the inner loop ends after this step (eqs. 17-19), or None to keep tracking."""
@@ -211,7 +225,7 @@ def _why_replan(
 
 def _remember(
     ep: Episode,
-    log: _Log,
+    log: EventLog,
     k: int,
     state: PlantState,
     seen: Perception,
@@ -262,7 +276,7 @@ def run_episode(
     """
     loop, limit = cfg.loop, cfg.scenario.time_limit
     ep, wall0 = Episode(), time.perf_counter()
-    log = _Log(ep, record)
+    log = EventLog(ep, record)
     state = nav.plant.reset(np.asarray(cfg.world.start, dtype=float))
     seen = _sense(nav, state, log)
     plan: Plan | None = None
@@ -279,7 +293,7 @@ def run_episode(
             ep.outcome = Outcome.TIMEOUT
             break
         if reason is not None:  # Prediction (eqs. 4-19), A* if the planner fails
-            plan = _plan(nav, seen, state.t, log, reason)
+            plan = make_plan(nav, seen, state.t, log, reason)
             if plan is None:
                 failures += 1
                 if failures >= loop.max_plan_failures:
@@ -318,7 +332,7 @@ def run_episode(
         if state.collided:
             ep.outcome = Outcome.COLLIDED
             break
-        reason = _why_replan(cfg, control, plan, seen, delta, state.t)
+        reason = why_replan(cfg, control, plan, seen, delta, state.t)
         if reason is not None:
             log.event("replan", state.t, reason=reason, delta=delta)
     if seen is None:
