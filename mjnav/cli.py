@@ -55,11 +55,32 @@ def _parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--no-plot", action="store_true", help="skip the trajectory PNG")
     r.add_argument(
+        "--mcap", action="store_true", help="write run.mcap per seed for Foxglove as it goes"
+    )
+    r.add_argument(
+        "--live",
+        type=int,
+        nargs="?",
+        const=8765,
+        metavar="PORT",
+        help="stream the runs to Foxglove over its WebSocket server (default port 8765)",
+    )
+    r.add_argument(
+        "--live-speed",
+        type=float,
+        default=1.0,
+        metavar="X",
+        help="--live: X times real time (default 1; 0: as fast as the run goes)",
+    )
+    r.add_argument(
         "--overwrite",
         action="store_true",
         help="--out holds an earlier run: remove its records, plots and videos first",
     )
 
+    x = sub.add_parser("export", help="convert a run record (M15): --mcap for Foxglove")
+    x.add_argument("run_dir", type=Path, help="a run's directory (seed-*/) or one seed's")
+    x.add_argument("--mcap", action="store_true", help="write run.mcap beside each record")
     sc = sub.add_parser("scenarios", help="list the built-in scenarios; import BARN's worlds")
     sc_sub = sc.add_subparsers(dest="action")
     ib = sc_sub.add_parser(
@@ -148,7 +169,22 @@ def cmd_run(args: argparse.Namespace) -> int:
         video=args.video,
         overwrite=args.overwrite,
         port=args.port,
+        mcap=args.mcap,
+        live=args.live,
+        live_speed=args.live_speed,
     )
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    if not args.mcap:
+        raise UserError("mjnav export: say what to write: --mcap")
+    if not (args.run_dir / "steps.jsonl").exists() and not any(args.run_dir.glob("seed-*")):
+        raise UserError(f"{args.run_dir}: no run record here (steps.jsonl or seed-*/)")
+    from mjnav.study.foxglove import export_mcap
+
+    for path in export_mcap(args.run_dir):
+        print(f"wrote {path}")
+    return 0
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
@@ -202,6 +238,7 @@ def main(argv: list[str] | None = None) -> int:
             "experiment": cmd_experiment,
             "sweep": cmd_sweep,
             "bench": cmd_bench,
+            "export": cmd_export,
         }[args.command](args)
     except UserError as exc:
         print(f"mjnav: error: {exc}", file=sys.stderr)

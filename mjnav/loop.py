@@ -151,6 +151,7 @@ def make_plan(
             wall_time_s=plan.wall_time_s,
             steps=plan.steps,
             **{k: v for k, v in plan.info.items() if np.ndim(v) == 0},  # arrays stay in memory
+            path=plan.states[:, :2],  # [m] the planned positions (viewers draw the plan)
         )
         return plan
     return None

@@ -3,10 +3,14 @@
 Layout of ``<out>/seed-<S>/``:
   config.json   the resolved configuration
   meta.json     versions (mjnav, mujoco, casadi, numpy, Python), seed, start time, command
-  steps.jsonl   one JSON object per control step, line-flushed (a killed run keeps them)
+  steps.jsonl   one JSON object per control step, line-flushed (a killed run keeps them);
+                with LIDAR sensing a fresh scan's thinned ranges and particles too
+                (sensing_scan, sensing_particle_poses), with the NMPC its horizon
   events.jsonl  plan, replan, brake, collision, fallback, plan_failure, timeout, ...
   result.json   the run's metrics, written at the end
   COMPLETE      marker written last: its absence means the run did not finish
+  run.mcap      with --mcap: the same steps and events as Foxglove messages
+                (`mjnav.study.foxglove`; `mjnav export` writes it from the record)
 """
 
 from __future__ import annotations
@@ -79,12 +83,31 @@ class RunRecord:
         )
         self._steps: IO[str] = open(self.dir / "steps.jsonl", "w", buffering=1)  # noqa: SIM115
         self._events: IO[str] = open(self.dir / "events.jsonl", "w", buffering=1)  # noqa: SIM115
+        self.sinks: list[Any] = []  # viewers fed the same dicts (mjnav.study.foxglove)
+
+    def attach(self, sink: Any) -> None:
+        """Feed ``sink.step(rec)`` / ``sink.event(rec)`` every record as it is written (the
+        JSON form: what `mjnav export` reads back gives the same)."""
+        self.sinks.append(sink)
+
+    def _feed(self, verb: str, rec: dict[str, Any]) -> None:
+        for sink in list(self.sinks):
+            try:
+                getattr(sink, verb)(rec)
+            except Exception as exc:  # a viewer must not end a run: logged, then dropped
+                print(f"mjnav: {type(sink).__name__} failed ({exc}); not fed again",
+                      file=sys.stderr)  # fmt: skip
+                self.sinks.remove(sink)
 
     def step(self, rec: dict[str, Any]) -> None:
-        self._steps.write(json.dumps(to_jsonable(rec)) + "\n")
+        rec = to_jsonable(rec)
+        self._steps.write(json.dumps(rec) + "\n")
+        self._feed("step", rec)
 
     def event(self, rec: dict[str, Any]) -> None:
-        self._events.write(json.dumps(to_jsonable(rec)) + "\n")
+        rec = to_jsonable(rec)
+        self._events.write(json.dumps(rec) + "\n")
+        self._feed("event", rec)
 
     def finish(self, result: dict[str, Any]) -> None:
         self.close()
@@ -95,6 +118,10 @@ class RunRecord:
         for f in (self._steps, self._events):
             if not f.closed:
                 f.close()
+        for sink in self.sinks:
+            if hasattr(sink, "close"):
+                sink.close()
+        self.sinks = []
 
 
 def read_jsonl(path: Path) -> list[dict[str, Any]]:

@@ -129,6 +129,11 @@ class World:
         self._moving_index = [i for i, ob in enumerate(cfg.obstacles) if ob.path is not None]
 
     @property
+    def moving_indices(self) -> list[int]:
+        """Indices (into ``cfg.obstacles``) of the obstacles that move."""
+        return list(self._moving_index)
+
+    @property
     def n_obstacles(self) -> int:
         return len(self.cfg.obstacles)
 

@@ -129,6 +129,7 @@ class LidarSensing:
             info["filter_ms"] = 1e3 * (time.perf_counter() - tic)
             self._detect(scan, self.pf.estimate(), t)  # seen from where it was taken
             self._remember(scan)
+            info.update(self._scan_record(scan))
         if stamped:
             self.pf.predict(*self._odometry(enc))
         pose = self.pf.estimate()
@@ -227,6 +228,34 @@ class LidarSensing:
                 parts.copy(),
             )
         )
+
+    def _scan_record(self, scan: Scan) -> dict[str, Any]:
+        """The fresh scan and the particles as the run record keeps them (``sensing_scan``,
+        ``sensing_particle_poses`` of that step): the trace's thinning, every ``TRACE_RAYS``-th
+        beam (no return: None) from the sensor's pose in the estimate, and at most
+        ``TRACE_PARTICLES`` particles (x, y, theta), for viewers and `mjnav export`."""
+        k = self.TRACE_RAYS
+        angles, ranges, valid = scan.angles[::k], scan.ranges[::k], scan.valid[::k]
+        pose = self.pf.estimate()
+        c, s_ = np.cos(pose[2]), np.sin(pose[2])
+        ox, oy = scan.offset
+        parts = self.pf.particles
+        if len(parts) > self.TRACE_PARTICLES:
+            parts = parts[:: int(np.ceil(len(parts) / self.TRACE_PARTICLES))]
+        return {
+            "scan": {
+                "t": scan.t,
+                "sensor": [pose[0] + c * ox - s_ * oy, pose[1] + s_ * ox + c * oy, pose[2]],
+                "start_angle": float(angles[0]),
+                "end_angle": float(angles[-1]),
+                "ranges": [
+                    round(float(r), 4) if ok and np.isfinite(r) else None
+                    for r, ok in zip(ranges, valid, strict=True)
+                ],
+                "max_range": scan.max_range,
+            },
+            "particle_poses": np.round(parts[:, :3], 4),
+        }
 
     def obstacles_at(self, t: float) -> list[Shape]:
         """The scene's obstacles as last sensed (the tracker's constraints), moved along their

@@ -42,12 +42,15 @@ def run_seeds(
     on_step: Callable[[float], None] | None = None,
     on_run: Callable[[dict[str, Any]], None] | None = None,
     on_episode: Callable[[int, Episode], None] | None = None,
+    mcap: bool = False,
+    live: Any = None,
 ) -> dict[str, Any]:
     """Run ``cfg`` once per seed under ``out``; ``summary.json`` is rewritten after each run,
     so an interrupted batch keeps the runs it finished. ``video`` writes ``video.mp4`` (or
     ``.avi``) per run through MuJoCo (`mjnav.study.video`; check `gl_problem` first).
     ``on_episode(seed, episode)`` hands each finished in-memory episode to the caller (the
-    experiments' tables and figures)."""
+    experiments' tables and figures). ``mcap`` writes ``run.mcap`` per run as it goes;
+    ``live`` (a `mjnav.study.foxglove.FoxgloveLog` on a server's context) is fed every run."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     summary = {**summary_header(cfg), "runs": [], "aggregate": {}}
@@ -55,6 +58,13 @@ def run_seeds(
     for seed in seeds:
         run_dir = out / f"seed-{seed}"
         record = RunRecord(run_dir, cfg, seed)
+        if mcap:
+            from mjnav.study.foxglove import McapSink
+
+            record.attach(McapSink(cfg, run_dir / "run.mcap"))
+        if live is not None:
+            live.new_run()
+            record.attach(live)
         try:
             nav = build_navigator(cfg, seed)
             if video and hasattr(nav.plant, "record_frames"):
@@ -236,9 +246,14 @@ def run_command(
     video: bool | None,
     overwrite: bool = False,
     port: str | None = None,
+    mcap: bool = False,
+    live: int | None = None,
+    live_speed: float = 1.0,
 ) -> int:
     """``mjnav run``: the runs with a progress bar on a terminal, then the metrics table.
-    ``port``: the ``--port`` option (already among the overrides); only for the serial plant."""
+    ``port``: the ``--port`` option (already among the overrides); only for the serial plant.
+    ``mcap``: ``run.mcap`` per seed; ``live``: the port of a Foxglove server streaming the runs
+    at ``live_speed`` x real time (0: as fast as they go)."""
     check_seeds(first_seed, seeds)
     cfg = load_config(scenario, overrides)
     if port is not None and cfg.plant.kind != "serial":
@@ -274,13 +289,39 @@ def run_command(
         bar.update(1)
         steps.reset()
 
+    server = live_log = None
+    if mcap or live is not None:
+        from mjnav.study.foxglove import sdk, start_live
+
+        sdk()  # the optional extra, before any run starts
+        if live is not None:
+            if not 0 <= live <= 65535 or live_speed < 0:
+                raise UserError(
+                    f"--live {live} --live-speed {live_speed}: a port 0..65535 and a speed >= 0"
+                )
+            server, live_log = start_live(cfg, live, live_speed)
+            print(
+                f"live: open Foxglove, 'Open connection', ws://127.0.0.1:{server.port} "
+                f"(layout: docs/foxglove-layout.json)",
+                flush=True,
+            )
     try:
         summary = run_seeds(
-            cfg, seed_list, out, plot=plot, video=with_video, on_step=on_step, on_run=on_run
+            cfg,
+            seed_list,
+            out,
+            plot=plot,
+            video=with_video,
+            on_step=on_step,
+            on_run=on_run,
+            mcap=mcap,
+            live=live_log,
         )
     finally:
         steps.close()
         bar.close()
+        if server is not None:
+            server.stop()
     print(
         f"{cfg.scenario.name}: plant={cfg.plant.kind} planner={cfg.planner.kind} "
         f"tracker={cfg.tracker.kind} sensing={cfg.sensing.kind} "
