@@ -31,12 +31,25 @@ def test_sensing_times_shapes():
 
 def test_format_bench_prints_every_row_with_its_goal():
     rows = [
-        bench_row("NMPC solve", "ms", 1.5, "plain Opti + ipopt", 9.0, 6.0, "0.551 s/step", "nmpc"),
+        bench_row(
+            "NMPC solve",
+            "ms",
+            1.5,
+            "plain Opti + ipopt",
+            9.0,
+            6.0,
+            "0.551 s/step",
+            "nmpc",
+            cpu=1.25,
+            base_cpu=8.5,
+        ),
         bench_row("PF update", "ms", 2.5, "control period", 100.0, 40.0, goal="filter"),
         bench_row("LIDAR", "ms", 0.1, "mj_ray loop", 0.5, 5.0),
     ]
     assert rows[0]["goal_met"] is True and rows[1]["goal_met"] is False
     assert rows[2]["goal"] is None
+    assert rows[0]["cpu_median"] == 1.25 and rows[0]["baseline_cpu_median"] == 8.5
+    assert rows[1]["cpu_median"] is None
     text = format_bench(
         {
             "machine": {"cpu": "X", "cores": 2, "load_average": [1.0, 0.5, 0.25], "python": "3"},
@@ -46,10 +59,11 @@ def test_format_bench_prints_every_row_with_its_goal():
         }
     )
     assert (
-        "| NMPC solve | 1.500 ms | plain Opti + ipopt | 9.000 ms | 6.0x | 0.551 s/step | "
-        "<= 2 ms (a tenth of the 50 Hz control period): met |" in text
+        "| NMPC solve | 1.500 ms | 1.250 ms | plain Opti + ipopt | 9.000 ms | 8.500 ms | 6.0x | "
+        "0.551 s/step | <= 2 ms (a tenth of the 50 Hz control period): met |" in text
     )
-    assert "| PF update | 2.500 ms | control period | 100.000 ms | 40.0x |  | <= 2 ms" in text
+    pf = "| PF update | 2.500 ms | - | control period | 100.000 ms | - | 40.0x |  | <= 2 ms"
+    assert pf in text
     assert text.count("MISSED") == 1
-    assert "| LIDAR | 0.100 ms | mj_ray loop | 0.500 ms | 5.0x |  | - |" in text
+    assert "| LIDAR | 0.100 ms | - | mj_ray loop | 0.500 ms | - | 5.0x |  | - |" in text
     assert "load average 1.00 0.50 0.25" in text and "took 12 s" in text

@@ -73,13 +73,20 @@ def bench_row(
     ratio: float,
     paper: str = "",
     goal: str | None = None,
+    cpu: float | None = None,
+    base_cpu: float | None = None,
 ) -> dict[str, Any]:
+    """One row: wall-time medians (``value``, ``base``) and, where measured, the CPU-time
+    medians beside them (``cpu``, ``base_cpu``: the process's CPU, which other work on a
+    shared machine moves much less)."""
     row = {
         "row": name,
         "unit": unit,
         "median": float(value),
+        "cpu_median": None if cpu is None else float(cpu),
         "baseline": base_name,
         "baseline_median": float(base),
+        "baseline_cpu_median": None if base_cpu is None else float(base_cpu),
         "ratio": float(ratio),
         "paper": paper,
         "goal": None,
@@ -117,6 +124,7 @@ def run_bench(
     say("NMPC solve vs plain Opti + ipopt")
     n = nmpc_solve_times()
     med = {k: float(np.median(n["ms"][k])) for k in ("nmpc", "opti", "ipopt")}
+    cpu = {k: float(np.median(n["ms"][f"cpu_{k}"])) for k in ("nmpc", "opti", "ipopt")}
     rows.append(
         bench_row(
             f"NMPC solve (nlpsol+{n['solver']}, N={n['horizon']})",
@@ -127,6 +135,8 @@ def run_bench(
             med["opti"] / med["nmpc"],
             PAPER["nmpc"],
             goal="nmpc",
+            cpu=cpu["nmpc"],
+            base_cpu=cpu["opti"],
         )
     )
     rows.append(
@@ -137,6 +147,8 @@ def run_bench(
             "plain Opti + ipopt",
             med["opti"],
             med["opti"] / med["ipopt"],
+            cpu=cpu["ipopt"],
+            base_cpu=cpu["opti"],
         )
     )
 
@@ -164,6 +176,20 @@ def run_bench(
                 o["time"] / r["time"],
                 paper,
                 goal="plan",
+                cpu=1e3 * r["cpu"],
+                base_cpu=1e3 * o["cpu"],
+            )
+        )
+        rows.append(
+            bench_row(
+                f"  RFNN plan, {name}",
+                "ms",
+                1e3 * r["time"],
+                "OPTI's NLP alone (its A* warm start's time taken off)",
+                1e3 * (o["time"] - a["time"]),
+                (o["time"] - a["time"]) / r["time"],
+                cpu=1e3 * r["cpu"],
+                base_cpu=1e3 * (o["cpu"] - a["cpu"]),
             )
         )
         rows.append(
@@ -174,6 +200,8 @@ def run_bench(
                 "A*",
                 1e3 * a["time"],
                 a["time"] / r["time"],
+                cpu=1e3 * r["cpu"],
+                base_cpu=1e3 * a["cpu"],
             )
         )
 
@@ -187,11 +215,13 @@ def run_bench(
         bench_row(
             "field lookups of a rollout step, 400 circles",
             "us",
-            lookups[400],
+            lookups["wall"][400],
             "the same, 3 circles",
-            lookups[3],
-            lookups[3] / lookups[400],
+            lookups["wall"][3],
+            lookups["wall"][3] / lookups["wall"][400],
             goal="field_steps",
+            cpu=lookups["cpu"][400],
+            base_cpu=lookups["cpu"][3],
         )
     )
     steps = rollout_step_times(repeats=max(3, repeats // 2))
@@ -199,10 +229,12 @@ def run_bench(
         bench_row(
             "  RFNN rollout step (all of it), 400 circles",
             "ms",
-            steps[400],
+            steps["wall"][400],
             "the same, 3 circles",
-            steps[3],
-            steps[3] / steps[400],
+            steps["wall"][3],
+            steps["wall"][3] / steps["wall"][400],
+            cpu=steps["cpu"][400],
+            base_cpu=steps["cpu"][3],
         )
     )
     barn = barn_like_field(np.random.default_rng(0))
@@ -217,8 +249,21 @@ def run_bench(
         ("RFNN plan on the route (M11: A* route + sub-goal + RFNN), BARN-like", routed),
     ):
         plan_stats(planner, barn, 1)  # compile and warm up
-        ms = 1e3 * plan_stats(planner, barn, repeats)["time"]
-        rows.append(bench_row(label, "ms", ms, "A*", a["ms"], a["ms"] / ms, goal="plan_barn"))
+        st = plan_stats(planner, barn, repeats)
+        ms = 1e3 * st["time"]
+        rows.append(
+            bench_row(
+                label,
+                "ms",
+                ms,
+                "A*",
+                a["ms"],
+                a["ms"] / ms,
+                goal="plan_barn",
+                cpu=1e3 * st["cpu"],
+                base_cpu=a["cpu_ms"],
+            )
+        )
     for name, cfg in (("paper-static", load_config("paper-static")), ("BARN-like", barn)):
         t = a if cfg is barn else astar_times(cfg, repeats)
         rows.append(
@@ -230,10 +275,12 @@ def run_bench(
                 t["reference_ms"],
                 t["reference_ms"] / t["ms"],
                 goal="astar_static" if cfg is not barn else "astar_barn",
+                cpu=t["cpu_ms"],
+                base_cpu=t["reference_cpu_ms"],
             )
         )
     box = nmpc_solve_times("paper-indoor")
-    b = {k: box["ms"][k] for k in ("nmpc", "opti")}
+    b = {k: box["ms"][k] for k in ("nmpc", "opti", "cpu_nmpc", "cpu_opti")}
     rows.append(
         bench_row(
             "NMPC solve, paper-indoor (boxes, walls: field half-planes)",
@@ -243,6 +290,8 @@ def run_bench(
             float(np.median(b["opti"])),
             float(np.median(b["opti"]) / np.median(b["nmpc"])),
             goal="nmpc_boxes",
+            cpu=float(np.median(b["cpu_nmpc"])),
+            base_cpu=float(np.median(b["cpu_opti"])),
         )
     )
     rows.append(
@@ -254,20 +303,39 @@ def run_bench(
             float(np.percentile(b["opti"], 99)),
             float(np.percentile(b["opti"], 99) / np.percentile(b["nmpc"], 99)),
             goal="nmpc_boxes_p99",
+            cpu=float(np.percentile(b["cpu_nmpc"], 99)),
+            base_cpu=float(np.percentile(b["cpu_opti"], 99)),
         )
     )
 
     say("LIDAR scan and particle filter")
     s = sensing_times(repeats=sensing_repeats)
-    scan, loop, pf = (float(np.median(s[k])) for k in ("scan_ms", "ray_loop_ms", "filter_ms"))
+    scan, loop, pf, raw = (
+        float(np.median(s[k])) for k in ("scan_ms", "ray_loop_ms", "filter_ms", "multiray_ms")
+    )
+    c = {k: float(np.median(v)) for k, v in s["cpu_ms"].items()}
     rows.append(
         bench_row(
             f"LIDAR scan ({s['rays']} rays, mj_multiRay)",
             "ms",
             scan,
-            "Python loop of mj_ray",
+            "Python loop of mj_ray (positional arguments)",
             loop,
             loop / scan,
+            cpu=c["scan"],
+            base_cpu=c["loop"],
+        )
+    )
+    rows.append(
+        bench_row(
+            "  LIDAR scan, all of it (noise, dropout, the scan record)",
+            "ms",
+            scan,
+            "one raw mj_multiRay call",
+            raw,
+            raw / scan,
+            cpu=c["scan"],
+            base_cpu=c["raw"],
         )
     )
     period_ms = 1e3 * s["cfg"].loop.control_period
@@ -280,6 +348,7 @@ def run_bench(
             period_ms,
             period_ms / pf,
             goal="filter",
+            cpu=c["filter"],
         )
     )
 
@@ -326,6 +395,7 @@ def run_bench(
                 rtf,
                 PAPER["loop"] if plant == "kinematic" else "",
                 goal="rtf",
+                cpu=float(np.median(r["cpu_rtf_runs"])),
             )
         )
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
@@ -373,17 +443,22 @@ def format_bench(result: dict[str, Any]) -> str:
         f"medians over repeats ({result['repeats']}); ratio = baseline / mjnav "
         "(x times faster; RTF rows: x real time); goals: what the tests leave to this bench",
         "",
-        "| row | mjnav | baseline | baseline value | ratio | paper | goal |",
-        "|---|---|---|---|---|---|---|",
+        "| row | mjnav wall | mjnav CPU | baseline | baseline wall | baseline CPU | ratio (wall) "
+        "| paper | goal |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in result["rows"]:
         goal = "-"
         if r.get("goal"):
             goal = f"{r['goal']}: {'met' if r['goal_met'] else 'MISSED'}"
+
+        def cpu(v, unit=r["unit"]):
+            return "-" if v is None else f"{v:.3f} {unit}"
+
         lines.append(
-            f"| {r['row'].strip()} | {r['median']:.3f} {r['unit']} | {r['baseline']} | "
-            f"{r['baseline_median']:.3f} {r['unit']} | {r['ratio']:.1f}x | {r['paper']} | "
-            f"{goal} |"
+            f"| {r['row'].strip()} | {r['median']:.3f} {r['unit']} | {cpu(r.get('cpu_median'))} "
+            f"| {r['baseline']} | {r['baseline_median']:.3f} {r['unit']} | "
+            f"{cpu(r.get('baseline_cpu_median'))} | {r['ratio']:.1f}x | {r['paper']} | {goal} |"
         )
     lines.append("")
     lines.append(f"took {result['seconds']:.0f} s")

@@ -9,7 +9,9 @@ process, and returns the raw times (issue M8).
     particle-filter update;
   * `loop_rtf`: the whole loop's real-time factor and the plant's share.
 
-Every random draw comes from a seeded Generator (`component_rngs`).
+Every random draw comes from a seeded Generator (`component_rngs`). Each time is measured twice:
+wall time (``time.perf_counter``) and the process's CPU time (``time.process_time``, every
+thread of it), the first moved by other work on the machine, the second much less.
 """
 
 from __future__ import annotations
@@ -32,6 +34,18 @@ from mjnav.planning.rfnn import RFNNPlanner
 from mjnav.planning.rfnn.geometry import SceneGeometry
 from mjnav.sensing.truth import scene_at
 from mjnav.world import World
+
+
+class Stopwatch:
+    """``with Stopwatch() as sw: ...`` then ``sw.wall_ms``, ``sw.cpu_ms`` of the block."""
+
+    def __enter__(self) -> Stopwatch:
+        self._w, self._c = time.perf_counter(), time.process_time()
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.wall_ms = 1e3 * (time.perf_counter() - self._w)
+        self.cpu_ms = 1e3 * (time.process_time() - self._c)
 
 
 class OptiNMPC:
@@ -160,17 +174,19 @@ def plan_stats(planner, cfg, repeat: int) -> dict:
     world = World(cfg.world)
     scene = scene_at(world, 0.0, static_field(world, cfg.world.field_resolution))
     pose = np.asarray(cfg.world.start, dtype=float)
-    times, plan, error = [], None, ""
+    times, cpus, plan, error = [], [], None, ""
     for _ in range(repeat):
-        tic = time.perf_counter()
-        try:
-            plan = planner.plan(pose, 0.0, scene)
-        except PlanningFailure as exc:
-            error = type(exc).__name__
-            plan = None
-        times.append(time.perf_counter() - tic)
+        with Stopwatch() as sw:
+            try:
+                plan = planner.plan(pose, 0.0, scene)
+            except PlanningFailure as exc:
+                error = type(exc).__name__
+                plan = None
+        times.append(sw.wall_ms / 1e3)
+        cpus.append(sw.cpu_ms / 1e3)
     if plan is None:
-        return {"ok": False, "time": float(np.median(times)), "error": error}
+        return {"ok": False, "time": float(np.median(times)), "cpu": float(np.median(cpus)),
+                "error": error}  # fmt: skip
     # clearance against the planner's own model of the scene (the snapshot, moving obstacles
     # extrapolated: a plan's success), and against the obstacles' true motion at each state's
     # own time (they move on while the plan runs: the moving horizon replans for that)
@@ -190,6 +206,7 @@ def plan_stats(planner, cfg, repeat: int) -> dict:
     return {
         "ok": bool(ok),
         "time": float(np.median(times)),
+        "cpu": float(np.median(cpus)),
         "clear": float(clear),
         "clear_true": float(clear_true),
         "length": plan.length_m,
@@ -256,16 +273,17 @@ def loop_rtf(
         ],
     )
     sim = wall = in_plant = 0.0
-    outcomes, rtfs, step_ms = [], [], []
+    outcomes, rtfs, step_ms, cpu_rtfs = [], [], [], []
     for seed in seeds:
         nav = build_navigator(cfg, seed)  # building the world is not timed
         timed = TimedPlant(nav.plant)
         nav.plant = timed
-        tic = time.perf_counter()
-        ep = run_episode(cfg, nav)
-        w = time.perf_counter() - tic
+        with Stopwatch() as sw:
+            ep = run_episode(cfg, nav)
+        w = sw.wall_ms / 1e3
         wall += w
         rtfs.append(ep.final_t / w)
+        cpu_rtfs.append(ep.final_t / max(sw.cpu_ms / 1e3, 1e-9))
         step_ms.append(1e3 * timed.seconds / max(timed.steps, 1))
         sim += ep.final_t
         in_plant += timed.seconds
@@ -278,6 +296,7 @@ def loop_rtf(
         "plant_rtf": sim / in_plant,
         "reached": outcomes.count("reached") / len(outcomes),
         "rtf_runs": rtfs,
+        "cpu_rtf_runs": cpu_rtfs,  # simulated time / the process's CPU time
         "step_ms_runs": step_ms,
     }
 
@@ -311,21 +330,29 @@ def nmpc_solve_times(
     dt = nav.tracker.dt  # type: ignore[attr-defined]
     opti = OptiNMPC(cfg.tracker.nmpc, cfg.robot, dt, problem.P)
     ipopt = NMPCProblem(replace(cfg.tracker.nmpc, solver="ipopt"), cfg.robot, dt)
-    rec: dict[str, list] = {"nmpc": [], "opti": [], "ipopt": [], "du_opti": [], "du_ipopt": []}
+    rec: dict[str, list] = {"nmpc": [], "opti": [], "ipopt": [], "du_opti": [], "du_ipopt": [],
+                            "cpu_nmpc": [], "cpu_opti": [], "cpu_ipopt": []}  # fmt: skip
     fails = {"nmpc": 0, "opti": 0, "ipopt": 0}
     solve = problem.solve
 
     def solve_and_compare(p, guess):
-        sol = solve(p, guess)  # the tracker's solve: it drives the robot
+        with Stopwatch() as sw:
+            sol = solve(p, guess)  # the tracker's solve: it drives the robot
         rec["nmpc"].append(sol.solve_ms)
+        rec["cpu_nmpc"].append(sw.cpu_ms)
         fails["nmpc"] += not sol.ok
-        ms, ok, u0 = opti.solve(problem.unpack(p))
+        par = problem.unpack(p)
+        with Stopwatch() as sw:
+            ms, ok, u0 = opti.solve(par)
         rec["opti"].append(ms)
+        rec["cpu_opti"].append(sw.cpu_ms)
         fails["opti"] += not ok
         if ok and sol.ok:
             rec["du_opti"].append(float(np.max(np.abs(u0 - sol.inputs[0]))))
-        other = ipopt.solve(p, guess)
+        with Stopwatch() as sw:
+            other = ipopt.solve(p, guess)
         rec["ipopt"].append(other.solve_ms)
+        rec["cpu_ipopt"].append(sw.cpu_ms)
         fails["ipopt"] += not other.ok
         if other.ok and sol.ok:
             rec["du_ipopt"].append(float(np.max(np.abs(other.inputs[0] - sol.inputs[0]))))
@@ -367,21 +394,29 @@ def sensing_times(
     plant = build_plant(cfg, Disturbance(cfg.disturbance, rngs["disturbance"]))
     sensing = build_lidar_sensing(cfg, World(cfg.world), plant, rngs["sensing"])
     plant.reset(np.asarray(cfg.world.start, float))
-    scan_ms, filter_ms, loop_ms = [], [], []
+    scan_ms, filter_ms, loop_ms, raw_ms = [], [], [], []
+    cpu: dict[str, list[float]] = {"scan": [], "filter": [], "loop": [], "raw": []}
     for k in range(repeats):
         sensing.lidar.reset()
-        tic = time.perf_counter()
-        scan = sensing.lidar.scan(0.0)
-        scan_ms.append(1e3 * (time.perf_counter() - tic))
+        with Stopwatch() as sw:
+            scan = sensing.lidar.scan(0.0)
+        scan_ms.append(sw.wall_ms)
+        cpu["scan"].append(sw.cpu_ms)
         if k < max(10, repeats // 10):
-            loop_ms.append(_mj_ray_loop_ms(sensing.lidar))
+            wall, c = _mj_ray_loop_ms(sensing.lidar)
+            loop_ms.append(wall)
+            cpu["loop"].append(c)
+            wall, c = _multiray_ms(sensing.lidar)
+            raw_ms.append(wall)
+            cpu["raw"].append(c)
         pf = sensing.pf
         pf.init_gaussian(np.asarray(cfg.world.start, float), (0.3, 0.3, 0.2))
         pf.weights = np.full(len(pf.weights), 1.0 / len(pf.weights))
-        tic = time.perf_counter()
-        pf.predict(0.05, 0.01)
-        pf.update(scan)
-        filter_ms.append(1e3 * (time.perf_counter() - tic))
+        with Stopwatch() as sw:
+            pf.predict(0.05, 0.01)
+            pf.update(scan)
+        filter_ms.append(sw.wall_ms)
+        cpu["filter"].append(sw.cpu_ms)
         if k == 0 and not pf.health.resampled:
             raise RuntimeError("the benchmark expects a resampling every repeat")
     plant.close()
@@ -390,44 +425,56 @@ def sensing_times(
         "rays": cfg.sensing.lidar.beams,
         "scan_ms": scan_ms,
         "ray_loop_ms": loop_ms,
+        "multiray_ms": raw_ms,
         "filter_ms": filter_ms,
+        "cpu_ms": cpu,
     }
 
 
-def _mj_ray_loop_ms(lidar: Any) -> float:
-    """The same rays as ``lidar.cast()``, one ``mj_ray`` call each from Python [ms]."""
+def _mj_ray_loop_ms(lidar: Any) -> tuple[float, float]:
+    """(wall, CPU) [ms] of the same rays as ``lidar.cast()``, one ``mj_ray`` call each from
+    Python, positional arguments (keywords cost about 40% more: the strongest such loop)."""
     from mjnav.sim import mujoco
 
     vec = lidar.directions()
     pnt = lidar.data.site_xpos[lidar.site].copy()
     gid = np.zeros(1, dtype=np.int32)
-    tic = time.perf_counter()
-    for v in vec:
-        mujoco.mj_ray(
-            m=lidar.model,
-            d=lidar.data,
-            pnt=pnt,
-            vec=v,
-            geomgroup=lidar.mask,
-            flg_static=1,
-            bodyexclude=-1,
-            geomid=gid,
-        )
-    return 1e3 * (time.perf_counter() - tic)
+    m, d, mask, ray = lidar.model, lidar.data, lidar.mask, mujoco.mj_ray
+    with Stopwatch() as sw:
+        for v in vec:
+            ray(m, d, pnt, v, mask, 1, -1, gid)
+    return sw.wall_ms, sw.cpu_ms
+
+
+def _multiray_ms(lidar: Any) -> tuple[float, float]:
+    """(wall, CPU) [ms] of one raw ``mj_multiRay`` over the same rays: the MuJoCo call the
+    scan makes, without mjnav's noise, dropout and bookkeeping around it."""
+    from mjnav.sim import mujoco
+
+    vec = np.ascontiguousarray(lidar.directions(), dtype=np.float64).ravel()
+    n = len(vec) // 3
+    pnt = lidar.data.site_xpos[lidar.site].copy()
+    gid = np.zeros(n, dtype=np.int32)
+    dist = np.zeros(n)
+    with Stopwatch() as sw:
+        mujoco.mj_multiRay(lidar.model, lidar.data, pnt, vec, lidar.mask, 1, -1, gid, dist,
+                           None, n, lidar.cfg.max_range)  # fmt: skip
+    return sw.wall_ms, sw.cpu_ms
 
 
 def field_query_times(
     counts: tuple[int, ...] = (3, 400), points: int = 20000, seed: int = 0
-) -> dict[int, float]:
+) -> dict[str, dict[int, float]]:
     """[us] the geometry queries of one RFNN rollout step with the distance field (the
     nearest obstacle before and after each of 3 EKF updates, one blocking test, the clearance)
     at random points of worlds of ``counts`` circles: the lookups alone, whatever the logic
-    of a step does with them, should cost the same for any number of obstacles."""
+    of a step does with them, should cost the same for any number of obstacles. Returns
+    ``{"wall": {count: us}, "cpu": {count: us}}``, each the best of 5."""
     from mjnav.config import config_from_dict
     from mjnav.maps import static_field
     from mjnav.planning.rfnn.kernels.geometry import scene_arrays, step_queries
 
-    out = {}
+    out: dict[str, dict[int, float]] = {"wall": {}, "cpu": {}}
     for n in counts:
         rng = np.random.default_rng(seed)
         cfg = config_from_dict(
@@ -448,27 +495,28 @@ def field_query_times(
         G = scene_arrays(SceneGeometry(scene, 3.0, 1.0, False))
         pts = rng.uniform(0.5, 9.5, size=(points, 2))
         step_queries(pts[:10], G)  # compile or load
-        best = np.inf
+        best, best_cpu = np.inf, np.inf
         for _ in range(5):
-            tic = time.perf_counter()
-            step_queries(pts, G)
-            best = min(best, time.perf_counter() - tic)
-        out[n] = 1e6 * best / points
+            with Stopwatch() as sw:
+                step_queries(pts, G)
+            best, best_cpu = min(best, sw.wall_ms), min(best_cpu, sw.cpu_ms)
+        out["wall"][n] = 1e3 * best / points
+        out["cpu"][n] = 1e3 * best_cpu / points
     return out
 
 
 def rollout_step_times(
     counts: tuple[int, ...] = (3, 400), repeats: int = 5, seed: int = 0
-) -> dict[int, float]:
+) -> dict[str, dict[int, float]]:
     """[ms] RFNN rollout time per start and step on worlds of ``counts`` random circles (radius
     0.075 m, the static world from the distance field): with the field it should not grow with
-    the number of obstacles."""
+    the number of obstacles. Returns ``{"wall": {count: ms}, "cpu": {count: ms}}``."""
     import dataclasses
 
     from mjnav.config import config_from_dict
     from mjnav.maps import static_field
 
-    out = {}
+    out: dict[str, dict[int, float]] = {"wall": {}, "cpu": {}}
     for n in counts:
         rng = np.random.default_rng(seed)
         cfg = config_from_dict(
@@ -496,12 +544,14 @@ def rollout_step_times(
         )
         pose = np.asarray(cfg.world.start, float)
         rf.rollout(pose, scene)  # warm-up
-        per_step = []
+        per_step, per_cpu = [], []
         for _ in range(repeats):
-            tic = time.perf_counter()
-            ro = rf.rollout(pose, scene)
-            per_step.append(1e3 * (time.perf_counter() - tic) / max(int(ro.steps.sum()), 1))
-        out[n] = float(np.median(per_step))
+            with Stopwatch() as sw:
+                ro = rf.rollout(pose, scene)
+            per_step.append(sw.wall_ms / max(int(ro.steps.sum()), 1))
+            per_cpu.append(sw.cpu_ms / max(int(ro.steps.sum()), 1))
+        out["wall"][n] = float(np.median(per_step))
+        out["cpu"][n] = float(np.median(per_cpu))
     return out
 
 
@@ -515,15 +565,16 @@ def astar_times(cfg, repeats: int = 10) -> dict[str, Any]:
     scene = scene_at(world, 0.0, static_field(world, cfg.world.field_resolution))
     planner = AStarPlanner(cfg.planner.astar, cfg.robot, cfg.planner.dt, cfg.sensing.max_range)
     pose = np.asarray(cfg.world.start, float)
-    fast, slow = [], []
+    fast, slow, cpu_fast, cpu_slow = [], [], [], []
     for _ in range(repeats):
-        tic = time.perf_counter()
-        plan = planner.plan(pose, 0.0, scene)
-        fast.append(1e3 * (time.perf_counter() - tic))
+        with Stopwatch() as sw:
+            plan = planner.plan(pose, 0.0, scene)
+        fast.append(sw.wall_ms)
+        cpu_fast.append(sw.cpu_ms)
     bare = scene_at(world, 0.0)  # no field: the clearance grid from the shapes, as before M10
     res = cfg.planner.astar.resolution
     for _ in range(max(1, repeats // 5)):
-        tic = time.perf_counter()
+        tic, ctic = time.perf_counter(), time.process_time()
         xs, ys, _, cost = planner.grid(bare, pose[:2])
 
         def cell(p, xs=xs, ys=ys):
@@ -535,4 +586,11 @@ def astar_times(cfg, repeats: int = 10) -> dict[str, Any]:
         pts = np.array([[xs[c], ys[r]] for r, c in cells])
         shortcut(pts, lambda p, cost=cost: cost[cell(p)], res)
         slow.append(1e3 * (time.perf_counter() - tic))
-    return {"ms": float(np.median(fast)), "reference_ms": float(np.median(slow)), "plan": plan}
+        cpu_slow.append(1e3 * (time.process_time() - ctic))
+    return {
+        "ms": float(np.median(fast)),
+        "reference_ms": float(np.median(slow)),
+        "cpu_ms": float(np.median(cpu_fast)),
+        "reference_cpu_ms": float(np.median(cpu_slow)),
+        "plan": plan,
+    }
