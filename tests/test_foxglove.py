@@ -5,11 +5,13 @@ export`` gives the same messages from the record (a killed run's up to its last 
 from __future__ import annotations
 
 import collections
+import itertools
 import json
 import shutil
 import struct
 import time
 
+import numpy as np
 import pytest
 
 pytest.importorskip("foxglove")
@@ -156,12 +158,12 @@ def test_live_serves_the_scene_and_a_pose_to_a_websocket_client(lidar_run):
 def test_the_layout_file_opens_the_topics_mjnav_writes():
     from pathlib import Path
 
-    from mjnav.study.foxglove import METRICS
+    from mjnav.study.foxglove import MAP_TOPIC, METRICS
 
     layout = json.loads((Path(__file__).parents[1] / "docs" / "foxglove-layout.json").read_text())
     panels = layout["configById"]
     three_d = panels["3D!mjnav"]["topics"]
-    assert set(three_d) == set(TOPICS) - {"/metrics", "/events", "/tf"}
+    assert set(three_d) == ({*TOPICS, MAP_TOPIC} - {"/metrics", "/events", "/tf"})
     fields = {
         p["value"].split(".", 1)[1].split("[")[0]
         for k, v in panels.items()
@@ -170,3 +172,29 @@ def test_the_layout_file_opens_the_topics_mjnav_writes():
     }
     assert fields <= {*METRICS, "disturbance"} and len(fields) >= 10
     assert panels["RosOut!mjnav"]["topicToRender"] == "/events"
+
+
+def test_an_online_map_run_has_the_occupancy_grid_once_a_second_at_most(tmp_path):
+    from mjnav.study.foxglove import MAP_TOPIC
+
+    out = tmp_path / "online"
+    code = main(["run", "paper-indoor", "--plant", "mujoco", "--sensing", "lidar", "--set",
+                 'sensing.map="online"', "--set", "scenario.time_limit=2.5", "--no-video",
+                 "--no-plot", "--mcap", "--out", str(out)])  # fmt: skip
+    assert code == 0
+    steps = read_jsonl(out / "seed-0" / "steps.jsonl")
+    maps = [s["sensing_map"] for s in steps if "sensing_map" in s]
+    assert 2 <= len(maps) <= 3  # 2.5 s: at t = 0.1, 1.1, 2.1 when the map changed
+    assert all(b["t"] - a["t"] >= 1.0 - 1e-9 for a, b in itertools.pairwise(maps))
+    schemas, msgs = _messages(out / "seed-0" / "run.mcap")
+    assert schemas[MAP_TOPIC] == "foxglove.Grid"
+    grids = [d for topic, _, d in msgs if topic == MAP_TOPIC]
+    assert len(grids) == len(maps)
+    rows, cols = maps[-1]["shape"]
+    import base64
+    import zlib
+
+    cells = np.frombuffer(zlib.decompress(base64.b64decode(maps[-1]["occupancy_zlib_b64"])),
+                          dtype=np.uint8).reshape(rows, cols)  # fmt: skip
+    assert cells.min() < 50 < cells.max()  # free and occupied cells seen, the rest unknown
+    assert (cells == 50).mean() > 0.2

@@ -16,7 +16,10 @@ consumers that hold on to one (the tracker's half-planes, the evasive rung).
 
 from __future__ import annotations
 
+import base64
 import math
+import zlib
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -90,6 +93,20 @@ class OnlineMap:
     @property
     def occupied(self) -> np.ndarray:
         return self.logodds > 0
+
+    def snapshot(self, t: float) -> dict[str, Any]:
+        """The map as the run record keeps it: occupancy probability in percent per cell
+        (50: never seen), rows from ``y0`` up, as zlib-compressed, base64 bytes (uint8)."""
+        p = 100.0 / (1.0 + np.exp(-self.logodds))
+        cells = np.round(p).astype(np.uint8)
+        return {
+            "t": float(t),
+            "x0": self.x0,
+            "y0": self.y0,
+            "resolution": self.res,
+            "shape": list(cells.shape),
+            "occupancy_zlib_b64": base64.b64encode(zlib.compress(cells.tobytes(), 6)).decode(),
+        }
 
     def integrate(
         self,

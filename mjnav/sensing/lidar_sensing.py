@@ -98,6 +98,7 @@ class LidarSensing:
         self.trace: list[SensingTrace] = []  # thinned scans and particles, for the video
         self.online = online
         self._odo = self.start.copy()  # the dead-reckoned pose (online map)
+        self._map_logged = -np.inf  # [s] when the online map last went into the record
 
     # ------------------------------------------------------------------ the verb
 
@@ -175,6 +176,7 @@ class LidarSensing:
             self.lidar.reset()
             self._scan_t = -np.inf
             self._t_start = None
+            self._map_logged = -np.inf
         ds, dth = self._odometry(self._encoders(state))
         th = self._odo[2] + 0.5 * dth  # the midpoint heading of the arc
         self._odo = np.array(
@@ -204,8 +206,12 @@ class LidarSensing:
         y[0], y[1] = dg, thg
         self._check_scans(t)
         info.update(map_scans=self.online.scans, map_rebuilds=self.online.rebuilds)
+        if info.get("map_changed") and t >= self._map_logged + self.MAP_RECORD_PERIOD - 1e-9:
+            self._map_logged = t  # the record's copy of the map (viewers), at most 1 per period
+            info["map"] = self.online.snapshot(t)
         return Perception(pose, y, scene, info)
 
+    MAP_RECORD_PERIOD = 1.0  # [s] the online map goes into the record at most this often
     TRACE_RAYS = 4  # every 4th beam is kept for the video
     TRACE_PARTICLES = 150  # at most this many particles are kept for the video
     TRACE_MAX = 20000  # scans kept (about 33 min at 10 Hz)

@@ -23,9 +23,10 @@ topic                  schema                what
 /metrics               JSON                  y (eq. 53), Delta, J_min, the tube level, the
                                              disturbance estimate, timings (every step)
 /events                Log                   every event, its fields as text
+/map                   Grid                  ``sensing.map = "online"``: the occupancy map in
+                                             percent (50: unseen), when it changed, at most
+                                             once a second
 =====================  ====================  ==================================================
-
-The online map's occupancy grid is not recorded step by step, so it has no topic yet.
 """
 
 from __future__ import annotations
@@ -58,6 +59,7 @@ TOPICS = (
     "/metrics",
     "/events",
 )
+MAP_TOPIC = "/map"  # only with sensing.map = "online"
 METRICS = {  # /metrics field: the step record's key
     "d_g": ("y", 0),
     "theta_g": ("y", 1),
@@ -131,6 +133,8 @@ class FoxgloveLog:
             ),
             "/events": ch.LogChannel("/events", **kw),
         }
+        if cfg.sensing.kind == "lidar" and cfg.sensing.map == "online":
+            self.ch[MAP_TOPIC] = ch.GridChannel(MAP_TOPIC, **kw)
         self._world_sent = False
         self._last_plan: list | None = None
 
@@ -314,6 +318,30 @@ class FoxgloveLog:
                     timestamp=self._ts(t),
                     frame_id=FRAME,
                     poses=[self._pose(px, py, pth) for px, py, pth in np.asarray(parts)],
+                ),
+                log_time=ns,
+            )
+        grid = rec.get("sensing_map")
+        if grid is not None and MAP_TOPIC in self.ch:
+            import base64
+            import zlib
+
+            cols = grid["shape"][1]
+            self.ch[MAP_TOPIC].log(
+                m.Grid(
+                    timestamp=self._ts(float(grid["t"])),
+                    frame_id=FRAME,
+                    pose=self._pose(grid["x0"], grid["y0"], 0.0),
+                    column_count=int(cols),
+                    cell_size=m.Vector2(x=grid["resolution"], y=grid["resolution"]),
+                    row_stride=int(cols),
+                    cell_stride=1,
+                    fields=[
+                        m.PackedElementField(
+                            name="occupancy", offset=0, type=m.PackedElementFieldNumericType.Uint8
+                        )
+                    ],
+                    data=zlib.decompress(base64.b64decode(grid["occupancy_zlib_b64"])),
                 ),
                 log_time=ns,
             )
