@@ -11,8 +11,9 @@ Topics (Foxglove's own schemas, frame ``map`` = the world's frame, z up):
 =====================  ====================  ==================================================
 topic                  schema                what
 =====================  ====================  ==================================================
-/world                 SceneUpdate           walls, boxes, cylinders, the target (first step)
-/world/moving          SceneUpdate           the moving obstacles where they are (every step)
+/world                 SceneUpdate           walls, boxes, cylinders, a fixed target (first step)
+/world/moving          SceneUpdate           the moving obstacles (and a moving target) where
+                                             they are (every step)
 /robot/pose            PoseInFrame           the true pose (every step)
 /robot/estimate        PoseInFrame           the sensed pose (every step)
 /tf                    FrameTransform        map -> base_link at the true pose (every step)
@@ -197,22 +198,25 @@ class FoxgloveLog:
                 )
             )
         ents.append(m.SceneEntity(timestamp=self._ts(t), frame_id=FRAME, id="walls", cubes=walls))
-        tx, ty = self.world.target_position(t)
-        ents.append(
-            m.SceneEntity(
-                timestamp=self._ts(t),
-                frame_id=FRAME,
-                id="target",
-                spheres=[
-                    m.SpherePrimitive(
-                        pose=self._pose(tx, ty, 0.0, 0.1),
-                        size=m.Vector3(x=0.2, y=0.2, z=0.2),
-                        color=target_c,
-                    )
-                ],
-            )
-        )
+        if self.cfg.world.target.path is None:  # a moving target is on /world/moving
+            ents.append(self._target(t, target_c))
         self.ch["/world"].log(m.SceneUpdate(entities=ents), log_time=_ns(t))
+
+    def _target(self, t: float, color) -> Any:
+        m = self.m
+        tx, ty = self.world.target_position(t)
+        return m.SceneEntity(
+            timestamp=self._ts(t),
+            frame_id=FRAME,
+            id="target",
+            spheres=[
+                m.SpherePrimitive(
+                    pose=self._pose(tx, ty, 0.0, 0.1),
+                    size=m.Vector3(x=0.2, y=0.2, z=0.2),
+                    color=color,
+                )
+            ],
+        )
 
     def _line(self, t: float, eid: str, pts: np.ndarray, color, width: float) -> Any:
         m = self.m
@@ -261,6 +265,8 @@ class FoxgloveLog:
                 self.world.moving_indices, self.world.moving_obstacles_at(t), strict=True
             )
         ]
+        if self.cfg.world.target.path is not None:
+            movers.append(self._target(t, self._color(0.1, 0.8, 0.2)))
         self.ch["/world/moving"].log(m.SceneUpdate(entities=movers), log_time=ns)
         x, y, th = (float(v) for v in rec["pose"])
         self.ch["/robot/pose"].log(
