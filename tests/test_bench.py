@@ -15,7 +15,8 @@ def test_opti_baseline_solves_the_trackers_problem():
     n = len(r["ms"]["nmpc"])
     assert n >= 9
     assert len(r["ms"]["opti"]) == len(r["ms"]["ipopt"]) == n
-    assert r["failures"] == {"nmpc": 0, "opti": 0, "ipopt": 0}
+    assert r["failures"] == {"nmpc": 0, "opti": 0, "ipopt": 0, "dompc": 0}
+    assert not r["dompc"] and r["ms"]["dompc"] == []  # peers only when asked for
     # the same OCP (moving obstacles extrapolated alike): the same first input
     assert max(r["ms"]["du_opti"]) < 1e-3
     assert max(r["ms"]["du_ipopt"]) < 1e-3

@@ -50,6 +50,7 @@ PAPER = {
 # (row key, bound, the bound's reason); the table says whether this run met each.
 GOALS = {
     "nmpc": ("<=", 2.0, "a tenth of the 50 Hz control period"),
+    "nmpc_peer": (">=", 10.0, "M14: 10x faster than do-mpc"),
     "plan": ("<=", 500.0, "planner.rfnn.time_budget, eq. 17"),
     "filter": ("<=", 2.0, "a tenth of the 50 Hz control period"),
     "rtf": (">=", 1.0, "real time"),
@@ -61,7 +62,7 @@ GOALS = {
     "nmpc_boxes": ("<=", 1.5, "M10"),
     "nmpc_boxes_p99": ("<=", 10.0, "M10"),
 }
-RATIO_GOALS = ("field_steps",)
+RATIO_GOALS = ("field_steps", "nmpc_peer")
 
 
 def bench_row(
@@ -121,8 +122,8 @@ def run_bench(
     rows = []
     t0 = time.perf_counter()
 
-    say("NMPC solve vs plain Opti + ipopt")
-    n = nmpc_solve_times()
+    say("NMPC solve vs plain Opti + ipopt, do-mpc")
+    n = nmpc_solve_times(peers=True)
     med = {k: float(np.median(n["ms"][k])) for k in ("nmpc", "opti", "ipopt")}
     cpu = {k: float(np.median(n["ms"][f"cpu_{k}"])) for k in ("nmpc", "opti", "ipopt")}
     rows.append(
@@ -151,6 +152,32 @@ def run_bench(
             base_cpu=cpu["opti"],
         )
     )
+
+    from mjnav.study.peers import acados_status
+
+    notes = []
+    if n["dompc"]:
+        rows.append(
+            bench_row(
+                "  NMPC solve (the same)",
+                "ms",
+                med["nmpc"],
+                "do-mpc 5 make_step (the same OCP, ipopt)",
+                float(np.median(n["ms"]["dompc"])),
+                float(np.median(n["ms"]["dompc"])) / med["nmpc"],
+                goal="nmpc_peer",
+                cpu=cpu["nmpc"],
+                base_cpu=float(np.median(n["ms"]["cpu_dompc"])),
+            )
+        )
+        du = n["ms"]["du_dompc"]
+        notes.append(
+            f"do-mpc: the same first input to {max(du):.1e} (median {np.median(du):.1e}) over "
+            f"{len(du)} solves, {n['failures']['dompc']} failed"
+        )
+    else:
+        notes.append("do-mpc: not installed (pip install 'mjnav[peers]'): no row")
+    notes.append(f"acados: {acados_status()}: no row")
 
     say("planners: RFNN, OPTI, A*")
     from mjnav.planning.opti import OptiPlanner
@@ -419,6 +446,7 @@ def run_bench(
             for (m, a), (_, b) in zip(marks, [*marks[1:], ("", time.perf_counter())], strict=True)
         },
         "rows": rows,
+        "notes": notes,
     }
 
 
@@ -461,6 +489,7 @@ def format_bench(result: dict[str, Any]) -> str:
             f"{cpu(r.get('baseline_cpu_median'))} | {r['ratio']:.1f}x | {r['paper']} | {goal} |"
         )
     lines.append("")
+    lines.extend(f"- {note}" for note in result.get("notes", []))
     lines.append(f"took {result['seconds']:.0f} s")
     return "\n".join(lines) + "\n"
 

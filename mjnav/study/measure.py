@@ -306,10 +306,12 @@ def nmpc_solve_times(
     disturbance: str = "d1",
     seed: int = 0,
     overrides: tuple[str, ...] = (),
+    peers: bool = False,
 ) -> dict[str, Any]:
     """Track the scenario's A* plan (kinematic plant) with the NMPC; at every control step the
     very problem the tracker just solved is solved again by plain Opti + ipopt (`OptiNMPC`) and
-    by the tracker's own ``nlpsol`` with ipopt. Only the tracker's solution drives the robot.
+    by the tracker's own ``nlpsol`` with ipopt, and with ``peers`` by do-mpc when it imports
+    (`mjnav.study.peers.DoMpcNMPC`). Only the tracker's solution drives the robot.
     Returns the per-solve wall times [ms], failures and the largest first-input differences."""
     from dataclasses import replace
 
@@ -331,8 +333,15 @@ def nmpc_solve_times(
     opti = OptiNMPC(cfg.tracker.nmpc, cfg.robot, dt, problem.P)
     ipopt = NMPCProblem(replace(cfg.tracker.nmpc, solver="ipopt"), cfg.robot, dt)
     rec: dict[str, list] = {"nmpc": [], "opti": [], "ipopt": [], "du_opti": [], "du_ipopt": [],
-                            "cpu_nmpc": [], "cpu_opti": [], "cpu_ipopt": []}  # fmt: skip
-    fails = {"nmpc": 0, "opti": 0, "ipopt": 0}
+                            "cpu_nmpc": [], "cpu_opti": [], "cpu_ipopt": [], "dompc": [],
+                            "cpu_dompc": [], "du_dompc": []}  # fmt: skip
+    fails = {"nmpc": 0, "opti": 0, "ipopt": 0, "dompc": 0}
+    dompc = None
+    if peers:
+        from mjnav.study.peers import DoMpcNMPC
+
+        if DoMpcNMPC.available():
+            dompc = DoMpcNMPC(cfg.tracker.nmpc, cfg.robot, dt, problem.P)
     solve = problem.solve
 
     def solve_and_compare(p, guess):
@@ -356,6 +365,14 @@ def nmpc_solve_times(
         fails["ipopt"] += not other.ok
         if other.ok and sol.ok:
             rec["du_ipopt"].append(float(np.max(np.abs(other.inputs[0] - sol.inputs[0]))))
+        if dompc is not None:
+            with Stopwatch() as sw:
+                ms, ok, u0 = dompc.solve(par)
+            rec["dompc"].append(ms)
+            rec["cpu_dompc"].append(sw.cpu_ms)
+            fails["dompc"] += not ok
+            if ok and sol.ok:
+                rec["du_dompc"].append(float(np.max(np.abs(u0 - sol.inputs[0]))))
         return sol
 
     problem.solve = solve_and_compare  # type: ignore[method-assign]
@@ -368,6 +385,7 @@ def nmpc_solve_times(
         "solver": problem.solver_name,
         "ms": rec,
         "failures": fails,
+        "dompc": dompc is not None,
     }
 
 
