@@ -198,3 +198,16 @@ def test_an_online_map_run_has_the_occupancy_grid_once_a_second_at_most(tmp_path
                           dtype=np.uint8).reshape(rows, cols)  # fmt: skip
     assert cells.min() < 50 < cells.max()  # free and occupied cells seen, the rest unknown
     assert (cells == 50).mean() > 0.2
+
+
+@pytest.mark.parametrize(
+    ("args", "shown"),
+    [(["--live", "70000"], "--live 70000 --live-speed 1.0"),
+     (["--live", "8765", "--live-speed", "-1"], "--live 8765 --live-speed -1.0")],
+)  # fmt: skip
+def test_a_bad_live_option_is_one_line_and_writes_nothing(tmp_path, capsys, args, shown):
+    out = tmp_path / "never"
+    assert main(["run", "--plant", "kinematic", *args, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"mjnav: error: {shown}: allowed a port 0..65535 and a speed >= 0\n"
+    assert not out.exists()

@@ -264,6 +264,14 @@ def run_command(
             f"--video: needs --plant mujoco (the {cfg.plant.kind} plant has no scene to render)"
         )
     check_available(cfg, scenario_source(scenario))
+    if live is not None and (not 0 <= live <= 65535 or not live_speed >= 0):
+        raise UserError(
+            f"--live {live} --live-speed {live_speed}: allowed a port 0..65535 and a speed >= 0"
+        )
+    if mcap or live is not None:
+        from mjnav.study.foxglove import sdk
+
+        sdk()  # the optional extra, before anything is written
     with_video = video_wanted(video, cfg.plant.kind)
     out = out or Path("runs") / f"{cfg.scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     out = prepare_out(out, overwrite)
@@ -290,21 +298,15 @@ def run_command(
         steps.reset()
 
     server = live_log = None
-    if mcap or live is not None:
-        from mjnav.study.foxglove import sdk, start_live
+    if live is not None:
+        from mjnav.study.foxglove import start_live
 
-        sdk()  # the optional extra, before any run starts
-        if live is not None:
-            if not 0 <= live <= 65535 or live_speed < 0:
-                raise UserError(
-                    f"--live {live} --live-speed {live_speed}: a port 0..65535 and a speed >= 0"
-                )
-            server, live_log = start_live(cfg, live, live_speed)
-            print(
-                f"live: open Foxglove, 'Open connection', ws://127.0.0.1:{server.port} "
-                f"(layout: docs/foxglove-layout.json)",
-                flush=True,
-            )
+        server, live_log = start_live(cfg, live, live_speed)
+        print(
+            f"live: open Foxglove, 'Open connection', ws://127.0.0.1:{server.port} "
+            f"(layout: docs/foxglove-layout.json)",
+            flush=True,
+        )
     try:
         summary = run_seeds(
             cfg,
