@@ -483,8 +483,11 @@ def format_bench(result: dict[str, Any]) -> str:
         def cpu(v, unit=r["unit"]):
             return "-" if v is None else f"{v:.3f} {unit}"
 
+        name = r["row"].strip()
+        if r["row"].startswith(" "):  # belongs to the row above (another baseline, a variant)
+            name = f"↳ {name}"
         lines.append(
-            f"| {r['row'].strip()} | {r['median']:.3f} {r['unit']} | {cpu(r.get('cpu_median'))} "
+            f"| {name} | {r['median']:.3f} {r['unit']} | {cpu(r.get('cpu_median'))} "
             f"| {r['baseline']} | {r['baseline_median']:.3f} {r['unit']} | "
             f"{cpu(r.get('baseline_cpu_median'))} | {r['ratio']:.1f}x | {r['paper']} | {goal} |"
         )
