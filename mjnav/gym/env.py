@@ -36,6 +36,7 @@ from gymnasium import spaces
 from mjnav.build import Surroundings, build_surroundings, component_rngs
 from mjnav.config import load_config
 from mjnav.errors import LocalizationLost
+from mjnav.sensing.lidar import beam_angles
 from mjnav.types import PlantState, wrap_angle
 from mjnav.world import World
 
@@ -92,13 +93,7 @@ class NavigateEnv(gymnasium.Env):
                 "beams": spaces.Box(0.0, np.float32(lidar.max_range), (lidar.beams,), np.float32),
             }
         )
-        n = lidar.beams
-        full = lidar.fov >= 2 * math.pi - 1e-12
-        self._angles = (
-            np.linspace(-math.pi, math.pi, n, endpoint=False)
-            if full
-            else np.linspace(-lidar.fov / 2, lidar.fov / 2, n)
-        )
+        self._angles = beam_angles(lidar)  # the simulated LIDAR's beams
         self.world = World(self.cfg.world)
         self.nav: Surroundings | None = None  # plant, sensing: rebuilt by every reset
         self.state: PlantState | None = None

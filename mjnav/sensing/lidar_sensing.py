@@ -129,8 +129,7 @@ class LidarSensing:
             self.pf.update(scan)
             info["filter_ms"] = 1e3 * (time.perf_counter() - tic)
             self._detect(scan, self.pf.estimate(), t)  # seen from where it was taken
-            self._remember(scan)
-            info.update(self._scan_record(scan))
+            info.update(self._remember(scan))
         if stamped:
             self.pf.predict(*self._odometry(enc))
         pose = self.pf.estimate()
@@ -216,38 +215,32 @@ class LidarSensing:
     TRACE_PARTICLES = 150  # at most this many particles are kept for the video
     TRACE_MAX = 20000  # scans kept (about 33 min at 10 Hz)
 
-    def _remember(self, scan: Scan) -> None:
-        """Keep a thinned copy of the scan and of the particles for the run's video."""
-        if len(self.trace) >= self.TRACE_MAX:
-            return
-        k = self.TRACE_RAYS
-        parts = self.pf.particles[:, :2]
-        if len(parts) > self.TRACE_PARTICLES:
-            parts = parts[:: int(np.ceil(len(parts) / self.TRACE_PARTICLES))]
-        self.trace.append(
-            SensingTrace(
-                scan.t,
-                scan.angles[::k].copy(),
-                scan.ranges[::k].copy(),
-                scan.valid[::k].copy(),
-                scan.offset,
-                parts.copy(),
-            )
-        )
-
-    def _scan_record(self, scan: Scan) -> dict[str, Any]:
-        """The fresh scan and the particles as the run record keeps them (``sensing_scan``,
-        ``sensing_particle_poses`` of that step): the trace's thinning, every ``TRACE_RAYS``-th
-        beam (no return: None) from the sensor's pose in the estimate, and at most
-        ``TRACE_PARTICLES`` particles (x, y, theta), for viewers and `mjnav export`."""
+    def _remember(self, scan: Scan) -> dict[str, Any]:
+        """One thinning of a fresh scan and of the particles, every ``TRACE_RAYS``-th beam and
+        at most ``TRACE_PARTICLES`` particles, kept twice: in the trace for the run's video
+        (while it has room), and returned as the run record keeps it (``sensing_scan``,
+        ``sensing_particle_poses`` of that step: the beams from the sensor's pose in the
+        estimate, no return as None; the particles' x, y, theta), for viewers and `mjnav
+        export`."""
         k = self.TRACE_RAYS
         angles, ranges, valid = scan.angles[::k], scan.ranges[::k], scan.valid[::k]
-        pose = self.pf.estimate()
-        c, s_ = np.cos(pose[2]), np.sin(pose[2])
-        ox, oy = scan.offset
         parts = self.pf.particles
         if len(parts) > self.TRACE_PARTICLES:
             parts = parts[:: int(np.ceil(len(parts) / self.TRACE_PARTICLES))]
+        if len(self.trace) < self.TRACE_MAX:
+            self.trace.append(
+                SensingTrace(
+                    scan.t,
+                    angles.copy(),
+                    ranges.copy(),
+                    valid.copy(),
+                    scan.offset,
+                    parts[:, :2].copy(),
+                )
+            )
+        pose = self.pf.estimate()
+        c, s_ = np.cos(pose[2]), np.sin(pose[2])
+        ox, oy = scan.offset
         return {
             "scan": {
                 "t": scan.t,

@@ -32,8 +32,11 @@ topic                  schema                what
 
 from __future__ import annotations
 
+import base64
 import json
 import math
+import time
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -154,6 +157,10 @@ class FoxgloveLog:
     def _color(self, r: float, g: float, b: float, a: float = 1.0):
         return self.m.Color(r=r, g=g, b=b, a=a)
 
+    def _name(self, i: int) -> str:
+        """The entity id of obstacle ``i``: its name in the scenario, or its index."""
+        return self.cfg.world.obstacles[i].name or f"obstacle_{i}"
+
     def _shape_entity(self, t: float, eid: str, sh, color) -> Any:
         m = self.m
         if sh.kind == "circle":
@@ -180,8 +187,7 @@ class FoxgloveLog:
         moving = set(self.world.moving_indices)
         for i, sh in enumerate(self.world.obstacles_at(t)):
             if i not in moving:
-                name = self.cfg.world.obstacles[i].name or f"obstacle_{i}"
-                ents.append(self._shape_entity(t, name, sh, grey))
+                ents.append(self._shape_entity(t, self._name(i), sh, grey))
         xmin, xmax, ymin, ymax = self.world.bounds
         walls = []
         for cx, cy, sx, sy in (
@@ -242,8 +248,6 @@ class FoxgloveLog:
     def _pace(self, t: float) -> None:
         if self.speed <= 0:
             return
-        import time
-
         now = time.perf_counter()
         if self._wall0 is None:
             self._wall0 = now - t / self.speed
@@ -260,7 +264,7 @@ class FoxgloveLog:
             self._world_sent = True
         orange = self._color(1.0, 0.55, 0.1)
         movers = [
-            self._shape_entity(t, self.cfg.world.obstacles[i].name or f"obstacle_{i}", sh, orange)
+            self._shape_entity(t, self._name(i), sh, orange)
             for i, sh in zip(
                 self.world.moving_indices, self.world.moving_obstacles_at(t), strict=True
             )
@@ -329,9 +333,6 @@ class FoxgloveLog:
             )
         grid = rec.get("sensing_map")
         if grid is not None and MAP_TOPIC in self.ch:
-            import base64
-            import zlib
-
             cols = grid["shape"][1]
             self.ch[MAP_TOPIC].log(
                 m.Grid(

@@ -344,35 +344,26 @@ def nmpc_solve_times(
             dompc = DoMpcNMPC(cfg.tracker.nmpc, cfg.robot, dt, problem.P)
     solve = problem.solve
 
+    def note(name: str, ms: float, cpu_ms: float, ok: bool, u0: np.ndarray, sol) -> None:
+        rec[name].append(ms)
+        rec[f"cpu_{name}"].append(cpu_ms)
+        fails[name] += not ok
+        if ok and sol.ok and name != "nmpc":  # the first input against the tracker's
+            rec[f"du_{name}"].append(float(np.max(np.abs(u0 - sol.inputs[0]))))
+
     def solve_and_compare(p, guess):
         with Stopwatch() as sw:
             sol = solve(p, guess)  # the tracker's solve: it drives the robot
-        rec["nmpc"].append(sol.solve_ms)
-        rec["cpu_nmpc"].append(sw.cpu_ms)
-        fails["nmpc"] += not sol.ok
+        note("nmpc", sol.solve_ms, sw.cpu_ms, sol.ok, sol.inputs[0], sol)
         par = problem.unpack(p)
         with Stopwatch() as sw:
-            ms, ok, u0 = opti.solve(par)
-        rec["opti"].append(ms)
-        rec["cpu_opti"].append(sw.cpu_ms)
-        fails["opti"] += not ok
-        if ok and sol.ok:
-            rec["du_opti"].append(float(np.max(np.abs(u0 - sol.inputs[0]))))
-        with Stopwatch() as sw:
             other = ipopt.solve(p, guess)
-        rec["ipopt"].append(other.solve_ms)
-        rec["cpu_ipopt"].append(sw.cpu_ms)
-        fails["ipopt"] += not other.ok
-        if other.ok and sol.ok:
-            rec["du_ipopt"].append(float(np.max(np.abs(other.inputs[0] - sol.inputs[0]))))
-        if dompc is not None:
-            with Stopwatch() as sw:
-                ms, ok, u0 = dompc.solve(par)
-            rec["dompc"].append(ms)
-            rec["cpu_dompc"].append(sw.cpu_ms)
-            fails["dompc"] += not ok
-            if ok and sol.ok:
-                rec["du_dompc"].append(float(np.max(np.abs(u0 - sol.inputs[0]))))
+        note("ipopt", other.solve_ms, sw.cpu_ms, other.ok, other.inputs[0], sol)
+        for name, peer in (("opti", opti), ("dompc", dompc)):  # (wall ms, ok, first input)
+            if peer is not None:
+                with Stopwatch() as sw:
+                    ms, ok, u0 = peer.solve(par)
+                note(name, ms, sw.cpu_ms, ok, u0, sol)
         return sol
 
     problem.solve = solve_and_compare  # type: ignore[method-assign]
