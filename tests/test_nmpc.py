@@ -189,6 +189,73 @@ def test_obstacle_constraint_keeps_clear(problem):
     assert np.min(np.hypot(free.states[1:, 0] - 1.5, free.states[1:, 1] + 0.1)) < keep
 
 
+def test_an_obstacle_out_of_reach_is_left_out_and_the_optimum_is_the_same(problem):
+    """`within_reach` drops a row whose keep-out the robot cannot touch within the horizon, and
+    the solve then takes the solver without obstacle rows: the same first input (to the
+    interior-point tolerance) as the solver that states the row."""
+    n = problem.n
+    z, v = straight_reference(n, speed=0.5)
+    keep = 0.3 + ROBOT.radius + problem.cfg.obstacle_margin
+    span = n * DT
+    # an obstacle coming head-on at 0.4 m/s, 0.05 m beyond the farthest its keep-out reaches
+    # when both close at full speed; and one 0.05 m nearer than that
+    reach = keep + (problem.soft - problem.hard) + 0.2 + (ROBOT.v_max + 0.4) * span
+    far = reach + 0.1 + 0.05
+    near = reach - 0.05
+    for gap, kept in ((far, 0), (near, 1)):
+        rows = np.array([[gap, 0.0, keep, -0.4, 0.0]])
+        assert len(problem.within_reach(z[0], np.zeros(N_DIST), rows)) == kept
+    p = problem.params(z[0], v[0], z, v, np.zeros(N_DIST), np.array([[far, 0.0, keep, -0.4, 0.0]]))
+    guess = problem.initial_guess(z[0], v[0], z, v)
+    assert problem._variant_for(p).m == 0
+    sol = problem.solve(p, guess)
+    stated = problem._variants[-1]
+    assert stated.m == problem.n_obs == 3
+    row = problem.unpack(p)
+    row["obs"][0] = [far, 0.0, keep, -0.4, 0.0]  # the row put back: the full solver states it
+    p_full = np.concatenate([np.ravel(a) for a in row.values()])  # unpack's order = params'
+    assert problem._variant_for(p_full) is stated
+    full = problem.solve(p_full, guess)
+    assert sol.ok and full.ok
+    assert np.max(np.abs(sol.inputs[0] - full.inputs[0])) < 1e-4
+    # the obstacle indeed never came near: its keep-out is inactive in the full solution
+    t = DT * np.arange(n + 1)
+    gaps = np.hypot(full.states[:, 0] - (far - 0.4 * t), full.states[:, 1]) - keep
+    assert gaps.min() > 0.3
+
+
+def test_the_initial_guess_stacks_each_stage_as_the_layout_says(problem):
+    """The vectorised guess against the stage-by-stage reading of the layout."""
+    rng = np.random.default_rng(3)
+    n = problem.n
+    x0, u_prev = rng.normal(size=3), rng.normal(size=2)
+    states, inputs = rng.normal(size=(n + 1, 3)), rng.normal(size=(n, 2))
+    guess = problem.initial_guess(x0, u_prev, states, inputs)
+    lay = problem.layout
+    want = np.zeros(lay.size)
+    prev = u_prev
+    for k in range(n + 1):
+        want[lay.x_idx[k]] = [*(x0 if k == 0 else states[k]), *prev]
+        if k < n:
+            want[lay.u_idx[k]] = [*inputs[k], 0.0, 0.0]
+            prev = inputs[k]
+    np.testing.assert_array_equal(guess, want)
+
+
+def test_non_finite_parameters_are_a_failed_solve_not_a_call():
+    """fatrop given a NaN iterates to its limit printing warnings (minutes): it is not called."""
+    problem = NMPCProblem(NMPCConfig(), ROBOT, DT)
+    n = problem.n
+    z, v = straight_reference(n, speed=0.5)
+    x0 = np.array([0.0, np.nan, 0.0])
+    p = problem.params(x0, v[0], z, v, np.zeros(N_DIST), np.zeros((0, 3)))
+    sol = problem.solve(p, problem.initial_guess(z[0], v[0], z, v))
+    assert not sol.ok and sol.verdict == "error"
+    # the far-away placeholders of the unused obstacle slots sit at the pose: NaN too
+    assert sol.error == "ValueError: non-finite x0, obs: not solved"
+    assert sol.solve_ms < 50.0  # not a solver run (a NaN run takes seconds at least)
+
+
 def _crossing_pass(problem):
     """A mover coming down across the reference at 0.3 m/s, ahead: the solution's least gap
     [m] at each stage (centre distance minus the hard keep-out) and the solution."""
@@ -319,10 +386,11 @@ def test_solver_exception_never_leaves_track(monkeypatch):
     tracker = NMPCTracker(NMPCConfig(), NO_LEARNING, ROBOT, DT)
     assert tracker.strict  # the suite runs with MJNAV_STRICT=1 (conftest.py)
 
-    def boom(**kwargs):
+    def boom(*args, **kwargs):
         raise RuntimeError("Error in Function::call for 'nmpc' [FatropInterface]: boom")
 
-    monkeypatch.setattr(tracker.problem, "_solver", boom)
+    for variant in tracker.problem._variants:
+        monkeypatch.setattr(variant, "_trigger", boom)
     c = tracker.track(np.zeros(3), 0.0, straight_plan())
     assert c.brake and c.replan and c.info["status"] == "exception"
     assert c.events[0]["event"] == "nmpc_safe_stop"

@@ -80,6 +80,7 @@ OBS_ROW = 5  # obstacle parameter row: cx, cy, keep-out radius, vx, vy
 PLANE_ROW = 3  # a stage's static-world half-plane: nx, ny, c
 SLACK_LINEAR = 0.01  # [m] the margin's price is margin_weight (s^2 + SLACK_LINEAR s)
 GROWTH_MAX = 0.2  # [m] the most the soft keep-out of a moving obstacle grows over the horizon
+REACH_SLACK = 0.1  # [m] beyond the farthest an obstacle's keep-out can reach (`within_reach`)
 
 
 class SolveStatus(StrEnum):
@@ -172,22 +173,78 @@ class _Layout:
         self.size = i
 
 
+class _Variant:
+    """One compiled ``nlpsol``: the OCP with the first ``m`` obstacle slots stated (the slots
+    beyond ``m`` are in the parameters but constrain nothing), called through CasADi's buffer
+    interface so that a solve copies two arrays in and reads three out (no DM conversions)."""
+
+    def __init__(self, m: int, solver: Any, lbg: np.ndarray, ubg: np.ndarray, size: int,
+                 n_p: int, lbx: np.ndarray, ubx: np.ndarray) -> None:  # fmt: skip
+        self.m, self.solver, self.lbg, self.ubg = m, solver, lbg, ubg
+        self.x0, self.p = np.zeros(size), np.zeros(n_p)
+        self.x, self.f, self.g = np.zeros(size), np.zeros(1), np.zeros(lbg.size)
+        # the buffer keeps pointers: every array it reads or writes lives as long as it does
+        self._in = [self.x0, self.p, lbx, ubx, lbg, ubg, np.zeros(size), np.zeros(lbg.size)]
+        self._buffer, self._trigger = solver.buffer()
+        for i, a in enumerate(self._in):
+            self._buffer.set_arg(i, memoryview(a))
+        for i, a in enumerate((self.x, self.f, self.g)):  # x, f, g; the multipliers unread
+            self._buffer.set_res(i, memoryview(a))
+
+    def __call__(self, p: np.ndarray, guess: np.ndarray) -> None:
+        np.copyto(self.x0, guess)
+        np.copyto(self.p, p)
+        self._trigger()
+
+    def stats(self) -> dict[str, Any]:
+        """The last call's statistics (the buffer's own memory, not the Function's first)."""
+        return self._buffer.stats()
+
+
 class NMPCProblem:
-    """The OCP of eqs. 22-23, built once; `solve` takes the parameters of one step."""
+    """The OCP of eqs. 22-23, built once; `solve` takes the parameters of one step.
+
+    Two solvers are built: one with every obstacle slot stated, one with none. An obstacle
+    that cannot come within reach of the robot over the horizon (`params` checks it from the
+    speeds) is left out of the parameters, so a step with no obstacle near solves the smaller
+    problem: the same optimum (an inactive constraint), without its rows in every iteration.
+    """
 
     def __init__(
         self, cfg: NMPCConfig, robot: RobotConfig, dt: float, solver: str | None = None
     ) -> None:
-        import casadi as ca
-
         self.cfg, self.robot, self.dt = cfg, robot, dt
         self.n = cfg.horizon
         self.n_obs = cfg.obstacles
         self.solver_name = resolve_solver(solver or cfg.solver)
         self.P, self.K = terminal_matrix(cfg, dt)
-        n, m = self.n, self.n_obs
-        lay = self.layout = _Layout(n)
+        self.layout = _Layout(self.n)
+        c = self.cfg
+        # the footprint keeps robot.safety_margin from the static world where it can (soft, its
+        # slack priced by margin_weight) and never less than obstacle_margin (hard)
+        self.hard = robot.radius + c.obstacle_margin
+        self.soft = robot.radius + max(robot.safety_margin, c.obstacle_margin)
+        lay = self.layout
+        self.lbx = np.full(lay.size, -np.inf)
+        self.ubx = np.full(lay.size, np.inf)
+        v_lo = -robot.v_max if c.allow_reverse else 0.0
+        for k, s in enumerate(lay.u_idx):  # stage 0 has no surface constraint: no slack
+            give = 0.0 if k == 0 else self.soft - self.hard
+            self.lbx[s] = [v_lo, -robot.omega_max, 0.0, 0.0]
+            self.ubx[s] = [robot.v_max, robot.omega_max, give, 0.0 if k == 0 else give + GROWTH_MAX]
+        self._x_all = np.array([np.arange(s.start, s.stop) for s in lay.x_idx])
+        self._x_at = self._x_all[:, :3]  # the states (x, y, theta) of the solution
+        self._u_at = np.array([np.arange(s.start, s.stop) for s in lay.u_idx])
+        self._variants = [self._variant(m) for m in sorted({0, self.n_obs})]
+        self.tube_level = self._tube_level()
 
+    def _variant(self, m: int) -> _Variant:
+        """The OCP with constraints for the first ``m`` obstacle slots (``m <= n_obs``)."""
+        import casadi as ca
+
+        cfg, robot, dt = self.cfg, self.robot, self.dt
+        n = self.n
+        lay = self.layout
         w = ca.SX.sym("w", lay.size)
         xs = [w[s] for s in lay.x_idx]
         us = [w[s] for s in lay.u_idx]
@@ -196,7 +253,7 @@ class NMPCProblem:
         z = ca.SX.sym("z", 3, n + 1)
         v = ca.SX.sym("v", NU, n)
         dist = ca.SX.sym("dist", N_DIST)
-        obs = ca.SX.sym("obs", OBS_ROW, max(m, 1))  # cx, cy, keep-out radius, vx, vy
+        obs = ca.SX.sym("obs", OBS_ROW, max(self.n_obs, 1))  # cx, cy, keep-out radius, vx, vy
         planes = ca.SX.sym("planes", PLANE_ROW, n)  # stage k: nx, ny, c with nx x + ny y >= c
         params = [x_init, u_prev, ca.vec(z), ca.vec(v), dist, ca.vec(obs), ca.vec(planes)]
         self._p_sizes = [p.numel() for p in params]
@@ -245,10 +302,6 @@ class NMPCProblem:
                 add(h + slack, [self.soft], [math.inf], False)
 
         c = self.cfg
-        # the footprint keeps robot.safety_margin from the static world where it can (soft, its
-        # slack priced by margin_weight) and never less than obstacle_margin (hard)
-        self.hard = robot.radius + c.obstacle_margin
-        self.soft = robot.radius + max(robot.safety_margin, c.obstacle_margin)
         da, dw = c.accel_max * dt, c.alpha_max * dt
         wmax = robot.wheel_speed_max
         f = 0
@@ -285,18 +338,10 @@ class NMPCProblem:
         )
         f += c.terminal_scale * ca.bilin(ca.DM(self.P), e_f, e_f)  # (d/alpha) Q_f = c P (eq. 25)
 
-        self.lbg = np.array(lbg, dtype=float)
-        self.ubg = np.array(ubg, dtype=float)
-        self.lbx = np.full(lay.size, -np.inf)
-        self.ubx = np.full(lay.size, np.inf)
-        v_lo = -robot.v_max if c.allow_reverse else 0.0
-        for k, s in enumerate(lay.u_idx):  # stage 0 has no surface constraint: no slack
-            give = 0.0 if k == 0 else self.soft - self.hard
-            self.lbx[s] = [v_lo, -robot.omega_max, 0.0, 0.0]
-            self.ubx[s] = [robot.v_max, robot.omega_max, give, 0.0 if k == 0 else give + GROWTH_MAX]
         nlp = {"x": w, "f": f, "g": ca.vertcat(*g), "p": p}
-        self._solver = ca.nlpsol("nmpc", self.solver_name, nlp, self._options(eq))
-        self.tube_level = self._tube_level()
+        solver = ca.nlpsol(f"nmpc_{m}", self.solver_name, nlp, self._options(eq))
+        lo, hi = np.array(lbg, dtype=float), np.array(ubg, dtype=float)
+        return _Variant(m, solver, lo, hi, lay.size, p.numel(), self.lbx, self.ubx)
 
     def _options(self, equality: list[bool]) -> dict[str, Any]:
         c = self.cfg
@@ -338,13 +383,14 @@ class NMPCProblem:
     ) -> np.ndarray:
         """Stack one step's parameters; ``obstacles`` (M, 3) rows (cx, cy, keep-out radius) or
         (M, 5) rows with the velocity (vx, vy) too, M <= cfg.obstacles (missing rows are put
-        far away, still); ``planes`` (N, 3) rows (nx, ny, c) of stages 1..N: the footprint
-        keeps ``nx x + ny y - c`` [m] at least the margin (None: no static surface near)."""
+        far away, still, with radius 0, and so are rows `within_reach` leaves out); ``planes``
+        (N, 3) rows (nx, ny, c) of stages 1..N: the footprint keeps ``nx x + ny y - c`` [m] at
+        least the margin (None: no static surface near)."""
         obs = np.zeros((max(self.n_obs, 1), OBS_ROW))
         obs[:, 0], obs[:, 1] = x0[0] + FAR, x0[1]
         obstacles = np.asarray(obstacles, dtype=float)
         width = obstacles.shape[1] if obstacles.ndim == 2 and obstacles.size else 3
-        obstacles = obstacles.reshape(-1, width)[: self.n_obs]
+        obstacles = self.within_reach(x0, dist, obstacles.reshape(-1, width))[: self.n_obs]
         obs[: len(obstacles), :width] = obstacles
         if planes is None:  # a plane far behind the robot: always satisfied
             planes = np.tile([1.0, 0.0, x0[0] - FAR], (self.n, 1))
@@ -360,6 +406,22 @@ class NMPCProblem:
         out = np.concatenate(parts)
         assert out.size == sum(self._p_sizes)  # internal consistency, not user input
         return out
+
+    def within_reach(self, x0: np.ndarray, dist: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """The obstacle rows whose keep-outs the robot could touch within the horizon: the
+        robot moves at most ``v_max`` plus the learned bias, an obstacle at its own speed, and
+        the soft keep-out reaches ``radius + (soft - hard) + GROWTH_MAX``; a row farther than
+        both can travel in ``N dt`` (plus `REACH_SLACK`) constrains no stage of any solution."""
+        if rows.size == 0:
+            return rows
+        d = np.asarray(dist, float)
+        span = self.n * self.dt
+        robot_speed = self.robot.v_max + abs(d[0]) + math.hypot(d[2], d[3])
+        speed = np.hypot(rows[:, 3], rows[:, 4]) if rows.shape[1] >= OBS_ROW else 0.0
+        reach = rows[:, 2] + (self.soft - self.hard) + GROWTH_MAX + REACH_SLACK
+        reach = reach + (robot_speed + speed) * span
+        gap = np.hypot(rows[:, 0] - x0[0], rows[:, 1] - x0[1])
+        return rows[gap <= reach]
 
     def unpack(self, p: np.ndarray) -> dict[str, np.ndarray]:
         """The inverse of `params`: x0, u_prev, z (N+1, 3), v (N, 2), dist (5,), obs (M, 5),
@@ -378,57 +440,55 @@ class NMPCProblem:
     def initial_guess(
         self, x0: np.ndarray, u_prev: np.ndarray, states: np.ndarray, inputs: np.ndarray
     ) -> np.ndarray:
-        """Decision vector from a state (N+1, 3) and input (N, 2) trajectory guess."""
+        """Decision vector from a state (N+1, 3) and input (N, 2) trajectory guess: each
+        stage's state carries the input before it, no margin is given up."""
+        n = self.n
+        u = np.asarray(inputs, float)[:n, :NU]
+        x = np.empty((n + 1, NX))
+        x[:, :3] = np.asarray(states, float)[: n + 1, :3]
+        x[0, :3] = np.asarray(x0, float)[:3]
+        x[0, 3:] = np.asarray(u_prev, float)
+        x[1:, 3:] = u
         out = np.zeros(self.layout.size)
-        prev = np.asarray(u_prev, float)
-        for k in range(self.n + 1):
-            s = self.layout.x_idx[k]
-            out[s] = [*states[k], *prev]
-            if k < self.n:
-                out[self.layout.u_idx[k]] = [*inputs[k][:NU], 0.0, 0.0]  # no margin given up
-                prev = inputs[k][:NU]
-        out[self.layout.x_idx[0]] = [*x0[:3], *u_prev]
+        out[self._x_all] = x
+        out[self._u_at[:, :NU]] = u
         return out
 
     # ------------------------------------------------------------------ solving
     def solve(self, p: np.ndarray, guess: np.ndarray) -> Solution:
-        """Solve once; never raises (a CasADi exception becomes a failed `Solution`)."""
-        n = self.n
+        """Solve once; never raises (a CasADi exception becomes a failed `Solution`, and so do
+        non-finite parameters, which the solver is not given: fatrop iterates on NaN until its
+        iteration limit, printing a warning per evaluation)."""
         tic = time.perf_counter()
+        p = np.asarray(p, dtype=float).ravel()
+        guess = np.asarray(guess, dtype=float).ravel()
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(guess))):
+            bad = [k for k, a in self.unpack(p).items() if not np.all(np.isfinite(a))]
+            what = ", ".join(bad) if bad else "the initial guess"
+            return self._failed(f"ValueError: non-finite {what}: not solved", tic)
+        var = self._variant_for(p)
         try:
-            res = self._solver(
-                x0=guess, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg
-            )
+            var(p, guess)
             ms = 1e3 * (time.perf_counter() - tic)
-            stats = self._solver.stats()
+            stats = var.stats()
         except RuntimeError as exc:  # CasADi's own errors; anything else is a bug (tracker)
-            ms = 1e3 * (time.perf_counter() - tic)
-            return Solution(
-                False,
-                False,
-                "exception",
-                math.nan,
-                math.inf,
-                0,
-                ms,
-                np.zeros((n + 1, 3)),
-                np.zeros((n, NU)),
-                f"{type(exc).__name__}: {str(exc).strip().splitlines()[-1][:200]}",
+            return self._failed(
+                f"{type(exc).__name__}: {str(exc).strip().splitlines()[-1][:200]}", tic
             )
-        wopt = np.asarray(res["x"], dtype=float).ravel()
-        gval = np.asarray(res["g"], dtype=float).ravel()
-        cost = float(res["f"])
+        wopt = var.x.copy()
+        gval = var.g
+        cost = float(var.f[0])
         viol = max(
-            float(np.max(np.maximum(self.lbg - gval, 0.0), initial=0.0)),
-            float(np.max(np.maximum(gval - self.ubg, 0.0), initial=0.0)),
+            float(np.max(np.maximum(var.lbg - gval, 0.0), initial=0.0)),
+            float(np.max(np.maximum(gval - var.ubg, 0.0), initial=0.0)),
             float(np.max(np.maximum(self.lbx - wopt, 0.0), initial=0.0)),
             float(np.max(np.maximum(wopt - self.ubx, 0.0), initial=0.0)),
         )
         if not (np.all(np.isfinite(wopt)) and math.isfinite(cost)):
             viol = math.inf
         success = bool(stats.get("success", False))
-        states = np.array([wopt[s][:3] for s in self.layout.x_idx])
-        controls = np.array([wopt[s] for s in self.layout.u_idx])
+        states = wopt[self._x_at]
+        controls = wopt[self._u_at]
         inputs, slack, slack_o = controls[:, :NU], controls[:, NU], controls[:, NU + 1]
         # J_min of eq. 24 is eq. 22's cost: the price of the margins given up is not in it
         for sl in (slack, slack_o):
@@ -446,6 +506,21 @@ class NMPCProblem:
             slack=slack,
             obstacle_slack=slack_o,
         )
+
+    def _failed(self, error: str, tic: float) -> Solution:
+        n = self.n
+        ms = 1e3 * (time.perf_counter() - tic)
+        return Solution(False, False, "exception", math.nan, math.inf, 0, ms,
+                        np.zeros((n + 1, 3)), np.zeros((n, NU)), error)  # fmt: skip
+
+    def _variant_for(self, p: np.ndarray) -> _Variant:
+        """The smallest solver that states every obstacle slot in use (keep-out radius > 0;
+        `params` puts the ones in use first)."""
+        start = sum(self._p_sizes[:5])
+        radii = p[start + 2 : start + 2 + OBS_ROW * max(self.n_obs, 1) : OBS_ROW]
+        used = np.flatnonzero(radii > 0.0)
+        need = int(used[-1]) + 1 if used.size else 0
+        return next(v for v in self._variants if v.m >= need)
 
     def _tube_level(self) -> float:
         """d of eq. 24: ``e_r' P e_r`` for a lateral offset ``e_r = [0, tube_radius, 0]``, the
