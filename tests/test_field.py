@@ -104,7 +104,8 @@ def test_numba_lookups_equal_numpy(field):
     y = np.concatenate([y, [BOUNDS[2] - 1.0, BOUNDS[3] + 1.0]])
     d = field.obstacle_distance(x, y)
     n = field.obstacle_normal(x, y)
-    clear = field.distance(x, y)
+    clear = field.distance_reference(x, y)
+    np.testing.assert_array_equal(field.distance(x, y), clear)  # the compiled batch
     for k in range(len(x)):
         assert field_distance(arrays, x[k], y[k]) == d[k]
         dk, nx, ny = field_query(arrays, x[k], y[k])
@@ -142,3 +143,33 @@ def test_labels_name_the_nearest_shape_and_the_kernel_reads_them_alike(field):
     assert field.label(1.0, 0.5) == 0 and field.label(2.5, 1.6) == 2  # inside circle 0, box 2
     empty = DistanceField.from_shapes(BOUNDS, (), RES)
     assert np.all(empty.labels == -1) and np.all(empty.values > 1e5)
+
+
+def test_the_compiled_surface_equals_the_numpy_reference(field):
+    """`surface` (numba) against `surface_reference` (NumPy), to the bit: shapes (circles and
+    a rotated box, inside and out), the walls, points off the grid, a field from a mask (no
+    shapes: the gradient's direction), scalars and 2-d arrays."""
+    ny, nx = field.shape
+    gx, gy = np.meshgrid(*field.nodes())
+    occupied = np.zeros((ny, nx), dtype=bool)
+    for sh in SHAPES:
+        occupied |= sh.signed_distance(gx, gy) <= 0
+    from_mask = DistanceField.from_mask(occupied, BOUNDS, RES)
+    x, y = _points(3000, seed=5)
+    x = np.concatenate([x, [BOUNDS[0] - 1.0, BOUNDS[1] + 1.0, 1.0, 2.5]])
+    y = np.concatenate([y, [BOUNDS[2] - 1.0, BOUNDS[3] + 1.0, 0.5, 1.6]])  # + two centres
+    for f in (field, from_mask):
+        d, n = f.surface(x, y)
+        d0, n0 = f.surface_reference(x, y)
+        np.testing.assert_array_equal(f.distance(x, y), f.distance_reference(x, y))
+        np.testing.assert_array_equal(d, d0)
+        np.testing.assert_array_equal(n, n0)
+        d2, n2 = f.surface(x[:600].reshape(20, 30), y[:600].reshape(20, 30))
+        assert d2.shape == (20, 30) and n2.shape == (20, 30, 2)
+        np.testing.assert_array_equal(d2.ravel(), d0[:600])
+        ds, ns = f.surface(x[7], y[7])
+        assert ds.shape == () and ns.shape == (2,) and ds == d0[7]
+    # which surface: a wall nearer than any shape, and the box's face from inside
+    d, n = field.surface(np.array([-0.95, 2.5]), np.array([0.0, 1.6]))
+    assert d[0] == pytest.approx(0.05) and n[0].tolist() == [1.0, 0.0]
+    assert d[1] == pytest.approx(-0.2)

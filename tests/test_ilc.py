@@ -63,6 +63,31 @@ def test_eq30_by_hand_velocity_space():
     )
 
 
+@pytest.mark.parametrize("space", ["velocity", "state"])
+def test_lifted_b_and_projection_against_their_blocks(space):
+    """B of eq. 28 and G block by block (the slow, obvious construction), and G B_ii = I."""
+    rng = np.random.default_rng(8)
+    k, m = 7, 2 if space == "velocity" else 3
+    headings = rng.uniform(-np.pi, np.pi, k)
+    want = np.zeros((3 * k, m * k))
+    for j in range(k):
+        blk = body_jacobian(headings[j], DT) if space == "velocity" else DT * np.eye(3)
+        for i in range(j, k):
+            want[3 * i : 3 * i + 3, m * j : m * j + m] = blk
+    b = lifted_b(headings, DT, space)
+    np.testing.assert_array_equal(b, want)
+    g = projection(b, k, m, 1.0, DT)
+    g_want = np.zeros((m * k, 3 * k))
+    for i in range(k):
+        rows, cols = slice(3 * i, 3 * i + 3), slice(m * i, m * i + m)
+        g_want[cols, rows] = np.linalg.pinv(want[rows, cols])
+    np.testing.assert_allclose(g, g_want, atol=1e-9)
+    blockdiag = np.zeros_like(b)
+    for i in range(k):
+        blockdiag[3 * i : 3 * i + 3, m * i : m * i + m] = b[3 * i : 3 * i + 3, m * i : m * i + m]
+    np.testing.assert_allclose(g @ blockdiag, np.eye(m * k), atol=1e-12)
+
+
 def test_spectral_radius_of_eq33_against_numpy():
     rng = np.random.default_rng(3)
     k, lf, lp, ld = 3, 0.95, 0.02, 0.4

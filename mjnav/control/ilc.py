@@ -84,15 +84,18 @@ def body_jacobian(theta: float, dt: float) -> np.ndarray:
 
 
 def lifted_b(headings: np.ndarray, dt: float, space: str) -> np.ndarray:
-    """B of eq. 28 for a window whose transitions start at ``headings`` (k,): (3k x m k)."""
-    k = len(headings)
+    """B of eq. 28 for a window whose transitions start at ``headings`` (k,): (3k x m k),
+    block (i, j) the step's B_j (`body_jacobian`, or dt I in state space) for i >= j."""
+    th = np.asarray(headings, dtype=float)
+    k = len(th)
     m = 2 if space == "velocity" else N2
-    out = np.zeros((N2 * k, m * k))
-    for j, th in enumerate(headings):
-        blk = body_jacobian(th, dt) if space == "velocity" else dt * np.eye(N2)
-        for i in range(j, k):
-            out[N2 * i : N2 * i + N2, m * j : m * j + m] = blk
-    return out
+    blocks = np.zeros((k, N2, m))
+    if space == "velocity":
+        blocks[:, 0, 0], blocks[:, 1, 0], blocks[:, 2, 1] = dt * np.cos(th), dt * np.sin(th), dt
+    else:
+        blocks[:] = dt * np.eye(N2)
+    lower = np.tril(np.ones((k, k)))  # row block i, column block j: i >= j
+    return np.einsum("ij,jab->iajb", lower, blocks).reshape(N2 * k, m * k)
 
 
 def projection(b: np.ndarray, k: int, m: int, scale: float, dt: float) -> np.ndarray:
@@ -101,11 +104,11 @@ def projection(b: np.ndarray, k: int, m: int, scale: float, dt: float) -> np.nda
     Every diagonal block has orthogonal columns of length dt (B_ii' B_ii = dt^2 I), so
     pinv(B_ii) = B_ii' / dt^2.
     """
-    out = np.zeros((m * k, N2 * k))
-    for i in range(k):
-        bii = b[N2 * i : N2 * i + N2, m * i : m * i + m]
-        out[m * i : m * i + m, N2 * i : N2 * i + N2] = (scale / dt**2) * bii.T
-    return out
+    diag = np.einsum("iaib->iba", b[: N2 * k, : m * k].reshape(k, N2, k, m))  # (k, m, 3)
+    out = np.zeros((k, m, k, N2))
+    at = np.arange(k)
+    out[at, :, at, :] = (scale / dt**2) * diag
+    return out.reshape(m * k, N2 * k)
 
 
 def learning_operator(k: int, lambda_p: float, lambda_d: float) -> np.ndarray:
@@ -199,8 +202,8 @@ class IterativeLearner:
         steps[:, 2] = wrap_angle(steps[:, 2])
         moved = np.cumsum(steps, axis=0)
         inputs = np.array(self._inputs)
-        nominal = np.array(
-            [body_jacobian(th, self.dt) @ u for th, u in zip(headings, inputs, strict=True)]
+        nominal = self.dt * np.column_stack(  # body_jacobian(theta, dt) @ u, every step
+            [np.cos(headings) * inputs[:, 0], np.sin(headings) * inputs[:, 0], inputs[:, 1]]
         )
         e = moved - np.cumsum(nominal, axis=0) - (b @ self.delta[: b.shape[1]]).reshape(-1, N2)
         return e.ravel(), b

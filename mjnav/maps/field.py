@@ -27,6 +27,7 @@ interpolated the same way; its direction is the outward normal of the nearest su
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -47,6 +48,34 @@ class FieldArrays(NamedTuple):
     res: float  # [m] node spacing
     bounds: np.ndarray  # [m] (xmin, xmax, ymin, ymax): the walls
     labels: np.ndarray  # (ny, nx) int64: the nearest shape's index at each node (-1: none)
+
+
+class ShapeArrays(NamedTuple):
+    """A field's shapes as a numba kernel reads them (one row each)."""
+
+    c: np.ndarray  # [m] (n, 2) centres
+    is_box: np.ndarray  # (n,) bool
+    r: np.ndarray  # [m] (n,) circle radii
+    h: np.ndarray  # [m] (n, 2) box half extents
+    cos: np.ndarray  # (n,) cos of each box's yaw
+    sin: np.ndarray  # (n,) sin of each box's yaw
+
+    @classmethod
+    def of(cls, shapes: tuple[Shape, ...]) -> ShapeArrays:
+        rows = np.zeros((len(shapes), 8))  # cx, cy, box, r, hx, hy, cos, sin
+        for row, sh in zip(rows, shapes, strict=True):
+            if sh.kind == "circle":
+                row[:] = [sh.cx, sh.cy, 0.0, sh.radius, 0.0, 0.0, 1.0, 0.0]
+            else:
+                row[:] = [sh.cx, sh.cy, 1.0, 0.0, sh.hx, sh.hy, math.cos(sh.yaw), math.sin(sh.yaw)]
+        return cls(
+            np.ascontiguousarray(rows[:, 0:2]),
+            rows[:, 2] > 0.5,
+            np.ascontiguousarray(rows[:, 3]),
+            np.ascontiguousarray(rows[:, 4:6]),
+            np.ascontiguousarray(rows[:, 6]),
+            np.ascontiguousarray(rows[:, 7]),
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -202,7 +231,33 @@ class DistanceField:
         return d, n
 
     def surface(self, x, y) -> tuple[np.ndarray, np.ndarray]:
-        """(d, n) of the nearest surface, obstacle (`obstacle_surface`) or wall."""
+        """(d, n) of the nearest surface, obstacle (`obstacle_surface`) or wall: compiled
+        (`mjnav.maps.kernels.field_surfaces`, the tracker asks it every control step), the
+        same arithmetic as `surface_reference`, which the tests hold it to."""
+        from mjnav.maps.kernels import field_surfaces
+
+        px, py, shape = _flat_points(x, y)
+        d, n = np.empty(px.size), np.empty((px.size, 2))
+        field_surfaces(self._kernel_arrays(), self._shape_arrays(), px, py, d, n)
+        return d.reshape(shape), n.reshape(*shape, 2)
+
+    def _kernel_arrays(self) -> FieldArrays:
+        """`arrays`, made once (a field is immutable)."""
+        cached = self.__dict__.get("_arrays")
+        if cached is None:
+            cached = self.arrays()
+            object.__setattr__(self, "_arrays", cached)
+        return cached
+
+    def _shape_arrays(self) -> ShapeArrays:
+        cached = self.__dict__.get("_shapes_arrays")
+        if cached is None:
+            cached = ShapeArrays.of(self.shapes)
+            object.__setattr__(self, "_shapes_arrays", cached)
+        return cached
+
+    def surface_reference(self, x, y) -> tuple[np.ndarray, np.ndarray]:
+        """`surface` in NumPy, from `obstacle_surface` and the walls (the slow reference)."""
         x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
         d, n = self.obstacle_surface(x, y)
         xmin, xmax, ymin, ymax = self.bounds
@@ -219,7 +274,17 @@ class DistanceField:
         return np.minimum(np.minimum(x - xmin, xmax - x), np.minimum(y - ymin, ymax - y))
 
     def distance(self, x, y) -> np.ndarray:
-        """[m] signed distance to the nearest surface, obstacles and walls (the clearance)."""
+        """[m] signed distance to the nearest surface, obstacles and walls (the clearance):
+        compiled (`mjnav.maps.kernels.field_clearances`), equal to `distance_reference`."""
+        from mjnav.maps.kernels import field_clearances
+
+        px, py, shape = _flat_points(x, y)
+        out = np.empty(px.size)
+        field_clearances(self._kernel_arrays(), px, py, out)
+        return out.reshape(shape)
+
+    def distance_reference(self, x, y) -> np.ndarray:
+        """`distance` in NumPy: the bilinear obstacle distance and the walls."""
         return np.minimum(self.obstacle_distance(x, y), self.wall_distance(x, y))
 
     def normal(self, x, y) -> np.ndarray:
@@ -239,6 +304,15 @@ class DistanceField:
         walls = np.minimum.reduce([gx - self.bounds[0], self.bounds[1] - gx,
                                    gy - self.bounds[2], self.bounds[3] - gy])  # fmt: skip
         return np.minimum(walls, self.values)
+
+
+def _flat_points(x, y) -> tuple[np.ndarray, np.ndarray, tuple[int, ...]]:
+    """Points broadcast together, flat and contiguous for a kernel, and their shape."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    shape = np.broadcast_shapes(x.shape, y.shape)
+    px = np.ascontiguousarray(np.broadcast_to(x, shape)).ravel()
+    py = np.ascontiguousarray(np.broadcast_to(y, shape)).ravel()
+    return px, py, shape
 
 
 def grid_nodes(bounds, res: float) -> tuple[np.ndarray, np.ndarray]:

@@ -72,3 +72,64 @@ def field_query(F, x, y):
     if n > 1e-12:
         return d, out[0] / max(n, 1e-12), out[1] / max(n, 1e-12)
     return d, 1.0, 0.0
+
+
+@njit(cache=True)
+def shape_surface(x, y, cx, cy, is_box, r, hx, hy, c, s):
+    """(d, nx, ny): signed distance from (x, y) to one circle or box and the surface's unit
+    outward normal there (`mjnav.world.Shape.surface`, one point)."""
+    dx, dy = x - cx, y - cy
+    if not is_box:
+        dist = math.hypot(dx, dy)
+        safe = max(dist, 1e-12)
+        return dist - r, dx / safe, dy / safe
+    lx, ly = c * dx + s * dy, -s * dx + c * dy
+    qx, qy = abs(lx) - hx, abs(ly) - hy
+    ox, oy = max(qx, 0.0), max(qy, 0.0)
+    out = math.hypot(ox, oy)
+    d = out + min(max(qx, qy), 0.0)
+    sx = 1.0 if lx >= 0 else -1.0
+    sy = 1.0 if ly >= 0 else -1.0
+    if out <= 1e-12:
+        nlx, nly = (sx, 0.0) if qx >= qy else (0.0, sy)
+    else:
+        so = max(out, 1e-12)
+        nlx, nly = sx * ox / so, sy * oy / so
+    return d, c * nlx - s * nly, s * nlx + c * nly
+
+
+@njit(cache=True)
+def field_surfaces(F, S, px, py, d_out, n_out):
+    """`DistanceField.surface` at the points (px, py) into ``d_out`` (n,) and ``n_out`` (n, 2):
+    the labelled shape's exact surface where a node's label names one of the shapes ``S``
+    (`ShapeArrays`), the field's value and gradient direction elsewhere, and the arena's wall
+    where it is nearer (the first of x-min, x-max, y-min, y-max on a tie)."""
+    b = F.bounds
+    use_labels = S.c.shape[0] > 0
+    for q in range(px.size):
+        x, y = px[q], py[q]
+        k = field_label(F, x, y) if use_labels else -1
+        if k >= 0:
+            d, nx, ny = shape_surface(x, y, S.c[k, 0], S.c[k, 1], S.is_box[k], S.r[k],
+                                      S.h[k, 0], S.h[k, 1], S.cos[k], S.sin[k])  # fmt: skip
+        else:
+            d, nx, ny = field_query(F, x, y)
+        walls = (x - b[0], b[1] - x, y - b[2], b[3] - y)
+        w, wk = walls[0], 0
+        for i in range(1, 4):
+            if walls[i] < w:
+                w, wk = walls[i], i
+        if w < d:
+            d = w
+            nx = 1.0 if wk == 0 else (-1.0 if wk == 1 else 0.0)
+            ny = 1.0 if wk == 2 else (-1.0 if wk == 3 else 0.0)
+        d_out[q] = d
+        n_out[q, 0] = nx
+        n_out[q, 1] = ny
+
+
+@njit(cache=True)
+def field_clearances(F, px, py, out):
+    """`field_clearance` at every point (px, py) into ``out``."""
+    for q in range(px.size):
+        out[q] = field_clearance(F, px[q], py[q])

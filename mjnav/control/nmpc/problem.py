@@ -454,6 +454,10 @@ class NMPCProblem:
         out[self._u_at[:, :NU]] = u
         return out
 
+    def states_of(self, w: np.ndarray) -> np.ndarray:
+        """(N+1, 3) the states (x, y, theta) of a decision vector, stage by stage."""
+        return np.asarray(w, dtype=float)[self._x_at]
+
     # ------------------------------------------------------------------ solving
     def solve(self, p: np.ndarray, guess: np.ndarray) -> Solution:
         """Solve once; never raises (a CasADi exception becomes a failed `Solution`, and so do
@@ -487,7 +491,7 @@ class NMPCProblem:
         if not (np.all(np.isfinite(wopt)) and math.isfinite(cost)):
             viol = math.inf
         success = bool(stats.get("success", False))
-        states = wopt[self._x_at]
+        states = self.states_of(wopt)
         controls = wopt[self._u_at]
         inputs, slack, slack_o = controls[:, :NU], controls[:, NU], controls[:, NU + 1]
         # J_min of eq. 24 is eq. 22's cost: the price of the margins given up is not in it

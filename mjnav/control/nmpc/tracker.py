@@ -337,10 +337,9 @@ class NMPCTracker:
         would make every stage infeasible, the tracker would stop where it is, and stay there:
         the surfaces are then moved back by the deficit (plus `FLOOR_GAP`), so that staying is
         feasible and the soft margin draws the robot off; the shift is gone once it is clear."""
-        lay = self.problem.layout
         n_st = self.problem.n
         if warm:
-            pts = np.array([guess[lay.x_idx[k]][:2] for k in range(1, n_st + 1)])
+            pts = self.problem.states_of(guess)[1:, :2]
         else:
             pts = np.tile(np.asarray(pose, float)[:2], (n_st, 1))
         d, n = self.field.surface(pts[:, 0], pts[:, 1])  # the nearest shape's, or wall's
