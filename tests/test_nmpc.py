@@ -190,9 +190,13 @@ def test_obstacle_constraint_keeps_clear(problem):
 
 
 def test_an_obstacle_out_of_reach_is_left_out_and_the_optimum_is_the_same(problem):
-    """`within_reach` drops a row whose keep-out the robot cannot touch within the horizon, and
-    the solve then takes the solver without obstacle rows: the same first input (to the
-    interior-point tolerance) as the solver that states the row."""
+    """With ``obstacle_rows = "within_reach"``, `within_reach` drops a row whose keep-out the
+    robot cannot touch within the horizon, and the solve then takes the solver without obstacle
+    rows: the same first input (to the interior-point tolerance) as the solver that states the
+    row. The default states every slot and builds one solver only."""
+    assert [v.m for v in problem._variants] == [3] and not problem.reach_only
+    problem = NMPCProblem(replace(NMPCConfig(), obstacle_rows="within_reach"), ROBOT, DT)
+    assert [v.m for v in problem._variants] == [0, 3]
     n = problem.n
     z, v = straight_reference(n, speed=0.5)
     keep = 0.3 + ROBOT.radius + problem.cfg.obstacle_margin

@@ -546,6 +546,15 @@ class NMPCConfig:
     obstacle_margin: float = _f(
         0.02, "[m] clearance always kept beyond the robot radius (the hard floor)", ge=0
     )
+    obstacle_rows: str = _f(
+        "all",
+        "which obstacle slots a solve states: 'all' (every slot, unused ones far away), or "
+        "'within_reach': obstacles that cannot reach the robot within the horizon are left out "
+        "and a step with none near solves a problem without obstacle rows (about 0.9 ms less "
+        "per solve here; the same optimum to 4e-5, but a different interior-point path: on "
+        "paper-static with LIDAR it collided in 3 of 40 seeds against 1 of 40 with 'all')",
+        choices=("all", "within_reach"),
+    )
     static: str = _f(
         "field",
         "the static world (every circle, box and wall): a half-plane per stage from the "

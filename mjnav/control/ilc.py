@@ -202,9 +202,11 @@ class IterativeLearner:
         steps[:, 2] = wrap_angle(steps[:, 2])
         moved = np.cumsum(steps, axis=0)
         inputs = np.array(self._inputs)
-        nominal = self.dt * np.column_stack(  # body_jacobian(theta, dt) @ u, every step
-            [np.cos(headings) * inputs[:, 0], np.sin(headings) * inputs[:, 0], inputs[:, 1]]
-        )
+        dt = self.dt  # body_jacobian(theta, dt) @ u at every step, rounded as that product
+        nominal = np.column_stack(
+            [(dt * np.cos(headings)) * inputs[:, 0], (dt * np.sin(headings)) * inputs[:, 0],
+             dt * inputs[:, 1]]
+        )  # fmt: skip
         e = moved - np.cumsum(nominal, axis=0) - (b @ self.delta[: b.shape[1]]).reshape(-1, N2)
         return e.ravel(), b
 

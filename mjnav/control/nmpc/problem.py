@@ -204,10 +204,13 @@ class _Variant:
 class NMPCProblem:
     """The OCP of eqs. 22-23, built once; `solve` takes the parameters of one step.
 
-    Two solvers are built: one with every obstacle slot stated, one with none. An obstacle
-    that cannot come within reach of the robot over the horizon (`params` checks it from the
-    speeds) is left out of the parameters, so a step with no obstacle near solves the smaller
-    problem: the same optimum (an inactive constraint), without its rows in every iteration.
+    With ``obstacle_rows = "within_reach"`` two solvers are built, one with every obstacle slot
+    stated and one with none; an obstacle that cannot come within reach of the robot over the
+    horizon (`within_reach`, from the speeds) is left out of the parameters, so a step with no
+    obstacle near solves the smaller problem: the same optimum (inactive constraints), without
+    their rows in every iteration, but not the same interior-point iterates (the barrier's
+    update counts every row), which in closed loop near a surface is another trajectory. With
+    ``"all"`` (the default) only the first is built and every slot is stated, as before.
     """
 
     def __init__(
@@ -235,7 +238,9 @@ class NMPCProblem:
         self._x_all = np.array([np.arange(s.start, s.stop) for s in lay.x_idx])
         self._x_at = self._x_all[:, :3]  # the states (x, y, theta) of the solution
         self._u_at = np.array([np.arange(s.start, s.stop) for s in lay.u_idx])
-        self._variants = [self._variant(m) for m in sorted({0, self.n_obs})]
+        self.reach_only = cfg.obstacle_rows == "within_reach"
+        counts = {0, self.n_obs} if self.reach_only else {self.n_obs}
+        self._variants = [self._variant(m) for m in sorted(counts)]
         self.tube_level = self._tube_level()
 
     def _variant(self, m: int) -> _Variant:
@@ -390,7 +395,10 @@ class NMPCProblem:
         obs[:, 0], obs[:, 1] = x0[0] + FAR, x0[1]
         obstacles = np.asarray(obstacles, dtype=float)
         width = obstacles.shape[1] if obstacles.ndim == 2 and obstacles.size else 3
-        obstacles = self.within_reach(x0, dist, obstacles.reshape(-1, width))[: self.n_obs]
+        obstacles = obstacles.reshape(-1, width)
+        if self.reach_only:
+            obstacles = self.within_reach(x0, dist, obstacles)
+        obstacles = obstacles[: self.n_obs]
         obs[: len(obstacles), :width] = obstacles
         if planes is None:  # a plane far behind the robot: always satisfied
             planes = np.tile([1.0, 0.0, x0[0] - FAR], (self.n, 1))
