@@ -142,6 +142,23 @@ def run_bench(
     )
     rows.append(
         bench_row(
+            "  NMPC solve, obstacle_rows = within_reach (no obstacle near: no obstacle rows)",
+            "ms",
+            float(np.median(n["ms"]["reach"])),
+            "the NMPC solve above (every obstacle slot stated)",
+            med["nmpc"],
+            med["nmpc"] / float(np.median(n["ms"]["reach"])),
+            cpu=float(np.median(n["ms"]["cpu_reach"])),
+            base_cpu=cpu["nmpc"],
+        )
+    )
+    du = n["ms"]["du_reach"]
+    reach_note = (
+        f"obstacle_rows = within_reach: the same first input to {max(du):.1e} (median "
+        f"{np.median(du):.1e}) over {len(du)} solves, {n['failures']['reach']} failed"
+    )
+    rows.append(
+        bench_row(
             "  same nlpsol with ipopt",
             "ms",
             med["ipopt"],
@@ -178,6 +195,7 @@ def run_bench(
     else:
         notes.append("do-mpc: not installed (pip install 'mjnav[peers]'): no row")
     notes.append(f"acados: {acados_status()}: no row")
+    notes.append(reach_note)
 
     say("planners: RFNN, OPTI, A*")
     from mjnav.planning.opti import OptiPlanner

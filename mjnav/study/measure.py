@@ -332,10 +332,10 @@ def nmpc_solve_times(
     dt = nav.tracker.dt  # type: ignore[attr-defined]
     opti = OptiNMPC(cfg.tracker.nmpc, cfg.robot, dt, problem.P)
     ipopt = NMPCProblem(replace(cfg.tracker.nmpc, solver="ipopt"), cfg.robot, dt)
-    rec: dict[str, list] = {"nmpc": [], "opti": [], "ipopt": [], "du_opti": [], "du_ipopt": [],
-                            "cpu_nmpc": [], "cpu_opti": [], "cpu_ipopt": [], "dompc": [],
-                            "cpu_dompc": [], "du_dompc": []}  # fmt: skip
-    fails = {"nmpc": 0, "opti": 0, "ipopt": 0, "dompc": 0}
+    reach = NMPCProblem(replace(cfg.tracker.nmpc, obstacle_rows="within_reach"), cfg.robot, dt)
+    names = ("nmpc", "opti", "ipopt", "dompc", "reach")
+    rec: dict[str, list] = {f"{pre}{k}": [] for k in names for pre in ("", "cpu_", "du_")}
+    fails = dict.fromkeys(names, 0)
     dompc = None
     if peers:
         from mjnav.study.peers import DoMpcNMPC
@@ -359,6 +359,13 @@ def nmpc_solve_times(
         with Stopwatch() as sw:
             other = ipopt.solve(p, guess)
         note("ipopt", other.solve_ms, sw.cpu_ms, other.ok, other.inputs[0], sol)
+        # the same step with obstacle_rows = within_reach: its own parameters from the same data
+        used = par["obs"][par["obs"][:, 2] > 0.0]
+        p_reach = reach.params(par["x0"], par["u_prev"], par["z"], par["v"], par["dist"], used,
+                               par["planes"])  # fmt: skip
+        with Stopwatch() as sw:
+            other = reach.solve(p_reach, guess)
+        note("reach", other.solve_ms, sw.cpu_ms, other.ok, other.inputs[0], sol)
         for name, peer in (("opti", opti), ("dompc", dompc)):  # (wall ms, ok, first input)
             if peer is not None:
                 with Stopwatch() as sw:
