@@ -388,9 +388,10 @@ class NMPCProblem:
     ) -> np.ndarray:
         """Stack one step's parameters; ``obstacles`` (M, 3) rows (cx, cy, keep-out radius) or
         (M, 5) rows with the velocity (vx, vy) too, M <= cfg.obstacles (missing rows are put
-        far away, still, with radius 0, and so are rows `within_reach` leaves out); ``planes``
-        (N, 3) rows (nx, ny, c) of stages 1..N: the footprint keeps ``nx x + ny y - c`` [m] at
-        least the margin (None: no static surface near)."""
+        far away, still, with radius 0; with ``obstacle_rows = "within_reach"`` so are the rows
+        `within_reach` leaves out); ``planes`` (N, 3) rows (nx, ny, c) of stages 1..N: the
+        footprint keeps ``nx x + ny y - c`` [m] at least the margin (None: no static surface
+        near)."""
         obs = np.zeros((max(self.n_obs, 1), OBS_ROW))
         obs[:, 0], obs[:, 1] = x0[0] + FAR, x0[1]
         obstacles = np.asarray(obstacles, dtype=float)
