@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import json
+import math
 import platform
 import sys
 import time
@@ -32,6 +33,13 @@ MARKER = "COMPLETE"
 
 
 def to_jsonable(x: Any) -> Any:
+    """``x`` with NumPy values as Python ones and non-finite Python floats as None (a step's
+    record is mostly plain floats: they are told apart first, by exact type)."""
+    t = type(x)
+    if t is float:
+        return x if math.isfinite(x) else None
+    if t is int or t is str or t is bool or x is None:
+        return x
     if isinstance(x, np.ndarray):
         return x.tolist()
     if isinstance(x, np.generic):

@@ -63,3 +63,42 @@ def test_sigkill_midway_keeps_every_finished_step(tmp_path):
     for r in finished:
         result = json.loads((r / "result.json").read_text())
         assert result["steps"] == len(read_jsonl(r / "steps.jsonl"))
+
+
+def test_to_jsonable_turns_numpy_into_python_and_non_finite_floats_into_none():
+    """Every kind a step's record holds, nested as it is nested there, to the exact JSON."""
+    import math
+
+    import numpy as np
+
+    from mjnav.record import to_jsonable
+
+    class Floaty(float):  # a float subclass goes the long way, with the same result
+        pass
+
+    step = {
+        "k": 3,
+        "t": 0.30000000000000004,
+        "ok": True,
+        "none": None,
+        "name": "rfnn",
+        "nan": math.nan,
+        "inf": -math.inf,
+        "sub": Floaty(1.5),
+        "np_int": np.int64(7),
+        "np_float": np.float64(2.5),
+        "np_bool": np.bool_(False),
+        "array": np.array([[1.0, 2.0], [3.0, 4.0]]),
+        "nested": [(1, 2.0), {"a": np.float32(0.5), 4: [math.nan]}],
+    }
+    out = to_jsonable(step)
+    assert json.dumps(out, sort_keys=True) == json.dumps(
+        {
+            "k": 3, "t": 0.30000000000000004, "ok": True, "none": None, "name": "rfnn",
+            "nan": None, "inf": None, "sub": 1.5, "np_int": 7, "np_float": 2.5,
+            "np_bool": False, "array": [[1.0, 2.0], [3.0, 4.0]],
+            "nested": [[1, 2.0], {"a": 0.5, "4": [None]}],
+        },
+        sort_keys=True,
+    )  # fmt: skip
+    assert type(out["np_int"]) is int and type(out["np_float"]) is float
