@@ -34,6 +34,16 @@ def _points(n=4000, seed=0):
     return rng.uniform(BOUNDS[0], BOUNDS[1], n), rng.uniform(BOUNDS[2], BOUNDS[3], n)
 
 
+def _mask_field(field):
+    """The occupancy of SHAPES at the field's nodes and the field built from that mask."""
+    ny, nx = field.shape
+    gx, gy = np.meshgrid(*field.nodes())
+    occupied = np.zeros((ny, nx), dtype=bool)
+    for sh in SHAPES:
+        occupied |= sh.signed_distance(gx, gy) <= 0
+    return occupied, DistanceField.from_mask(occupied, BOUNDS, RES)
+
+
 def test_nodes_are_the_exact_signed_distances_at_cell_centres(field):
     ny, nx = field.shape
     assert (nx, ny) == (120, 100)  # 6 m x 5 m at 5 cm
@@ -114,12 +124,7 @@ def test_numba_lookups_equal_numpy(field):
 
 
 def test_field_from_an_occupancy_mask_matches_the_field_from_shapes(field):
-    ny, nx = field.shape
-    gx, gy = np.meshgrid(*field.nodes())
-    occupied = np.zeros((ny, nx), dtype=bool)
-    for sh in SHAPES:
-        occupied |= sh.signed_distance(gx, gy) <= 0
-    from_mask = DistanceField.from_mask(occupied, BOUNDS, RES)
+    occupied, from_mask = _mask_field(field)
     free = ~occupied
     # cell centres to cell edges: within one cell of the exact distance
     assert np.abs(from_mask.values[free] - field.values[free]).max() <= RES
@@ -149,12 +154,7 @@ def test_the_compiled_surface_equals_the_numpy_reference(field):
     """`surface` (numba) against `surface_reference` (NumPy), to the bit: shapes (circles and
     a rotated box, inside and out), the walls, points off the grid, a field from a mask (no
     shapes: the gradient's direction), scalars and 2-d arrays."""
-    ny, nx = field.shape
-    gx, gy = np.meshgrid(*field.nodes())
-    occupied = np.zeros((ny, nx), dtype=bool)
-    for sh in SHAPES:
-        occupied |= sh.signed_distance(gx, gy) <= 0
-    from_mask = DistanceField.from_mask(occupied, BOUNDS, RES)
+    _, from_mask = _mask_field(field)
     x, y = _points(3000, seed=5)
     x = np.concatenate([x, [BOUNDS[0] - 1.0, BOUNDS[1] + 1.0, 1.0, 2.5]])
     y = np.concatenate([y, [BOUNDS[2] - 1.0, BOUNDS[3] + 1.0, 0.5, 1.6]])  # + two centres

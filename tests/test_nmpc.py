@@ -246,9 +246,12 @@ def test_the_initial_guess_stacks_each_stage_as_the_layout_says(problem):
     np.testing.assert_array_equal(guess, want)
 
 
-def test_non_finite_parameters_are_a_failed_solve_not_a_call():
+def test_non_finite_parameters_are_a_failed_solve_not_a_call(monkeypatch):
     """fatrop given a NaN iterates to its limit printing warnings (minutes): it is not called."""
     problem = NMPCProblem(NMPCConfig(), ROBOT, DT)
+    calls = []
+    for variant in problem._variants:
+        monkeypatch.setattr(variant, "_trigger", lambda: calls.append(1))
     n = problem.n
     z, v = straight_reference(n, speed=0.5)
     x0 = np.array([0.0, np.nan, 0.0])
@@ -257,7 +260,12 @@ def test_non_finite_parameters_are_a_failed_solve_not_a_call():
     assert not sol.ok and sol.verdict == "error"
     # the far-away placeholders of the unused obstacle slots sit at the pose: NaN too
     assert sol.error == "ValueError: non-finite x0, obs: not solved"
-    assert sol.solve_ms < 50.0  # not a solver run (a NaN run takes seconds at least)
+    assert calls == []  # the solver was not run
+    guess = problem.initial_guess(z[0], v[0], z, v)
+    guess[4] = np.inf
+    p = problem.params(z[0], v[0], z, v, np.zeros(N_DIST), np.zeros((0, 3)))
+    assert problem.solve(p, guess).error == "ValueError: non-finite initial guess: not solved"
+    assert calls == []
 
 
 def _crossing_pass(problem):

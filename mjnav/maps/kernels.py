@@ -75,14 +75,11 @@ def field_query(F, x, y):
 
 
 @njit(cache=True)
-def shape_surface(x, y, cx, cy, is_box, r, hx, hy, c, s):
-    """(d, nx, ny): signed distance from (x, y) to one circle or box and the surface's unit
-    outward normal there (`mjnav.world.Shape.surface`, one point)."""
-    dx, dy = x - cx, y - cy
-    if not is_box:
-        dist = math.hypot(dx, dy)
-        safe = max(dist, 1e-12)
-        return dist - r, dx / safe, dy / safe
+def box_surface(dx, dy, c, s, hx, hy):
+    """(d, nx, ny, sx, sy, corner) of a box with half extents (hx, hy), yaw (cos c, sin s),
+    seen from the offset (dx, dy) to its centre: signed distance, unit outward normal (inside,
+    the nearest face's), the quadrant's signs in the box frame, and whether the nearest
+    surface point is a corner."""
     lx, ly = c * dx + s * dy, -s * dx + c * dy
     qx, qy = abs(lx) - hx, abs(ly) - hy
     ox, oy = max(qx, 0.0), max(qy, 0.0)
@@ -91,11 +88,27 @@ def shape_surface(x, y, cx, cy, is_box, r, hx, hy, c, s):
     sx = 1.0 if lx >= 0 else -1.0
     sy = 1.0 if ly >= 0 else -1.0
     if out <= 1e-12:
-        nlx, nly = (sx, 0.0) if qx >= qy else (0.0, sy)
+        if qx >= qy:
+            nlx, nly = sx, 0.0
+        else:
+            nlx, nly = 0.0, sy
     else:
         so = max(out, 1e-12)
         nlx, nly = sx * ox / so, sy * oy / so
-    return d, c * nlx - s * nly, s * nlx + c * nly
+    return d, c * nlx - s * nly, s * nlx + c * nly, sx, sy, (ox > 0) and (oy > 0)
+
+
+@njit(cache=True)
+def shape_surface(x, y, cx, cy, is_box, r, hx, hy, c, s):
+    """(d, nx, ny): signed distance from (x, y) to one circle or box and the surface's unit
+    outward normal there (`mjnav.world.Shape.surface`, one point)."""
+    dx, dy = x - cx, y - cy
+    if not is_box:
+        dist = math.hypot(dx, dy)
+        safe = max(dist, 1e-12)
+        return dist - r, dx / safe, dy / safe
+    d, nx, ny, _, _, _ = box_surface(dx, dy, c, s, hx, hy)
+    return d, nx, ny
 
 
 @njit(cache=True)

@@ -477,7 +477,7 @@ class NMPCProblem:
         guess = np.asarray(guess, dtype=float).ravel()
         if not (np.all(np.isfinite(p)) and np.all(np.isfinite(guess))):
             bad = [k for k, a in self.unpack(p).items() if not np.all(np.isfinite(a))]
-            what = ", ".join(bad) if bad else "the initial guess"
+            what = ", ".join(bad) if bad else "initial guess"
             return self._failed(f"ValueError: non-finite {what}: not solved", tic)
         var = self._variant_for(p)
         try:

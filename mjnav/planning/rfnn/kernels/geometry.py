@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from mjnav.maps.field import FieldArrays
-from mjnav.maps.kernels import field_clearance, field_label, field_query
+from mjnav.maps.kernels import box_surface, field_clearance, field_label, field_query
 
 PI = math.pi
 TWO_PI = 2.0 * math.pi
@@ -108,25 +108,10 @@ def _surface(
         sd = max(dist, 1e-12)
         return dist - geo_r[j], dx / sd, dy / sd, cx, cy, anchored
     c, sn = geo_cos[j], geo_sin[j]
-    lx, ly = c * dx + sn * dy, -sn * dx + c * dy
-    qx, qy = abs(lx) - geo_h[j, 0], abs(ly) - geo_h[j, 1]
-    ox, oy = max(qx, 0.0), max(qy, 0.0)
-    out = math.hypot(ox, oy)
-    d = out + min(max(qx, qy), 0.0)
-    sx = 1.0 if lx >= 0 else -1.0
-    sy = 1.0 if ly >= 0 else -1.0
-    if out <= 1e-12:
-        if qx >= qy:
-            nlx, nly = sx, 0.0
-        else:
-            nlx, nly = 0.0, sy
-    else:
-        so = max(out, 1e-12)
-        nlx, nly = sx * ox / so, sy * oy / so
-    nx, ny = c * nlx - sn * nly, sn * nlx + c * nly
+    d, nx, ny, sx, sy, corner = box_surface(dx, dy, c, sn, geo_h[j, 0], geo_h[j, 1])
     axl, ayl = sx * geo_h[j, 0], sy * geo_h[j, 1]
     ax, ay = cx + c * axl - sn * ayl, cy + sn * axl + c * ayl
-    return d, nx, ny, ax, ay, (ox > 0) and (oy > 0)
+    return d, nx, ny, ax, ay, corner
 
 
 @njit(cache=True)
