@@ -317,3 +317,28 @@ def test_time_path_corner_follows_eq52():
     np.testing.assert_allclose(times, [0, 1, 2, 3, 4], atol=1e-12)
     nxt = states[2, :2] + commands[2, 0] * np.array([np.cos(states[2, 2]), np.sin(states[2, 2])])
     np.testing.assert_allclose(nxt, states[3, :2], atol=1e-9)
+
+
+def test_compiled_lower_equals_the_shape_by_shape_reference():
+    """The A* grid's clearance lowered to moving and swept shapes (circles, rotated boxes,
+    shapes half outside the grid): the compiled kernel gives the reference's values to the
+    bit, and leaves cells beyond reach alone."""
+    from mjnav.planning.astar import lower, lower_reference
+    from mjnav.world import Shape
+
+    rng = np.random.default_rng(7)
+    xs, ys = np.arange(-2.0 + 0.05, 4.0, 0.1), np.arange(-1.0 + 0.05, 3.0, 0.1)
+    shapes = [Shape("circle", float(rng.uniform(-3, 5)), float(rng.uniform(-2, 4)),
+                    radius=float(rng.uniform(0.1, 0.6))) for _ in range(8)]  # fmt: skip
+    shapes += [Shape("box", float(rng.uniform(-3, 5)), float(rng.uniform(-2, 4)),
+                     hx=float(rng.uniform(0.1, 0.5)), hy=float(rng.uniform(0.1, 0.5)),
+                     yaw=float(rng.uniform(-np.pi, np.pi))) for _ in range(8)]  # fmt: skip
+    start = rng.uniform(0.2, 3.0, (len(ys), len(xs)))
+    fast, slow = start.copy(), start.copy()
+    lower(fast, xs, ys, shapes, 0.45)
+    lower_reference(slow, xs, ys, shapes, 0.45)
+    assert np.array_equal(fast, slow)
+    assert 0 < np.count_nonzero(fast != start) < start.size  # lowered somewhere, not everywhere
+    empty = start.copy()
+    lower(empty, xs, ys, [], 0.45)
+    assert np.array_equal(empty, start)

@@ -55,6 +55,15 @@ def test_nodes_are_the_exact_signed_distances_at_cell_centres(field):
     np.testing.assert_array_equal(field.values, far)
 
 
+def test_the_clearance_grid_is_computed_once_and_handed_out_as_a_copy(field):
+    xs, ys = field.nodes()
+    first = field.clearance_grid()
+    first[:] = -7.0  # the A* grid lowers its copy in place: the next caller must not see it
+    again = field.clearance_grid()
+    np.testing.assert_array_equal(again, clearance_grid(xs, ys, BOUNDS, SHAPES))
+    assert again is not field.clearance_grid() and again.flags.writeable
+
+
 def test_between_nodes_within_half_a_cell_of_the_analytic_distance(field):
     x, y = _points()
     exact = np.array([_exact(a, b)[0, 0] for a, b in zip(x, y, strict=True)])

@@ -299,11 +299,18 @@ class DistanceField:
         return np.where(nearer, wall_n, n)
 
     def clearance_grid(self) -> np.ndarray:
-        """[m] the distance to every surface, walls included, at the nodes (exact there)."""
-        gx, gy = np.meshgrid(*self.nodes())
-        walls = np.minimum.reduce([gx - self.bounds[0], self.bounds[1] - gx,
-                                   gy - self.bounds[2], self.bounds[3] - gy])  # fmt: skip
-        return np.minimum(walls, self.values)
+        """[m] the distance to every surface, walls included, at the nodes (exact there): a
+        new array each call, computed once (a field is immutable; the A* grid of every plan
+        starts from it)."""
+        cached = self.__dict__.get("_clearance")
+        if cached is None:
+            gx, gy = np.meshgrid(*self.nodes())
+            walls = np.minimum.reduce([gx - self.bounds[0], self.bounds[1] - gx,
+                                       gy - self.bounds[2], self.bounds[3] - gy])  # fmt: skip
+            cached = np.minimum(walls, self.values)
+            cached.setflags(write=False)
+            object.__setattr__(self, "_clearance", cached)
+        return cached.copy()
 
 
 def _flat_points(x, y) -> tuple[np.ndarray, np.ndarray, tuple[int, ...]]:

@@ -130,12 +130,12 @@ class AStarPlanner:
         else:
             clearance = clearance_grid(xs, ys, scene.bounds, ())
         shapes = scene.dynamic() if field is not None else scene.obstacles
-        _lower(clearance, xs, ys, shapes, reach)
+        lower(clearance, xs, ys, shapes, reach)
         cost = np.ones_like(clearance)
         swept = self._swept(scene)
         if swept:
             in_way = np.full(clearance.shape, np.inf)
-            _lower(in_way, xs, ys, swept, margin)
+            lower(in_way, xs, ys, swept, margin)
             in_way = in_way < margin
             cost[in_way] = np.inf
             if start is not None:
@@ -218,10 +218,23 @@ class AStarPlanner:
         )
 
 
-def _lower(clearance: np.ndarray, xs, ys, shapes, reach: float) -> None:
+def lower(clearance: np.ndarray, xs, ys, shapes, reach: float) -> None:
     """Lower ``clearance`` (rows = ys) in place to each shape's signed distance, in the
     window of cells within ``reach`` [m] of it (beyond, only a larger value could result,
-    and no cost depends on a clearance above ``reach``)."""
+    and no cost depends on a clearance above ``reach``): compiled
+    (`mjnav.planning.grid.lower_to_shapes`), the same values as `lower_reference`."""
+    if not shapes:
+        return
+    cols = np.array([[sh.cx, sh.cy, sh.radius, sh.hx, sh.hy, sh.yaw] for sh in shapes], float)
+    circle = np.array([sh.kind == "circle" for sh in shapes], dtype=np.bool_)
+    xs, ys = np.ascontiguousarray(xs, float), np.ascontiguousarray(ys, float)
+    columns = [np.ascontiguousarray(c) for c in cols.T]
+    grid_kernels.lower_to_shapes(clearance, xs, ys, circle, *columns, reach)
+
+
+def lower_reference(clearance: np.ndarray, xs, ys, shapes, reach: float) -> None:
+    """`lower` in NumPy, shape by shape through `mjnav.world.Shape.signed_distance` (the slow
+    reference)."""
     res_x = xs[1] - xs[0] if len(xs) > 1 else 1.0
     res_y = ys[1] - ys[0] if len(ys) > 1 else 1.0
     for sh in shapes:

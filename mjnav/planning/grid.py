@@ -268,8 +268,42 @@ def route(
     return shortcut_path(pts, cost, origin, field.res)
 
 
+@njit(cache=True)
+def lower_to_shapes(clearance, xs, ys, circle, cx, cy, radius, hx, hy, yaw, reach):
+    """Lower ``clearance`` (rows = ys, columns = xs) in place to each shape's signed
+    distance, in the window of cells within ``reach`` [m] of it: the compiled
+    `mjnav.planning.astar.lower_reference`, with `mjnav.world.Shape.signed_distance`'s
+    arithmetic step by step (the same values to the bit; a test checks it)."""
+    nx, ny = len(xs), len(ys)
+    res_x = xs[1] - xs[0] if nx > 1 else 1.0
+    res_y = ys[1] - ys[0] if ny > 1 else 1.0
+    for k in range(len(cx)):
+        half = radius[k] if circle[k] else math.hypot(hx[k], hy[k])
+        lo_x, hi_x = cx[k] - half - reach, cx[k] + half + reach
+        lo_y, hi_y = cy[k] - half - reach, cy[k] + half + reach
+        j0 = max(math.floor((lo_x - xs[0]) / res_x), 0)
+        j1 = min(math.ceil((hi_x - xs[0]) / res_x) + 1, nx)
+        i0 = max(math.floor((lo_y - ys[0]) / res_y), 0)
+        i1 = min(math.ceil((hi_y - ys[0]) / res_y) + 1, ny)
+        c, s = math.cos(yaw[k]), math.sin(yaw[k])
+        for i in range(i0, i1):
+            for j in range(j0, j1):
+                dx, dy = xs[j] - cx[k], ys[i] - cy[k]
+                if circle[k]:
+                    d = math.hypot(dx, dy) - radius[k]
+                else:
+                    lx, ly = c * dx + s * dy, -s * dx + c * dy
+                    qx, qy = abs(lx) - hx[k], abs(ly) - hy[k]
+                    d = math.hypot(max(qx, 0.0), max(qy, 0.0)) + min(max(qx, qy), 0.0)
+                if d < clearance[i, j]:
+                    clearance[i, j] = d
+
+
 def warm_up() -> None:
     """Compile the kernels (or load them from numba's cache) before a timed plan."""
     cost = np.ones((3, 3))
+    one = np.zeros(1)
+    lower_to_shapes(cost, np.arange(3.0), np.arange(3.0), np.ones(1, np.bool_), one, one, one,
+                    one, one, one, 1.0)  # fmt: skip
     astar_cells(cost, (0, 0), (2, 2))
     shortcut_path(np.array([[0.5, 0.5], [1.5, 1.5], [2.5, 2.5]]), cost, (0.0, 0.0), 1.0)

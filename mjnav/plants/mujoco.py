@@ -44,6 +44,7 @@ from mjnav.types import PlantState
 
 _SOURCE = "plant.kind = mujoco"
 _TOL = 1e-9
+ROBOT, OBSTACLE = 1, 2  # `MujocoPlant._geom_kind` codes
 
 
 def _whole_multiple(value: float, period: float) -> int:
@@ -160,6 +161,10 @@ class MujocoPlant(Plant):
         self._home = m.key(robot_name("home")).id
         self._obstacle_geoms = self.wm.obstacle_geoms
         self._robot_geoms = self.wm.robot_collision_geoms
+        # per geom id: ROBOT, OBSTACLE or 0 (the contact test is a lookup, not a search)
+        self._geom_kind = np.zeros(m.ngeom, dtype=np.int8)
+        self._geom_kind[self._robot_geoms] = ROBOT
+        self._geom_kind[self._obstacle_geoms] = OBSTACLE
         self._moving = self.world.has_moving
         self.frames: FrameLog | None = None
         self._n = 0  # physics steps since reset
@@ -279,9 +284,11 @@ class MujocoPlant(Plant):
         if d.ncon == 0:
             return set()
         pairs = d.contact.geom[: d.ncon]
-        rob = np.isin(pairs, self._robot_geoms)
-        obs = np.isin(pairs, self._obstacle_geoms)
-        hit = (rob[:, 0] & obs[:, 1]) | (rob[:, 1] & obs[:, 0])
+        kind = self._geom_kind[pairs]
+        obs = kind == OBSTACLE
+        hit = ((kind[:, 0] == ROBOT) & obs[:, 1]) | ((kind[:, 1] == ROBOT) & obs[:, 0])
+        if not hit.any():
+            return set()
         return {int(g) for g in pairs[hit][obs[hit]]}
 
     @property
