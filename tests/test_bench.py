@@ -15,13 +15,16 @@ def test_opti_baseline_solves_the_trackers_problem():
     n = len(r["ms"]["nmpc"])
     assert n >= 9
     assert len(r["ms"]["opti"]) == len(r["ms"]["ipopt"]) == len(r["ms"]["reach"]) == n
-    assert r["failures"] == {"nmpc": 0, "opti": 0, "ipopt": 0, "dompc": 0, "reach": 0}
+    assert len(r["ms"]["sqp"]) == n
+    assert r["failures"] == {"nmpc": 0, "opti": 0, "ipopt": 0, "dompc": 0, "reach": 0, "sqp": 0}
     assert not r["dompc"] and r["ms"]["dompc"] == []  # peers only when asked for
     # the same OCP (moving obstacles extrapolated alike): the same first input
     assert max(r["ms"]["du_opti"]) < 1e-3
     assert max(r["ms"]["du_ipopt"]) < 1e-3
     # paper-dynamic's movers, within reach or left out: the same optimum as every slot stated
     assert max(r["ms"]["du_reach"]) < 1e-4
+    # the SQP on the movers' problems: fatrop's optimum, each step its own (none handed over)
+    assert max(r["ms"]["du_sqp"]) < 1e-4 and r["handed_over"] == 0
 
 
 @pytest.mark.slow

@@ -510,8 +510,19 @@ class NMPCConfig:
     dt: float = _f(0.0, "[s] NMPC step; 0: the control period", ge=0, le=1.0)
     solver: str = _f(
         "auto",
-        "NLP solver; auto: fatrop if CasADi has it, else ipopt",
-        choices=("auto", "fatrop", "ipopt"),
+        "NLP solver; auto: fatrop if CasADi has it, else ipopt; sqp: SQP with the exact "
+        "Hessian, its QPs by a Riccati interior point in numba (mjnav/control/nmpc/sqp.py); a "
+        "step it does not finish is solved again from the same guess by fatrop (ipopt without "
+        "it), and its status says so",
+        choices=("auto", "fatrop", "ipopt", "sqp"),
+    )
+    sqp_max_iter: int = _f(
+        8, "[-] solver = sqp: SQP iterations before the step is handed over", ge=1, le=1000
+    )
+    codegen: bool = _f(
+        True,
+        "solver = sqp: compile its QP-data function with the system C compiler, once (cached "
+        "under $MJNAV_CACHE or ~/.cache/mjnav); interpreted by CasADi without a compiler",
     )
     q_position: float = _f(
         25.0, "[1/m^2] Q on the position error (eq. 22; 25:15:1, sec. 5.2)", gt=0

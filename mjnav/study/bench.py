@@ -51,6 +51,8 @@ PAPER = {
 GOALS = {
     "nmpc": ("<=", 2.0, "a tenth of the 50 Hz control period"),
     "nmpc_peer": (">=", 10.0, "M14: 10x faster than do-mpc"),
+    "nmpc_m14": ("<=", 0.45, "M14: acados pace, CPU time"),  # on the CPU median
+    "nmpc_m14_p99": ("<=", 2.0, "M14, CPU time"),
     "plan": ("<=", 500.0, "planner.rfnn.time_budget, eq. 17"),
     "filter": ("<=", 2.0, "a tenth of the 50 Hz control period"),
     "rtf": (">=", 1.0, "real time"),
@@ -63,6 +65,7 @@ GOALS = {
     "nmpc_boxes_p99": ("<=", 10.0, "M10"),
 }
 RATIO_GOALS = ("field_steps", "nmpc_peer")
+CPU_GOALS = ("nmpc_m14", "nmpc_m14_p99")  # the goal bounds the CPU time, not the wall time
 
 
 def bench_row(
@@ -97,6 +100,8 @@ def bench_row(
         op, bound, why = GOALS[goal]
         on_ratio = goal in RATIO_GOALS  # the goal bounds the ratio, not the time
         x = ratio if on_ratio else value
+        if goal in CPU_GOALS and cpu is not None:
+            x = cpu
         what = f"ratio {op} {bound:.3g}" if on_ratio else f"{op} {bound:.3g} {unit}"
         row["goal"] = f"{what} ({why})"
         row["goal_met"] = bool(x <= bound if op == "<=" else x >= bound)
@@ -173,6 +178,39 @@ def run_bench(
     from mjnav.study.peers import acados_status
 
     notes = []
+    sqp_ms, sqp_cpu = n["ms"]["sqp"], n["ms"]["cpu_sqp"]
+    rows.append(
+        bench_row(
+            "  NMPC solve, solver = sqp (exact-Hessian SQP, numba's Riccati QPs)",
+            "ms",
+            float(np.median(sqp_ms)),
+            "the NMPC solve above (fatrop)",
+            med["nmpc"],
+            med["nmpc"] / float(np.median(sqp_ms)),
+            goal="nmpc_m14",
+            cpu=float(np.median(sqp_cpu)),
+            base_cpu=cpu["nmpc"],
+        )
+    )
+    rows.append(
+        bench_row(
+            "  ↳ its p99",
+            "ms",
+            float(np.percentile(sqp_ms, 99)),
+            "fatrop's p99",
+            float(np.percentile(n["ms"]["nmpc"], 99)),
+            float(np.percentile(n["ms"]["nmpc"], 99)) / float(np.percentile(sqp_ms, 99)),
+            goal="nmpc_m14_p99",
+            cpu=float(np.percentile(sqp_cpu, 99)),
+            base_cpu=float(np.percentile(n["ms"]["cpu_nmpc"], 99)),
+        )
+    )
+    du = n["ms"]["du_sqp"]
+    notes.append(
+        f"solver = sqp: the same first input as fatrop to {max(du):.1e} (median "
+        f"{np.median(du):.1e}) over {len(du)} solves; {n['handed_over']} of {len(sqp_ms)} "
+        f"handed over to fatrop; {n['failures']['sqp']} failed"
+    )
     if n["dompc"]:
         rows.append(
             bench_row(
@@ -184,6 +222,19 @@ def run_bench(
                 float(np.median(n["ms"]["dompc"])) / med["nmpc"],
                 goal="nmpc_peer",
                 cpu=cpu["nmpc"],
+                base_cpu=float(np.median(n["ms"]["cpu_dompc"])),
+            )
+        )
+        rows.append(
+            bench_row(
+                "  NMPC solve, solver = sqp",
+                "ms",
+                float(np.median(sqp_ms)),
+                "do-mpc 5 make_step (the same OCP, ipopt)",
+                float(np.median(n["ms"]["dompc"])),
+                float(np.median(n["ms"]["dompc"])) / float(np.median(sqp_ms)),
+                goal="nmpc_peer",
+                cpu=float(np.median(sqp_cpu)),
                 base_cpu=float(np.median(n["ms"]["cpu_dompc"])),
             )
         )

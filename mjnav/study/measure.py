@@ -333,7 +333,8 @@ def nmpc_solve_times(
     opti = OptiNMPC(cfg.tracker.nmpc, cfg.robot, dt, problem.P)
     ipopt = NMPCProblem(replace(cfg.tracker.nmpc, solver="ipopt"), cfg.robot, dt)
     reach = NMPCProblem(replace(cfg.tracker.nmpc, obstacle_rows="within_reach"), cfg.robot, dt)
-    names = ("nmpc", "opti", "ipopt", "dompc", "reach")
+    sqp = NMPCProblem(replace(cfg.tracker.nmpc, solver="sqp"), cfg.robot, dt)
+    names = ("nmpc", "opti", "ipopt", "dompc", "reach", "sqp")
     rec: dict[str, list] = {f"{pre}{k}": [] for k in names for pre in ("", "cpu_", "du_")}
     fails = dict.fromkeys(names, 0)
     dompc = None
@@ -366,6 +367,9 @@ def nmpc_solve_times(
         with Stopwatch() as sw:
             other = reach.solve(p_reach, guess)
         note("reach", other.solve_ms, sw.cpu_ms, other.ok, other.inputs[0], sol)
+        with Stopwatch() as sw:  # the SQP, warm from its own last solve (as in a run)
+            other = sqp.solve(p, guess)
+        note("sqp", other.solve_ms, sw.cpu_ms, other.ok, other.inputs[0], sol)
         for name, peer in (("opti", opti), ("dompc", dompc)):  # (wall ms, ok, first input)
             if peer is not None:
                 with Stopwatch() as sw:
@@ -383,6 +387,7 @@ def nmpc_solve_times(
         "solver": problem.solver_name,
         "ms": rec,
         "failures": fails,
+        "handed_over": sum(v.handed_over for v in sqp._variants),
         "dompc": dompc is not None,
     }
 

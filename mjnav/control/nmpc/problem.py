@@ -98,6 +98,8 @@ def resolve_solver(name: str) -> str:
 
     if name == "auto":
         return "fatrop" if ca.has_nlpsol("fatrop") else "ipopt"
+    if name == "sqp":  # mjnav's own (numba's QPs); a step it does not finish goes to fatrop
+        return name
     if not ca.has_nlpsol(name):
         raise ValueError(f"tracker.nmpc.solver = {name!r}: this CasADi build has no {name}")
     return name
@@ -201,6 +203,58 @@ class _Variant:
         return self._buffer.stats()
 
 
+@dataclass(frozen=True)
+class OCPStructure:
+    """The NLP's stage layout, for the SQP's QPs: horizon, state and control sizes, each
+    stage's constraints after its dynamics gap (N + 1 entries), which rows of g are equalities."""
+
+    n: int
+    nx: int
+    nu: int
+    stage_ng: list[int]
+    equality: np.ndarray
+
+
+class _SQPVariant:
+    """``solver = "sqp"``: the SQP (`mjnav.control.nmpc.sqp.SQP`) for the first ``m`` obstacle
+    slots, and for a step it does not finish (no convergence within ``sqp_max_iter``, a QP it
+    cannot solve) the interior-point solver of the same OCP from the same guess; the step's
+    status then names both ("sqp max_iter; fatrop ..."), so a record says who solved it."""
+
+    def __init__(self, m: int, sqp: Any, fallback: _Variant, fallback_name: str,
+                 lbx: np.ndarray, ubx: np.ndarray) -> None:  # fmt: skip
+        self.m, self.sqp, self.fallback, self.fallback_name = m, sqp, fallback, fallback_name
+        self.lbg, self.ubg, self.lbx, self.ubx = fallback.lbg, fallback.ubg, lbx, ubx
+        self.x, self.f, self.g = np.zeros_like(fallback.x), np.zeros(1), np.zeros_like(fallback.g)
+        self._stats: dict[str, Any] = {}
+        self.handed_over = 0  # steps the fallback solved
+
+    def __call__(self, p: np.ndarray, guess: np.ndarray) -> None:
+        out = self.sqp(x0=guess, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+        st = self.sqp.stats()
+        if st.get("success", False):
+            np.copyto(self.x, out["x"])
+            self.f[0] = out["f"]
+            np.copyto(self.g, out["g"])
+            self._stats = {**st, "return_status": f"sqp {st['return_status']}"}
+            return
+        self.handed_over += 1
+        self.fallback(p, guess)
+        fst = self.fallback.stats()
+        np.copyto(self.x, self.fallback.x)
+        self.f[0] = self.fallback.f[0]
+        np.copyto(self.g, self.fallback.g)
+        self._stats = {
+            **fst,
+            "return_status": f"sqp {st.get('return_status', '')}; {self.fallback_name} "
+            f"{fst.get('return_status', '')}",
+            "iter_count": int(st.get("iter_count", 0)) + int(fst.get("iter_count", 0)),
+        }
+
+    def stats(self) -> dict[str, Any]:
+        return self._stats
+
+
 class NMPCProblem:
     """The OCP of eqs. 22-23, built once; `solve` takes the parameters of one step.
 
@@ -242,6 +296,8 @@ class NMPCProblem:
         counts = {0, self.n_obs} if self.reach_only else {self.n_obs}
         self._variants = [self._variant(m) for m in sorted(counts)]
         self.tube_level = self._tube_level()
+        if self.solver_name == "sqp":
+            self._warm_up()
 
     def _variant(self, m: int) -> _Variant:
         """The OCP with constraints for the first ``m`` obstacle slots (``m <= n_obs``)."""
@@ -310,9 +366,11 @@ class NMPCProblem:
         da, dw = c.accel_max * dt, c.alpha_max * dt
         wmax = robot.wheel_speed_max
         f = 0
+        stage_ng: list[int] = []  # each stage's constraints after its gap (the SQP's layout)
         for k in range(n):
             xk, uk = xs[k], us[k]
             add(xs[k + 1] - step(xk, uk), [0.0] * NX, [0.0] * NX, True)  # gap first (fatrop)
+            before = len(lbg)
             if k == 0:
                 add(xk - ca.vertcat(x_init, u_prev), [0.0] * NX, [0.0] * NX, True)
             else:
@@ -321,6 +379,7 @@ class NMPCProblem:
             # wheel limits |v +- b omega| <= wheel_speed_max (eqs. 49-50), linear
             add(ca.vertcat(uk[0] + b * uk[1], uk[0] - b * uk[1]), [-wmax] * 2, [wmax] * 2, False)
             add(uk[0:NU] - xk[3:5], [-da, -dw], [da, dw], False)  # acceleration bounds
+            stage_ng.append(len(lbg) - before)
             e = xk[0:2] - z[0:2, k]
             f += c.q_position * ca.sumsqr(e)  # eq. 22
             f += c.q_heading * 2.0 * (1.0 - ca.cos(xk[2] - z[2, k]))
@@ -332,8 +391,10 @@ class NMPCProblem:
             # (a purely quadratic price leaves an interior-point solver's s off its bound)
             for s_k in (uk[NU], uk[NU + 1]):
                 f += c.margin_weight * (s_k**2 + SLACK_LINEAR * s_k)
+        before = len(lbg)
         keep_out(xs[n], n, None)
         keep_off_surfaces(xs[n], n, None)
+        stage_ng.append(len(lbg) - before)
         th_f = z[2, n]
         dx, dy = xs[n][0] - z[0, n], xs[n][1] - z[1, n]
         e_f = ca.vertcat(
@@ -344,13 +405,37 @@ class NMPCProblem:
         f += c.terminal_scale * ca.bilin(ca.DM(self.P), e_f, e_f)  # (d/alpha) Q_f = c P (eq. 25)
 
         nlp = {"x": w, "f": f, "g": ca.vertcat(*g), "p": p}
-        solver = ca.nlpsol(f"nmpc_{m}", self.solver_name, nlp, self._options(eq))
         lo, hi = np.array(lbg, dtype=float), np.array(ubg, dtype=float)
-        return _Variant(m, solver, lo, hi, lay.size, p.numel(), self.lbx, self.ubx)
+        if self.solver_name != "sqp":
+            solver = ca.nlpsol(f"nmpc_{m}", self.solver_name, nlp, self._options(eq))
+            return _Variant(m, solver, lo, hi, lay.size, p.numel(), self.lbx, self.ubx)
+        from mjnav.control.nmpc.sqp import SQP
 
-    def _options(self, equality: list[bool]) -> dict[str, Any]:
+        name = resolve_solver("auto")
+        fallback = ca.nlpsol(f"nmpc_{m}", name, nlp, self._options(eq, name))
+        structure = OCPStructure(n, NX, NW, stage_ng, np.array(eq, dtype=bool))
+        return _SQPVariant(m, SQP(nlp, structure, cfg),
+                           _Variant(m, fallback, lo, hi, lay.size, p.numel(), self.lbx, self.ubx),
+                           name, self.lbx, self.ubx)  # fmt: skip
+
+    def _warm_up(self) -> None:
+        """Compile the SQP's numba kernels now (or load them from numba's cache: about 30 s
+        the first time on a machine), not in the loop's first control step: one solve of a
+        robot at rest on a straight reference, then the SQP is reset to a fresh solver's state
+        (no warm start from it)."""
+        n = self.n
+        z = np.zeros((n + 1, 3))
+        z[:, 0] = 0.05 * np.arange(n + 1)
+        v = np.tile([0.5, 0.0], (n, 1))
+        p = self.params(np.zeros(3), np.zeros(2), z, v, np.zeros(N_DIST), np.zeros((0, 3)))
+        guess = self.initial_guess(np.zeros(3), np.zeros(2), z, v)
+        for var in self._variants:
+            var.sqp(x0=guess, p=p, lbx=var.lbx, ubx=var.ubx, lbg=var.lbg, ubg=var.ubg)
+            var.sqp.reset()
+
+    def _options(self, equality: list[bool], name: str | None = None) -> dict[str, Any]:
         c = self.cfg
-        if self.solver_name == "fatrop":
+        if (name or self.solver_name) == "fatrop":
             # fatrop has no time limit option: max_iter caps it
             return {
                 "expand": True,
