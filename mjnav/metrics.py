@@ -76,12 +76,17 @@ def _localization_metrics(cfg: Config, ep: Episode) -> dict[str, Any]:
 
 def _tracker_metrics(ep: Episode) -> dict[str, Any]:
     """``tube_exits`` (steps with J_min above the tube level, eq. 24; a step without an
-    accepted solution reports None and is not counted) and the solver's time, for trackers
-    that report them in ``Control.info`` (the NMPC)."""
+    accepted solution reports None and is not counted), with ``solver = "sqp"`` the steps it
+    handed over to the interior-point solver (``nmpc_sqp_handed_over``), and the solver's
+    time, for trackers that report them in ``Control.info`` (the NMPC)."""
     out: dict[str, Any] = {}
     flags = [i["in_tube"] for i in ep.tracker_info if "in_tube" in i]
     if flags:
         out["tube_exits"] = int(sum(f is False for f in flags))
+    statuses = [str(i.get("status", "")) for i in ep.tracker_info]
+    sqp = [s for s in statuses if s.startswith("sqp ")]
+    if sqp:  # solver = sqp: the steps it did not finish, solved by fatrop (or ipopt) instead
+        out["nmpc_sqp_handed_over"] = sum(";" in s for s in sqp)
     ms = [i["solve_ms"] for i in ep.tracker_info if i.get("solve_ms") is not None]
     if ms:
         out["solve_time_ms_p50"] = float(np.percentile(ms, 50))

@@ -118,3 +118,23 @@ def test_the_warm_started_sqp_is_reproducible_and_a_reset_forgets(recorded):
     assert np.array_equal(x.inputs, y.inputs) and x.iterations == y.iterations
     z = a.solve(p, guess)  # warm from got[24]: another path to the same optimum
     assert np.max(np.abs(z.inputs[0] - x.inputs[0])) < 1e-5
+
+
+def test_an_error_inside_the_sqp_is_a_hand_over_not_an_exception(recorded, monkeypatch):
+    cfg, ref, got = recorded
+    sqp = _sqp(cfg, ref)
+    var = sqp._variants[-1]
+
+    class Broken:
+        def __call__(self, **_kw):
+            raise ZeroDivisionError("division by zero")
+
+        def reset(self):
+            pass
+
+    monkeypatch.setattr(var, "sqp", Broken())
+    p, guess, a = got[40]
+    b = sqp.solve(p, guess)
+    assert b.status.startswith("sqp error (ZeroDivisionError); fatrop "), b.status
+    assert b.ok and var.handed_over == 1
+    np.testing.assert_allclose(b.inputs, a.inputs, atol=1e-12)

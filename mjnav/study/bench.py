@@ -56,6 +56,7 @@ GOALS = {
     "plan": ("<=", 500.0, "planner.rfnn.time_budget, eq. 17"),
     "filter": ("<=", 2.0, "a tenth of the 50 Hz control period"),
     "rtf": (">=", 1.0, "real time"),
+    "rtf_50hz": (">=", 20.0, "M14: the 50 Hz loop at 20x real time"),
     # issue M10: the distance field
     "field_steps": (">=", 1 / 1.5, "400 circles no more than 1.5x the time of 3"),  # ratio
     "plan_barn": ("<=", 20.0, "M10"),
@@ -494,6 +495,39 @@ def run_bench(
                 cpu=float(np.median(r["cpu_rtf_runs"])),
             )
         )
+    # M14: the NMPC's SQP in the loop, and the loop at 50 Hz with either solver
+    sqp_on = ('tracker.nmpc.solver="sqp"',)
+    fast = loop_rtf("paper-static", "mujoco", seed_list, "d1", "rfnn", "nmpc", "lidar", sqp_on)
+    base = float(np.median(loops["mujoco", "lidar"]["rtf_runs"]))
+    rtf = float(np.median(fast["rtf_runs"]))
+    rows.append(
+        bench_row(
+            "  loop RTF, mujoco + lidar, solver = sqp",
+            "x",
+            rtf,
+            "the same loop with fatrop (the row above)",
+            base,
+            rtf / base,
+            goal="rtf",
+            cpu=float(np.median(fast["cpu_rtf_runs"])),
+        )
+    )
+    say("whole loop at 50 Hz: MuJoCo + LIDAR, fatrop and sqp")
+    at_50 = ("loop.control_period=0.02",)
+    slow50 = loop_rtf("paper-static", "mujoco", seed_list[:2], "d1", "rfnn", "nmpc", "lidar", at_50)
+    fast50 = loop_rtf(
+        "paper-static", "mujoco", seed_list[:2], "d1", "rfnn", "nmpc", "lidar", at_50 + sqp_on
+    )
+    for label, r in (("loop RTF at 50 Hz, mujoco + lidar (fatrop)", slow50),
+                     ("  loop RTF at 50 Hz, mujoco + lidar, solver = sqp", fast50)):  # fmt: skip
+        rtf = float(np.median(r["rtf_runs"]))
+        cpu_rtf = float(np.median(r["cpu_rtf_runs"]))
+        rows.append(bench_row(label, "x", rtf, "real time", 1.0, rtf, goal="rtf_50hz", cpu=cpu_rtf))
+    notes.append(
+        f"50 Hz loops: {len(seed_list[:2])} seeds each, reached {slow50['reached']:.0%} (fatrop), "
+        f"{fast50['reached']:.0%} (sqp); M14 asks 20x on one core (`taskset -c 0`): this bench "
+        "runs on every core (the RFNN plans its starts on two threads)"
+    )
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     return {
         "machine": {

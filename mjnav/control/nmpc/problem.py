@@ -230,8 +230,12 @@ class _SQPVariant:
         self.handed_over = 0  # steps the fallback solved
 
     def __call__(self, p: np.ndarray, guess: np.ndarray) -> None:
-        out = self.sqp(x0=guess, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
-        st = self.sqp.stats()
+        try:
+            out = self.sqp(x0=guess, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+            st = self.sqp.stats()
+        except (ArithmeticError, ValueError, RuntimeError) as exc:  # numba's and CasADi's
+            self.sqp.reset()
+            out, st = {}, {"success": False, "return_status": f"error ({type(exc).__name__})"}
         if st.get("success", False):
             np.copyto(self.x, out["x"])
             self.f[0] = out["f"]
