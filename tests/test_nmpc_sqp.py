@@ -138,3 +138,16 @@ def test_an_error_inside_the_sqp_is_a_hand_over_not_an_exception(recorded, monke
     assert b.status.startswith("sqp error (ZeroDivisionError); fatrop "), b.status
     assert b.ok and var.handed_over == 1
     np.testing.assert_allclose(b.inputs, a.inputs, atol=1e-12)
+
+
+def test_building_the_sqp_writes_nothing_into_the_working_directory(recorded, tmp_path,
+                                                                     monkeypatch):  # fmt: skip
+    """Parallel workers share a working directory (and a user's may not be writable): the
+    generated C code goes to a temporary directory, the library to the cache."""
+    cfg, ref, _ = recorded
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MJNAV_CACHE", str(tmp_path / "cache"))
+    sqp = _sqp(cfg, ref)
+    assert sqp._variants[-1].sqp.how.startswith("compiled")
+    assert [p.name for p in tmp_path.iterdir()] == ["cache"]
+    assert len(list((tmp_path / "cache" / "casadi").glob("*.so"))) == 1

@@ -84,11 +84,11 @@ def compiled(fn: Any) -> tuple[Any, str]:
     with tempfile.TemporaryDirectory() as tmp:
         name = fn.name()
         src = Path(tmp) / f"{name}.c"
-        fn.generate(str(src.name), {"with_header": False, "mex": False})
-        # CasADi writes into the working directory: generate there, then move
-        here = Path.cwd() / src.name
-        if here.exists():
-            shutil.move(str(here), src)
+        # into the temporary directory (Function.generate writes into the working directory,
+        # which parallel workers share and a user's may not be writable)
+        gen = ca.CodeGenerator(src.name, {"with_header": False, "mex": False})
+        gen.add(fn)
+        gen.generate(str(tmp) + os.sep)
         code = src.read_bytes()
         digest = hashlib.sha256(code + ca.__version__.encode()).hexdigest()[:16]
         lib = cache_dir() / f"{name}-{digest}.so"
