@@ -195,7 +195,7 @@ def run_bench(
     )
     rows.append(
         bench_row(
-            "  ↳ its p99",
+            "  its p99 (solver = sqp)",
             "ms",
             float(np.percentile(sqp_ms, 99)),
             "fatrop's p99",
