@@ -1,5 +1,7 @@
 """The tube NMPC's optimal control problem (eqs. 20-25), stated once in CasADi (`NMPCProblem`,
-a ``nlpsol``) and re-solved every control step with new parameters.
+a ``nlpsol``: fatrop by default; with ``solver = "sqp"`` mjnav's SQP, `mjnav.control.nmpc.sqp`,
+with fatrop for the steps it does not finish) and re-solved every control step with new
+parameters.
 
 Model (eq. 52 plus the estimate, eq. 26): with ``A(theta) = [[cos, 0], [sin, 0], [0, 1]]``,
 

@@ -258,7 +258,7 @@ def _solve(P, L, K, A, B, a_nz, b_nz, qv, rv, ce, pv, kk, dx, du, pi):
 def qp_step(Hxx, Hux, Huu, qx, qu, A, B, c, C, D, gv, w, lbx, ubx, lbg, ubg,
             x_cols, u_cols, init_rows, con_rows, gap_rows, kind, idx, sgn, nrows, fixed,
             a_nz, b_nz, w_new, lam_g, lam_u, t_io, lam_io, warm, max_iter, tol, reg,
-            convexify=True, trace=False):  # fmt: skip
+            convexify=True):  # fmt: skip
     """One SQP step: the QP at w (blocks from the CasADi buffer), its solution written to
     w_new = w + d (the fixed controls exactly at their bound), the NLP rows' multipliers to
     lam_g (gaps and constraints; CasADi's sign) and the control bounds' to lam_u (N, nu),
@@ -416,8 +416,6 @@ def qp_step(Hxx, Hux, Huu, qx, qu, A, B, c, C, D, gv, w, lbx, ubx, lbg, ubg,
                     s += B[k, i, j] * u[k, j]
                 ce[k, i] = s
                 res = max(res, abs(s))
-        if trace:
-            print(it, mu, res, shrink)
         if mu <= tol and res <= tol and shrink <= 1e-8:
             status = 0
             it -= 1
