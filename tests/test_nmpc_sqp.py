@@ -4,6 +4,8 @@ interpreted QP data, and the closed loop."""
 
 from __future__ import annotations
 
+import os
+import shutil
 from dataclasses import replace
 
 import numpy as np
@@ -16,6 +18,7 @@ from mjnav.control.nmpc import sqp as sqp_module
 from mjnav.loop import run_episode
 
 pytestmark = pytest.mark.filterwarnings("ignore::numba.NumbaPerformanceWarning")
+HAVE_CC = bool(shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc"))
 
 
 @pytest.fixture(scope="module")
@@ -78,7 +81,10 @@ def test_interpreted_qp_data_give_the_compiled_solution(recorded, monkeypatch):
     cfg, ref, got = recorded
     compiled = _sqp(cfg, ref)
     interpreted = _sqp(cfg, ref, codegen=False)
-    assert compiled._variants[-1].sqp.how.startswith("compiled")
+    if HAVE_CC:
+        assert compiled._variants[-1].sqp.how.startswith("compiled")
+    else:  # a machine without a C compiler: interpreted, said so
+        assert compiled._variants[-1].sqp.how == "interpreted (no C compiler)"
     assert interpreted._variants[-1].sqp.how == "interpreted"
     for p, guess, _ in got[:30]:
         a, b = compiled.solve(p, guess), interpreted.solve(p, guess)
@@ -148,6 +154,7 @@ def test_building_the_sqp_writes_nothing_into_the_working_directory(recorded, tm
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("MJNAV_CACHE", str(tmp_path / "cache"))
     sqp = _sqp(cfg, ref)
-    assert sqp._variants[-1].sqp.how.startswith("compiled")
-    assert [p.name for p in tmp_path.iterdir()] == ["cache"]
-    assert len(list((tmp_path / "cache" / "casadi").glob("*.so"))) == 1
+    assert sqp._variants[-1].sqp.how.startswith("compiled" if HAVE_CC else "interpreted")
+    assert [p.name for p in tmp_path.iterdir()] == (["cache"] if HAVE_CC else [])
+    if HAVE_CC:
+        assert len(list((tmp_path / "cache" / "casadi").glob("*.so"))) == 1
