@@ -13,8 +13,8 @@ The QP, in the SQP's step d = (dx_0, du_0, ..., dx_N):
 QP and returns the new iterate and the multipliers of the NLP's rows (CasADi's sign: L = f +
 lam' g). The Hessian may be indefinite: if a Riccati factorisation meets a reduced Hessian that
 is not positive definite, the stage Hessians' diagonals are shifted (inertia correction) for
-the rest of the QP; ``convexify`` instead makes each stage block positive definite first (a
-modified Cholesky; slower SQP convergence, kept for comparison). A warm start (``warm`` > 0)
+the rest of the QP (making each stage block positive definite first instead, a modified
+Cholesky, was tried: large shifts and slower SQP convergence). A warm start (``warm`` > 0)
 begins from the slacks and multipliers of ``t_io``, ``lam_io`` (the previous QP's), at least
 ``warm`` from the boundary.
 
@@ -55,54 +55,6 @@ def _chol(a, n, low):
                 s -= low[i, k] * low[j, k]
             low[i, j] = s * inv
     return True
-
-
-@njit(cache=True, fastmath=FAST, error_model="numpy")
-def _convexify(Hxx, Hux, Huu, Q, S, R, reg):
-    """Q, S, R: the stage Hessians, each made positive definite by the least diagonal shift
-    among 0, reg, 10 reg, ... (a modified Cholesky); returns the largest shift used."""
-    n = Hux.shape[0]
-    nx = Hxx.shape[1]
-    nu = Hux.shape[1]
-    nz = nx + nu
-    blk = np.empty((nz, nz))
-    low = np.empty((nz, nz))
-    worst = 0.0
-    for k in range(n + 1):
-        m = nz if k < n else nx
-        for i in range(nx):
-            for j in range(nx):
-                blk[i, j] = Hxx[k, i, j]
-        if k < n:
-            for i in range(nu):
-                for j in range(nx):
-                    blk[nx + i, j] = Hux[k, i, j]
-                    blk[j, nx + i] = Hux[k, i, j]
-                for j in range(nu):
-                    blk[nx + i, nx + j] = Huu[k, i, j]
-        shift = 0.0
-        while True:
-            for i in range(m):
-                blk[i, i] += shift
-            ok = _chol(blk, m, low)
-            for i in range(m):
-                blk[i, i] -= shift
-            if ok:
-                break
-            shift = reg if shift == 0.0 else 10.0 * shift
-        worst = max(worst, shift)
-        for i in range(nx):
-            for j in range(nx):
-                Q[k, i, j] = blk[i, j]
-            Q[k, i, i] += shift
-        if k < n:
-            for i in range(nu):
-                for j in range(nx):
-                    S[k, i, j] = blk[nx + i, j]
-                for j in range(nu):
-                    R[k, i, j] = blk[nx + i, nx + j]
-                R[k, i, i] += shift
-    return worst
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
@@ -189,6 +141,23 @@ def _factor(Qm, Sm, Rm, A, B, a_nz, b_nz, P, L, K):
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
+def _shift_diagonal(Q0, Qm, R0, Rm, hz_x, hz_u, x, u, more):
+    """Add ``more`` to every stage Hessian's diagonal (the QP's own, Q0 and R0, and the Newton
+    systems', Qm and Rm, of stages 0..N and 0..N-1) and the matching term to H z (hz_x, hz_u)."""
+    n = Q0.shape[0] - 1
+    for k in range(n + 1):
+        for i in range(Q0.shape[1]):
+            Q0[k, i, i] += more
+            Qm[k, i, i] += more
+            hz_x[k, i] += more * x[k, i]
+        if k < n:
+            for i in range(R0.shape[1]):
+                R0[k, i, i] += more
+                Rm[k, i, i] += more
+                hz_u[k, i] += more * u[k, i]
+
+
+@njit(cache=True, fastmath=FAST, error_model="numpy")
 def _solve(P, L, K, A, B, a_nz, b_nz, qv, rv, ce, pv, kk, dx, du, pi):
     """The LQ's step for gradients qv, rv and dynamics residuals ce with the factorisation
     (P, L, K), from dx_0 = 0; pi[k] (N) the costates of dx_{k+1} = ..., as the multipliers of
@@ -257,8 +226,8 @@ def _solve(P, L, K, A, B, a_nz, b_nz, qv, rv, ce, pv, kk, dx, du, pi):
 @njit(cache=True, fastmath=FAST, error_model="numpy")
 def qp_step(Hxx, Hux, Huu, qx, qu, A, B, c, C, D, gv, w, lbx, ubx, lbg, ubg,
             x_cols, u_cols, init_rows, con_rows, gap_rows, kind, idx, sgn, nrows, fixed,
-            a_nz, b_nz, w_new, lam_g, lam_u, t_io, lam_io, warm, max_iter, tol, reg,
-            convexify=True):  # fmt: skip
+            a_nz, b_nz, w_new, lam_g, lam_u, t_io, lam_io, warm, max_iter, tol,
+            reg):  # fmt: skip
     """One SQP step: the QP at w (blocks from the CasADi buffer), its solution written to
     w_new = w + d (the fixed controls exactly at their bound), the NLP rows' multipliers to
     lam_g (gaps and constraints; CasADi's sign) and the control bounds' to lam_u (N, nu),
@@ -274,20 +243,17 @@ def qp_step(Hxx, Hux, Huu, qx, qu, A, B, c, C, D, gv, w, lbx, ubx, lbg, ubg,
     Q0 = np.empty((n + 1, nx, nx))
     S0 = np.zeros((n + 1, nu, nx))
     R0 = np.zeros((n + 1, nu, nu))
-    if convexify:
-        shift = _convexify(Hxx, Hux, Huu, Q0, S0, R0, reg)
-    else:  # the blocks as they are: a shift only if a Newton system is not positive definite
-        shift = 0.0
-        for k in range(n + 1):
-            for i in range(nx):
+    shift = 0.0  # the blocks as they are: shifted only if a Newton system is not definite
+    for k in range(n + 1):
+        for i in range(nx):
+            for j in range(nx):
+                Q0[k, i, j] = Hxx[k, i, j]
+        if k < n:
+            for i in range(nu):
                 for j in range(nx):
-                    Q0[k, i, j] = Hxx[k, i, j]
-            if k < n:
-                for i in range(nu):
-                    for j in range(nx):
-                        S0[k, i, j] = Hux[k, i, j]
-                    for j in range(nu):
-                        R0[k, i, j] = Huu[k, i, j]
+                    S0[k, i, j] = Hux[k, i, j]
+                for j in range(nu):
+                    R0[k, i, j] = Huu[k, i, j]
     r0 = np.zeros((n, nu))
     for k in range(n):
         for i in range(nu):
@@ -458,42 +424,19 @@ def qp_step(Hxx, Hux, Huu, qx, qu, A, B, c, C, D, gv, w, lbx, ubx, lbg, ubg,
                     for b_ in range(cx[k, j]):
                         b = ix[k, j, b_]
                         Sm[k, a, b] += ga * gx[k, j, b]
-        if not _factor(Qm, Sm, Rm, A, B, a_nz, b_nz, P, L, K):
+        factored = _factor(Qm, Sm, Rm, A, B, a_nz, b_nz, P, L, K)
+        while not factored:
             # not positive definite on the dynamics' null space: shift every stage's Hessian
             # (for the rest of this QP) and factor again, up to a limit
             more = reg if shift == 0.0 else 9.0 * shift
             if shift + more > 1e6:
-                status = 2
                 break
             shift += more
-            for k in range(n + 1):
-                for i in range(nx):
-                    Q0[k, i, i] += more
-                    Qm[k, i, i] += more
-                    hz_x[k, i] += more * x[k, i]
-                if k < n:
-                    for i in range(nu):
-                        R0[k, i, i] += more
-                        Rm[k, i, i] += more
-                        hz_u[k, i] += more * u[k, i]
-            while not _factor(Qm, Sm, Rm, A, B, a_nz, b_nz, P, L, K):
-                more = 9.0 * shift
-                if shift + more > 1e6:
-                    break
-                shift += more
-                for k in range(n + 1):
-                    for i in range(nx):
-                        Q0[k, i, i] += more
-                        Qm[k, i, i] += more
-                        hz_x[k, i] += more * x[k, i]
-                    if k < n:
-                        for i in range(nu):
-                            R0[k, i, i] += more
-                            Rm[k, i, i] += more
-                            hz_u[k, i] += more * u[k, i]
-            if shift > 1e6:
-                status = 2
-                break
+            _shift_diagonal(Q0, Qm, R0, Rm, hz_x, hz_u, x, u, more)
+            factored = _factor(Qm, Sm, Rm, A, B, a_nz, b_nz, P, L, K)
+        if not factored:
+            status = 2
+            break
         sigma_mu = 0.0
         alpha = 1.0
         for phase in range(2):  # 0: affine predictor, 1: centred corrector

@@ -54,7 +54,6 @@ QP_TOL = 1e-10  # the QP's complementarity and residual tolerance
 QP_MAX_ITER = 40  # interior-point iterations per QP
 WARM = 1e-8  # a warm-started QP's slacks and multipliers start at least this far from 0
 WARM_SOLVES = True  # start from the last solve's multipliers (a stage on)
-STAGEWISE = False  # True: each stage's Hessian made positive definite before the QP
 ADAPT = 1e-3  # a QP's tolerance: this times the KKT error at its point (0: always QP_TOL)
 QP_TOL_LOOSE = 1e-6  # the loosest a QP's tolerance gets
 LINE_SEARCH = True  # back-track on the l1 merit when a full step does not cut the KKT error
@@ -346,7 +345,7 @@ class SQP:
             # an inexact QP far from the solution, an exact one near it
             qp_tol = min(max(ADAPT * kkt, QP_TOL), QP_TOL_LOOSE)
             qst, qit, sh = qp_step(*qp_all, WARM if it > 1 else warm0, QP_MAX_ITER, qp_tol,
-                                   CONVEXIFY, STAGEWISE)  # fmt: skip
+                                   CONVEXIFY)  # fmt: skip
             qp_iters += qit
             shift = max(shift, sh)
             if qst != 0:
