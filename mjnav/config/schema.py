@@ -510,10 +510,10 @@ class NMPCConfig:
     dt: float = _f(0.0, "[s] NMPC step; 0: the control period", ge=0, le=1.0)
     solver: str = _f(
         "auto",
-        "NLP solver; auto: fatrop if CasADi has it, else ipopt; sqp: SQP with the exact "
-        "Hessian, its QPs by a Riccati interior point in numba (mjnav/control/nmpc/sqp.py); a "
-        "step it does not finish is solved again from the same guess by fatrop (ipopt without "
-        "it), and its status says so",
+        "NLP solver; auto (= sqp): SQP with the exact Hessian, its QPs by a Riccati interior "
+        "point in numba (mjnav/control/nmpc/sqp.py); a step it does not finish is solved "
+        "again from the same guess by fatrop (ipopt without it), and its status says so; "
+        "fatrop, ipopt: CasADi's interior points (fatrop: the default before M14)",
         choices=("auto", "fatrop", "ipopt", "sqp"),
     )
     sqp_max_iter: int = _f(

@@ -94,14 +94,21 @@ class SolveStatus(StrEnum):
     ERROR = "error"  # the solver raised
 
 
-def resolve_solver(name: str) -> str:
-    """``auto`` -> fatrop when this CasADi build has it, else ipopt."""
+def interior_point() -> str:
+    """fatrop when this CasADi build has it, else ipopt: the NLP solver that takes over a step
+    the SQP does not finish, and ``solver = "fatrop"``'s reference."""
     import casadi as ca
 
-    if name == "auto":
-        return "fatrop" if ca.has_nlpsol("fatrop") else "ipopt"
-    if name == "sqp":  # mjnav's own (numba's QPs); a step it does not finish goes to fatrop
-        return name
+    return "fatrop" if ca.has_nlpsol("fatrop") else "ipopt"
+
+
+def resolve_solver(name: str) -> str:
+    """``auto`` -> ``sqp`` (mjnav's own, numba's QPs; a step it does not finish goes to
+    `interior_point`); ``fatrop`` and ``ipopt`` through CasADi's nlpsol when it has them."""
+    import casadi as ca
+
+    if name in ("auto", "sqp"):
+        return "sqp"
     if not ca.has_nlpsol(name):
         raise ValueError(f"tracker.nmpc.solver = {name!r}: this CasADi build has no {name}")
     return name
@@ -417,7 +424,7 @@ class NMPCProblem:
             return _Variant(m, solver, lo, hi, lay.size, p.numel(), self.lbx, self.ubx)
         from mjnav.control.nmpc.sqp import SQP
 
-        name = resolve_solver("auto")
+        name = interior_point()
         fallback = ca.nlpsol(f"nmpc_{m}", name, nlp, self._options(eq, name))
         structure = OCPStructure(n, NX, NW, stage_ng, np.array(eq, dtype=bool))
         return _SQPVariant(m, SQP(nlp, structure, cfg),
