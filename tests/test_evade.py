@@ -74,7 +74,9 @@ def test_a_failing_tracker_evades_a_crossing_obstacle_and_stops_when_nothing_com
     def obstacles(t):
         return [replace(CROSSER, cy=CROSSER.cy + vel[0, 1] * t)]
 
-    cfg = replace(NMPCConfig(), max_iter=1)
+    # fatrop starved of iterations fails at every step; the SQP would not (at rest on a hold
+    # plan the guess already meets its KKT test)
+    cfg = replace(NMPCConfig(), solver="fatrop", max_iter=1)
     tracker = NMPCTracker(cfg, LearningConfig(enabled=False), ROBOT, DT, obstacles=obstacles)
     plan = _hold_plan()
     tracker.reset(plan)

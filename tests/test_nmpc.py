@@ -247,11 +247,11 @@ def test_the_initial_guess_stacks_each_stage_as_the_layout_says(problem):
 
 
 def test_non_finite_parameters_are_a_failed_solve_not_a_call(monkeypatch):
-    """fatrop given a NaN iterates to its limit printing warnings (minutes): it is not called."""
+    """fatrop given a NaN iterates to its limit printing warnings (minutes): no solver is
+    called (neither the SQP nor the interior point behind it)."""
     problem = NMPCProblem(NMPCConfig(), ROBOT, DT)
     calls = []
-    for variant in problem._variants:
-        monkeypatch.setattr(variant, "_trigger", lambda: calls.append(1))
+    monkeypatch.setattr(problem, "_variant_for", lambda p: calls.append(1))
     n = problem.n
     z, v = straight_reference(n, speed=0.5)
     x0 = np.array([0.0, np.nan, 0.0])
@@ -386,23 +386,31 @@ def test_starved_solver_takes_fallback_then_safe_stop(solver, starve):
 
 
 def test_starved_from_the_start_stops_at_once():
-    tracker = NMPCTracker(replace(NMPCConfig(), max_iter=1), NO_LEARNING, ROBOT, DT)
+    """The default solver starved: the SQP gives up after one iteration and fatrop, behind it,
+    after one too (each step's status names both)."""
+    cfg = replace(NMPCConfig(), max_iter=1, sqp_max_iter=1)
+    tracker = NMPCTracker(cfg, NO_LEARNING, ROBOT, DT)
     out = drive(tracker, straight_plan(y=0.1), 2)
     assert [c.info["rung"] for c, _ in out] == ["safe_stop", "safe_stop"]
     assert all(c.brake and c.replan for c, _ in out)
     assert out[0][1].velocity.tolist() == [0.0, 0.0]
+    assert [c.info["status"] for c, _ in out] == ["sqp max_iter; fatrop 1"] * 2
 
 
-def test_solver_exception_never_leaves_track(monkeypatch):
-    """CasADi's own error is a failed solve (the ladder), strict or not."""
-    tracker = NMPCTracker(NMPCConfig(), NO_LEARNING, ROBOT, DT)
+@pytest.mark.parametrize("solver", ["fatrop", "sqp"])
+def test_solver_exception_never_leaves_track(monkeypatch, solver):
+    """CasADi's own error is a failed solve (the ladder), strict or not; with the SQP, when
+    it raises and so does the interior point that takes the step over."""
+    tracker = NMPCTracker(replace(NMPCConfig(), solver=solver), NO_LEARNING, ROBOT, DT)
     assert tracker.strict  # the suite runs with MJNAV_STRICT=1 (conftest.py)
 
     def boom(*args, **kwargs):
         raise RuntimeError("Error in Function::call for 'nmpc' [FatropInterface]: boom")
 
     for variant in tracker.problem._variants:
-        monkeypatch.setattr(variant, "_trigger", boom)
+        monkeypatch.setattr(getattr(variant, "fallback", variant), "_trigger", boom)
+        if solver == "sqp":
+            monkeypatch.setattr(type(variant.sqp), "__call__", boom)
     c = tracker.track(np.zeros(3), 0.0, straight_plan())
     assert c.brake and c.replan and c.info["status"] == "exception"
     assert c.events[0]["event"] == "nmpc_safe_stop"

@@ -23,9 +23,10 @@ HAVE_CC = bool(shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc"))
 
 @pytest.fixture(scope="module")
 def recorded():
-    """Every (parameters, initial guess) the default tracker solved on paper-static, kinematic
-    plant, d1, seed 0, in order, with fatrop's solutions."""
-    cfg = load_config("paper-static", ['plant.kind="kinematic"', 'disturbance.model="d1"'])
+    """Every (parameters, initial guess) the reference tracker (fatrop) solved on paper-static,
+    kinematic plant, d1, seed 0, in order, with fatrop's solutions."""
+    over = ['plant.kind="kinematic"', 'disturbance.model="d1"', 'tracker.nmpc.solver="fatrop"']
+    cfg = load_config("paper-static", over)
     nav = build_navigator(cfg, 0)
     ref = nav.tracker.problem
     assert ref.solver_name == "fatrop"

@@ -5,7 +5,8 @@ its baseline measured in the same run and the paper's figure (Matlab on a 2.3 GH
 paper reports whole-run computation costs, not per-call times, so they sit beside the rows
 they compare with, not in the ratio):
 
-  * NMPC solve (nlpsol, fatrop where CasADi has it) vs the same OCP in plain Opti + ipopt;
+  * NMPC solve: the SQP (the default) and nlpsol + fatrop (the reference) on the problems of
+    one run, vs the same OCP in plain Opti + ipopt and do-mpc;
   * RFNN plan time vs the OPTI planner (Opti + ipopt, warm-started from A*) and A*;
   * particle-filter update; LIDAR scan (``mj_multiRay``) vs a Python loop of ``mj_ray``;
   * MuJoCo plant step (one control period of physics) vs the kinematic plant's step;
@@ -182,7 +183,7 @@ def run_bench(
     sqp_ms, sqp_cpu = n["ms"]["sqp"], n["ms"]["cpu_sqp"]
     rows.append(
         bench_row(
-            "  NMPC solve, solver = sqp (exact-Hessian SQP, numba's Riccati QPs)",
+            "  NMPC solve, solver = sqp (the default: exact-Hessian SQP, numba's Riccati QPs)",
             "ms",
             float(np.median(sqp_ms)),
             "the NMPC solve above (fatrop)",
@@ -377,33 +378,31 @@ def run_bench(
             )
         )
     box = nmpc_solve_times("paper-indoor")
-    b = {k: box["ms"][k] for k in ("nmpc", "opti", "cpu_nmpc", "cpu_opti")}
-    rows.append(
-        bench_row(
-            "NMPC solve, paper-indoor (boxes, walls: field half-planes)",
-            "ms",
-            float(np.median(b["nmpc"])),
-            "plain Opti + ipopt",
-            float(np.median(b["opti"])),
-            float(np.median(b["opti"]) / np.median(b["nmpc"])),
-            goal="nmpc_boxes",
-            cpu=float(np.median(b["cpu_nmpc"])),
-            base_cpu=float(np.median(b["cpu_opti"])),
+    b = {k: box["ms"][k] for k in ("sqp", "nmpc", "opti", "cpu_sqp", "cpu_nmpc", "cpu_opti")}
+    for label, key, q, goal in (
+        (
+            "NMPC solve, paper-indoor (boxes, walls: field half-planes), sqp",
+            "sqp",
+            50,
+            "nmpc_boxes",
+        ),
+        ("  its p99", "sqp", 99, "nmpc_boxes_p99"),
+        ("  the same with fatrop", "nmpc", 50, "nmpc_boxes"),
+    ):
+        base = "plain Opti + ipopt" + (" p99" if q == 99 else "")
+        rows.append(
+            bench_row(
+                label,
+                "ms",
+                float(np.percentile(b[key], q)),
+                base,
+                float(np.percentile(b["opti"], q)),
+                float(np.percentile(b["opti"], q) / np.percentile(b[key], q)),
+                goal=goal,
+                cpu=float(np.percentile(b[f"cpu_{key}"], q)),
+                base_cpu=float(np.percentile(b["cpu_opti"], q)),
+            )
         )
-    )
-    rows.append(
-        bench_row(
-            "  its p99",
-            "ms",
-            float(np.percentile(b["nmpc"], 99)),
-            "plain Opti + ipopt p99",
-            float(np.percentile(b["opti"], 99)),
-            float(np.percentile(b["opti"], 99) / np.percentile(b["nmpc"], 99)),
-            goal="nmpc_boxes_p99",
-            cpu=float(np.percentile(b["cpu_nmpc"], 99)),
-            base_cpu=float(np.percentile(b["cpu_opti"], 99)),
-        )
-    )
 
     say("LIDAR scan and particle filter")
     s = sensing_times(repeats=sensing_repeats)
@@ -495,37 +494,37 @@ def run_bench(
                 cpu=float(np.median(r["cpu_rtf_runs"])),
             )
         )
-    # M14: the NMPC's SQP in the loop, and the loop at 50 Hz with either solver
-    sqp_on = ('tracker.nmpc.solver="sqp"',)
-    fast = loop_rtf("paper-static", "mujoco", seed_list, "d1", "rfnn", "nmpc", "lidar", sqp_on)
+    # M14: the loop with fatrop (the default before M14), and at 50 Hz with either solver
+    fatrop_on = ('tracker.nmpc.solver="fatrop"',)
+    slow = loop_rtf("paper-static", "mujoco", seed_list, "d1", "rfnn", "nmpc", "lidar", fatrop_on)
     base = float(np.median(loops["mujoco", "lidar"]["rtf_runs"]))
-    rtf = float(np.median(fast["rtf_runs"]))
+    rtf = float(np.median(slow["rtf_runs"]))
     rows.append(
         bench_row(
-            "  loop RTF, mujoco + lidar, solver = sqp",
+            "  loop RTF, mujoco + lidar, solver = fatrop",
             "x",
             rtf,
-            "the same loop with fatrop (the row above)",
+            "the same loop with the SQP (the default, the row above)",
             base,
             rtf / base,
             goal="rtf",
-            cpu=float(np.median(fast["cpu_rtf_runs"])),
+            cpu=float(np.median(slow["cpu_rtf_runs"])),
         )
     )
-    say("whole loop at 50 Hz: MuJoCo + LIDAR, fatrop and sqp")
+    say("whole loop at 50 Hz: MuJoCo + LIDAR, sqp and fatrop")
     at_50 = ("loop.control_period=0.02",)
-    slow50 = loop_rtf("paper-static", "mujoco", seed_list[:2], "d1", "rfnn", "nmpc", "lidar", at_50)
-    fast50 = loop_rtf(
-        "paper-static", "mujoco", seed_list[:2], "d1", "rfnn", "nmpc", "lidar", at_50 + sqp_on
+    fast50 = loop_rtf("paper-static", "mujoco", seed_list[:2], "d1", "rfnn", "nmpc", "lidar", at_50)
+    slow50 = loop_rtf(
+        "paper-static", "mujoco", seed_list[:2], "d1", "rfnn", "nmpc", "lidar", at_50 + fatrop_on
     )
-    for label, r in (("loop RTF at 50 Hz, mujoco + lidar (fatrop)", slow50),
-                     ("  loop RTF at 50 Hz, mujoco + lidar, solver = sqp", fast50)):  # fmt: skip
+    for label, r in (("loop RTF at 50 Hz, mujoco + lidar (sqp, the default)", fast50),
+                     ("  loop RTF at 50 Hz, mujoco + lidar, solver = fatrop", slow50)):  # fmt: skip
         rtf = float(np.median(r["rtf_runs"]))
         cpu_rtf = float(np.median(r["cpu_rtf_runs"]))
         rows.append(bench_row(label, "x", rtf, "real time", 1.0, rtf, goal="rtf_50hz", cpu=cpu_rtf))
     notes.append(
-        f"50 Hz loops: {len(seed_list[:2])} seeds each, reached {slow50['reached']:.0%} (fatrop), "
-        f"{fast50['reached']:.0%} (sqp); M14 asks 20x on one core (`taskset -c 0`): this bench "
+        f"50 Hz loops: {len(seed_list[:2])} seeds each, reached {fast50['reached']:.0%} (sqp), "
+        f"{slow50['reached']:.0%} (fatrop); M14 asks 20x on one core (`taskset -c 0`): this bench "
         "runs on every core (the RFNN plans its starts on two threads)"
     )
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3

@@ -308,9 +308,10 @@ def nmpc_solve_times(
     overrides: tuple[str, ...] = (),
     peers: bool = False,
 ) -> dict[str, Any]:
-    """Track the scenario's A* plan (kinematic plant) with the NMPC; at every control step the
-    very problem the tracker just solved is solved again by plain Opti + ipopt (`OptiNMPC`) and
-    by the tracker's own ``nlpsol`` with ipopt, and with ``peers`` by do-mpc when it imports
+    """Track the scenario's A* plan (kinematic plant) with the NMPC solved by fatrop (the
+    reference); at every control step the very problem the tracker just solved is solved again
+    by the SQP (the default solver), by plain Opti + ipopt (`OptiNMPC`), by the tracker's own
+    ``nlpsol`` with ipopt, and with ``peers`` by do-mpc when it imports
     (`mjnav.study.peers.DoMpcNMPC`). Only the tracker's solution drives the robot.
     Returns the per-solve wall times [ms], failures and the largest first-input differences."""
     from dataclasses import replace
@@ -324,6 +325,7 @@ def nmpc_solve_times(
             'planner.kind="astar"',
             'plant.kind="kinematic"',
             f'disturbance.model="{disturbance}"',
+            'tracker.nmpc.solver="fatrop"',
             *overrides,
         ],
     )
