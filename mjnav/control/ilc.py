@@ -63,6 +63,7 @@ seed-independent and 92% of the bias after two windows (tests/test_ilc.py).
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -210,17 +211,35 @@ class IterativeLearner:
         e = moved - np.cumsum(nominal, axis=0) - (b @ self.delta[: b.shape[1]]).reshape(-1, N2)
         return e.ravel(), b
 
-    def _iterate(self) -> list[dict[str, Any]]:
-        e, b = self.window_error()
+    def window_terms(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(e_K, B, G) of the current window: `window_error` and `projection`, the elementwise
+        part compiled (`mjnav.control.kernels.window_terms`, "prediction" error; the same
+        arithmetic, the tests hold it to them), the product with Delta_K NumPy's."""
         n = len(self._inputs)
-        g = projection(b, n, self.m, self.scale, self.dt)
+        if self.cfg.error != "prediction":
+            e, b = self.window_error()
+            return e, b, projection(b, n, self.m, self.scale, self.dt)
+        from mjnav.control.kernels import window_terms
+
+        mn = self.m * n
+        b, g, known = np.empty((N2 * n, mn)), np.empty((mn, N2 * n)), np.empty((n, N2))
+        velocity, coef = self.cfg.space == "velocity", self.scale / self.dt**2
+        poses, inputs = np.array(self._poses), np.array(self._inputs)
+        window_terms(poses, inputs, n, self.dt, velocity, coef, b, g, known)
+        e = known - (b @ self.delta[:mn]).reshape(-1, N2)
+        return e.ravel(), b, g
+
+    def _iterate(self) -> list[dict[str, Any]]:
+        e, _, g = self.window_terms()
+        n = len(self._inputs)
         lam = self.lam if n == self.k else self.lam[: N2 * n, : N2 * n]  # leading positions
         head = self.delta[: self.m * n]
         self.delta[: self.m * n] = ilc_update(head, e, g, self.cfg.lambda_f, lam)  # eq. 30
         self._filled = max(self._filled, n)
         self.updates += 1
         est = self.estimate
-        if not np.all(np.isfinite(est)) or np.max(np.abs(est)) > self.cfg.estimate_limit:
+        vals = est.tolist()
+        if not all(map(math.isfinite, vals)) or max(map(abs, vals)) > self.cfg.estimate_limit:
             self.delta = np.zeros_like(self.delta)
             self._filled = 0
             return [

@@ -85,6 +85,18 @@ GROWTH_MAX = 0.2  # [m] the most the soft keep-out of a moving obstacle grows ov
 REACH_SLACK = 0.1  # [m] beyond the farthest an obstacle's keep-out can reach (`within_reach`)
 
 
+def _vec(a: np.ndarray, size: int) -> np.ndarray:
+    """The first ``size`` entries of ``a`` as a contiguous float64 vector."""
+    return np.ascontiguousarray(np.asarray(a, dtype=np.float64)[:size])
+
+
+def _rows(a: np.ndarray, rows: int, cols: int) -> np.ndarray | None:
+    """The leading (rows, cols) block of ``a`` as a contiguous float64 array, None when ``a``
+    has fewer."""
+    out = np.ascontiguousarray(np.asarray(a, dtype=np.float64)[:rows, :cols])
+    return out if out.shape == (rows, cols) else None
+
+
 class SolveStatus(StrEnum):
     """mjnav's verdict on a solve (the solvers' own return statuses differ)."""
 
@@ -541,7 +553,22 @@ class NMPCProblem:
         self, x0: np.ndarray, u_prev: np.ndarray, states: np.ndarray, inputs: np.ndarray
     ) -> np.ndarray:
         """Decision vector from a state (N+1, 3) and input (N, 2) trajectory guess: each
-        stage's state carries the input before it, no margin is given up."""
+        stage's state carries the input before it, no margin is given up. Compiled
+        (`mjnav.control.kernels.pack_guess`), equal to `initial_guess_reference`."""
+        from mjnav.control.kernels import pack_guess
+
+        n = self.n
+        xs, us = _rows(states, n + 1, 3), _rows(inputs, n, NU)
+        if xs is None or us is None:  # broadcast (or refused) as NumPy does it
+            return self.initial_guess_reference(x0, u_prev, states, inputs)
+        out = np.empty(self.layout.size)
+        pack_guess(_vec(x0, 3), _vec(u_prev, NU), xs, us, NX, NW, out)
+        return out
+
+    def initial_guess_reference(
+        self, x0: np.ndarray, u_prev: np.ndarray, states: np.ndarray, inputs: np.ndarray
+    ) -> np.ndarray:
+        """`initial_guess` in NumPy."""
         n = self.n
         u = np.asarray(inputs, float)[:n, :NU]
         x = np.empty((n + 1, NX))
@@ -557,6 +584,11 @@ class NMPCProblem:
     def states_of(self, w: np.ndarray) -> np.ndarray:
         """(N+1, 3) the states (x, y, theta) of a decision vector, stage by stage."""
         return np.asarray(w, dtype=float)[self._x_at]
+
+    def positions_of(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The x (N,) and the y (N,) of a decision vector's stages 1..N."""
+        w = np.asarray(w, dtype=float)
+        return w[self._x_at[1:, 0]], w[self._x_at[1:, 1]]
 
     # ------------------------------------------------------------------ solving
     def solve(self, p: np.ndarray, guess: np.ndarray) -> Solution:

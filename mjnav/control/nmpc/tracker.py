@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from mjnav.config import LearningConfig, NMPCConfig, RobotConfig
-from mjnav.control import evade
+from mjnav.control import evade, kernels
 from mjnav.control.ilc import IterativeLearner
 from mjnav.control.nmpc.problem import N_DIST, OBS_ROW, NMPCProblem, Solution
 from mjnav.errors import strict
@@ -55,6 +55,15 @@ from mjnav.world import Shape
 
 GUESS_NEAR = 0.1  # [m] a warm start whose first state is farther from the pose is not trusted
 FLOOR_GAP = 0.002  # [m] a lowered hard floor stays this far below the robot's own clearance
+
+
+def _f64(a: np.ndarray) -> np.ndarray:
+    """``a`` as a C-contiguous float64 array (itself when it is one already)."""
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def _plan_arrays(plan: Plan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return _f64(plan.times), _f64(plan.states), _f64(plan.commands)
 
 
 class Rung(StrEnum):
@@ -138,11 +147,33 @@ class NMPCTracker:
 
     # ------------------------------------------------------------------ helpers
     def _reference(self, t: float, plan: Plan) -> tuple[np.ndarray, np.ndarray]:
+        """The plan's states (N+1, 3) and commands (N, 2) at the NMPC steps from ``t``:
+        compiled (`mjnav.control.kernels.horizon_reference`), equal to `_reference_numpy`."""
+        n = self.cfg.horizon
+        times, states, commands = _plan_arrays(plan)
+        if times.size < 2:
+            return self._reference_numpy(t, plan)
+        z, v = np.empty((n + 1, 3)), np.empty((n, 2))
+        kernels.horizon_reference(times, states, commands, t, self.dt, z, v)
+        return z, v
+
+    def _reference_numpy(self, t: float, plan: Plan) -> tuple[np.ndarray, np.ndarray]:
         ts = t + self.dt * np.arange(self.cfg.horizon + 1)
         return plan.states_at(ts), plan.commands_at(ts[:-1])
 
     def _shifted(self, sol: Solution, t_sol: float, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """``sol``'s trajectories re-timed to start at ``t`` (held at their ends)."""
+        """``sol``'s trajectories re-timed to start at ``t`` (held at their ends): compiled
+        (`mjnav.control.kernels.shifted_trajectories`), equal to `_shifted_reference`."""
+        n = self.cfg.horizon
+        states, inputs = np.empty((n + 1, 3)), np.empty((n, 2))
+        kernels.shifted_trajectories(
+            _f64(sol.states), _f64(sol.inputs), (t - t_sol) / self.dt, states, inputs
+        )
+        return states, inputs
+
+    def _shifted_reference(
+        self, sol: Solution, t_sol: float, t: float
+    ) -> tuple[np.ndarray, np.ndarray]:
         n = self.cfg.horizon
         s = (t - t_sol) / self.dt + np.arange(n + 1)
         grid = np.arange(n + 1)
@@ -337,6 +368,20 @@ class NMPCTracker:
         would make every stage infeasible, the tracker would stop where it is, and stay there:
         the surfaces are then moved back by the deficit (plus `FLOOR_GAP`), so that staying is
         feasible and the soft margin draws the robot off; the shift is gone once it is clear."""
+        n_st = self.problem.n
+        if warm:
+            px, py = self.problem.positions_of(guess)
+        else:
+            px, py = np.full(n_st, float(pose[0])), np.full(n_st, float(pose[1]))
+        planes = np.empty((n_st, 3))
+        self._floor_shift = kernels.half_planes(
+            self.field._kernel_arrays(), self.field._shape_arrays(), px, py, pose,
+            self.problem.hard + FLOOR_GAP, planes,
+        )  # fmt: skip
+        return planes
+
+    def _planes_reference(self, guess: np.ndarray, pose: np.ndarray, warm: bool) -> np.ndarray:
+        """`_planes` in NumPy (through `DistanceField.surface` and `distance`)."""
         n_st = self.problem.n
         if warm:
             pts = self.problem.states_of(guess)[1:, :2]
