@@ -189,3 +189,26 @@ def test_the_learner_is_the_same_with_the_kernels_as_without():
         np.testing.assert_array_equal(fast.delta, slow.delta)
         np.testing.assert_array_equal(fast.model_disturbance(), slow.model_disturbance())
         pose = nxt
+
+
+def test_violation_and_finiteness_are_numpys():
+    from mjnav.control.nmpc.problem import violation_reference
+
+    rng = np.random.default_rng(8)
+    for trial in range(400):
+        n, m = int(rng.integers(0, 30)), int(rng.integers(0, 30))
+        g, w = rng.normal(size=n), rng.normal(size=m)
+        lbg, ubg = rng.normal(size=n) - 1.0, rng.normal(size=n) + 1.0
+        lbx, ubx = rng.normal(size=m) - 1.0, rng.normal(size=m) + 1.0
+        for a in (lbg, ubg, lbx, ubx):  # unbounded sides, equalities
+            a[rng.random(a.size) < 0.2] = rng.choice([np.inf, -np.inf])
+        if n:
+            ubg[rng.random(n) < 0.2] = lbg[rng.random(n) < 0.2].sum() if trial % 7 else 0.0
+        for a in (g, w):  # non-finite points: NaN wherever it shows, as NumPy's
+            if trial % 5 == 0 and a.size:
+                a[rng.integers(a.size)] = rng.choice([np.nan, np.inf, -np.inf])
+        got = kernels.violation(lbg, g, ubg, lbx, w, ubx)
+        expected = violation_reference(lbg, g, ubg, lbx, w, ubx)
+        assert got == expected or (np.isnan(got) and np.isnan(expected)), (got, expected)
+        for a in (g, w):
+            assert kernels.all_finite(a) == bool(np.all(np.isfinite(a)))

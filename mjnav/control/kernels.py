@@ -108,11 +108,13 @@ def shifted_trajectories(states, inputs, shift, s_out, u_out):
 
 @njit(cache=True)
 def pack_guess(x0, u_prev, states, inputs, nx, nw, out):
-    """`NMPCProblem.initial_guess` into ``out`` (zeroed here): stage k's state
-    [x, y, theta, the input before it] at ``k (nx + nw)``, its controls [v, omega, 0, 0] after."""
+    """`NMPCProblem.initial_guess` into ``out`` (zeroed here; N stages, ``out.size = N (nx +
+    nw) + nx``, read from the first N+1 rows of ``states`` and N of ``inputs``): stage k's
+    state [x, y, theta, the input before it] at ``k (nx + nw)``, its controls [v, omega, 0, 0]
+    after."""
     out[:] = 0.0
-    n = inputs.shape[0]
     stride = nx + nw
+    n = (out.size - nx) // stride
     for k in range(n + 1):
         at = k * stride
         if k == 0:
@@ -222,3 +224,39 @@ def window_terms(poses, inputs, n, dt, velocity, scale, b, g, known):
         known[j, 0] = moved0 - nom0
         known[j, 1] = moved1 - nom1
         known[j, 2] = moved2 - nom2
+
+
+@njit(cache=True)
+def all_finite(a):
+    """``np.all(np.isfinite(a))`` of a vector."""
+    finite = True
+    for i in range(a.size):
+        if not math.isfinite(a[i]):
+            finite = False
+            break
+    return finite
+
+
+@njit(cache=True)
+def _shortfall(lo, x):
+    """``np.max(np.maximum(lo - x, 0.0), initial=0.0)``: NaN once a difference is NaN."""
+    out = 0.0
+    for i in range(x.size):
+        d = lo[i] - x[i]
+        if math.isnan(d) or math.isnan(out):
+            out = math.nan
+        elif d > out:
+            out = d
+    return out
+
+
+@njit(cache=True)
+def violation(lbg, g, ubg, lbx, w, ubx):
+    """`mjnav.control.nmpc.problem.violation_reference`: the largest violation of
+    ``lbg <= g <= ubg`` and ``lbx <= w <= ubx``, the four maxima taken in Python's ``max``
+    order (a later one replaces the first only when greater: a NaN first stays)."""
+    out = _shortfall(lbg, g)
+    for v in (_shortfall(g, ubg), _shortfall(lbx, w), _shortfall(w, ubx)):
+        if v > out:
+            out = v
+    return out

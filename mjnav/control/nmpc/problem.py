@@ -72,6 +72,7 @@ from typing import Any
 import numpy as np
 
 from mjnav.config import NMPCConfig, RobotConfig
+from mjnav.control.kernels import all_finite, pack_guess, violation
 
 NX = 5  # [x, y, theta, v_prev, omega_prev]
 NU = 2  # [v, omega]
@@ -86,15 +87,31 @@ REACH_SLACK = 0.1  # [m] beyond the farthest an obstacle's keep-out can reach (`
 
 
 def _vec(a: np.ndarray, size: int) -> np.ndarray:
-    """The first ``size`` entries of ``a`` as a contiguous float64 vector."""
+    """A float64 vector whose first ``size`` entries are those of ``a`` (``a`` itself when it
+    is one)."""
+    if isinstance(a, np.ndarray) and a.dtype == np.float64 and a.ndim == 1 and a.size >= size:
+        return a
     return np.ascontiguousarray(np.asarray(a, dtype=np.float64)[:size])
 
 
 def _rows(a: np.ndarray, rows: int, cols: int) -> np.ndarray | None:
-    """The leading (rows, cols) block of ``a`` as a contiguous float64 array, None when ``a``
-    has fewer."""
+    """A float64 array whose leading (rows, cols) block is that of ``a`` (``a`` itself when it
+    is one), None when ``a`` has fewer."""
+    if isinstance(a, np.ndarray) and a.dtype == np.float64 and a.ndim == 2:
+        return a if a.shape[0] >= rows and a.shape[1] >= cols else None
     out = np.ascontiguousarray(np.asarray(a, dtype=np.float64)[:rows, :cols])
     return out if out.shape == (rows, cols) else None
+
+
+def violation_reference(lbg, g, ubg, lbx, w, ubx) -> float:
+    """The largest violation of ``lbg <= g <= ubg`` and of ``lbx <= w <= ubx`` in NumPy (what
+    `mjnav.control.kernels.violation` computes for `NMPCProblem.solve`)."""
+    return max(
+        float(np.max(np.maximum(lbg - g, 0.0), initial=0.0)),
+        float(np.max(np.maximum(g - ubg, 0.0), initial=0.0)),
+        float(np.max(np.maximum(lbx - w, 0.0), initial=0.0)),
+        float(np.max(np.maximum(w - ubx, 0.0), initial=0.0)),
+    )
 
 
 class SolveStatus(StrEnum):
@@ -555,8 +572,6 @@ class NMPCProblem:
         """Decision vector from a state (N+1, 3) and input (N, 2) trajectory guess: each
         stage's state carries the input before it, no margin is given up. Compiled
         (`mjnav.control.kernels.pack_guess`), equal to `initial_guess_reference`."""
-        from mjnav.control.kernels import pack_guess
-
         n = self.n
         xs, us = _rows(states, n + 1, 3), _rows(inputs, n, NU)
         if xs is None or us is None:  # broadcast (or refused) as NumPy does it
@@ -598,7 +613,7 @@ class NMPCProblem:
         tic = time.perf_counter()
         p = np.asarray(p, dtype=float).ravel()
         guess = np.asarray(guess, dtype=float).ravel()
-        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(guess))):
+        if not (all_finite(p) and all_finite(guess)):
             bad = [k for k, a in self.unpack(p).items() if not np.all(np.isfinite(a))]
             what = ", ".join(bad) if bad else "initial guess"
             return self._failed(f"ValueError: non-finite {what}: not solved", tic)
@@ -614,13 +629,8 @@ class NMPCProblem:
         wopt = var.x.copy()
         gval = var.g
         cost = float(var.f[0])
-        viol = max(
-            float(np.max(np.maximum(var.lbg - gval, 0.0), initial=0.0)),
-            float(np.max(np.maximum(gval - var.ubg, 0.0), initial=0.0)),
-            float(np.max(np.maximum(self.lbx - wopt, 0.0), initial=0.0)),
-            float(np.max(np.maximum(wopt - self.ubx, 0.0), initial=0.0)),
-        )
-        if not (np.all(np.isfinite(wopt)) and math.isfinite(cost)):
+        viol = violation(var.lbg, gval, var.ubg, self.lbx, wopt, self.ubx)
+        if not (all_finite(wopt) and math.isfinite(cost)):
             viol = math.inf
         success = bool(stats.get("success", False))
         states = self.states_of(wopt)
@@ -652,6 +662,8 @@ class NMPCProblem:
     def _variant_for(self, p: np.ndarray) -> _Variant:
         """The smallest solver that states every obstacle slot in use (keep-out radius > 0;
         `params` puts the ones in use first)."""
+        if len(self._variants) == 1:  # every slot stated
+            return self._variants[0]
         start = sum(self._p_sizes[:5])
         radii = p[start + 2 : start + 2 + OBS_ROW * max(self.n_obs, 1) : OBS_ROW]
         used = np.flatnonzero(radii > 0.0)

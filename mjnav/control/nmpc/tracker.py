@@ -63,7 +63,11 @@ def _f64(a: np.ndarray) -> np.ndarray:
 
 
 def _plan_arrays(plan: Plan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    return _f64(plan.times), _f64(plan.states), _f64(plan.commands)
+    """A plan's times (M,), states (M, 3) and commands (M-1, 2) for a kernel."""
+    states, commands = _f64(plan.states), _f64(plan.commands)
+    if states.ndim != 2 or states.shape[1] != 3 or commands.ndim != 2 or commands.shape[1] != 2:
+        states = commands = np.zeros((0, 0))  # not a plan's: `_reference_numpy` says why
+    return _f64(plan.times), states, commands
 
 
 class Rung(StrEnum):
@@ -151,8 +155,9 @@ class NMPCTracker:
         compiled (`mjnav.control.kernels.horizon_reference`), equal to `_reference_numpy`."""
         n = self.cfg.horizon
         times, states, commands = _plan_arrays(plan)
-        if times.size < 2:
-            return self._reference_numpy(t, plan)
+        m = times.size
+        if m < 2 or states.shape[:1] != (m,) or commands.shape[:1] != (m - 1,):
+            return self._reference_numpy(t, plan)  # (a plan of one state; or malformed)
         z, v = np.empty((n + 1, 3)), np.empty((n, 2))
         kernels.horizon_reference(times, states, commands, t, self.dt, z, v)
         return z, v
@@ -165,10 +170,11 @@ class NMPCTracker:
         """``sol``'s trajectories re-timed to start at ``t`` (held at their ends): compiled
         (`mjnav.control.kernels.shifted_trajectories`), equal to `_shifted_reference`."""
         n = self.cfg.horizon
+        xs, us = _f64(sol.states), _f64(sol.inputs)
+        if xs.shape != (n + 1, 3) or us.shape != (n, 2):
+            return self._shifted_reference(sol, t_sol, t)
         states, inputs = np.empty((n + 1, 3)), np.empty((n, 2))
-        kernels.shifted_trajectories(
-            _f64(sol.states), _f64(sol.inputs), (t - t_sol) / self.dt, states, inputs
-        )
+        kernels.shifted_trajectories(xs, us, (t - t_sol) / self.dt, states, inputs)
         return states, inputs
 
     def _shifted_reference(
@@ -190,9 +196,11 @@ class NMPCTracker:
         if self.cfg.warm_start and self._guess is not None:
             states, inputs = self._shifted(self._guess, self._last_t, t)
             # the measured heading is wrapped; keep the guess on the same branch
-            states[:, 2] += pose[2] - states[0, 2] - wrap_angle(pose[2] - states[0, 2])
+            turn = pose[2] - states[0, 2]
+            states[:, 2] += turn - kernels.wrap(turn)  # wrap_angle's arithmetic
             fresh = t - self._last_t < self.cfg.horizon * self.dt - 1e-9
-            warm = fresh and float(np.hypot(*(states[0, :2] - pose[:2]))) <= GUESS_NEAR
+            near = np.hypot(states[0, 0] - pose[0], states[0, 1] - pose[1])
+            warm = fresh and float(near) <= GUESS_NEAR
         else:
             states, inputs = z.copy(), v.copy()
             states[:, 2] = pose[2] + np.unwrap(wrap_angle(z[:, 2] - pose[2]))
