@@ -337,8 +337,10 @@ def test_motor_fault_is_an_event_and_the_host_commands_nothing(emulators, tmp_pa
     sent = [f for f in read_frame_log(frames) if f["dir"] == "tx" and f["type"] == "Command"]
     last = [p.decode_payload(bytes.fromhex(f["payload"])) for f in sent[-50:]]  # the last 1 s
     assert all((c.left, c.right) == (0.0, 0.0) for c in last)  # the host commands nothing
-    moving = [p.decode_payload(bytes.fromhex(f["payload"])) for f in sent[:60]]
-    assert any(c.left != 0.0 for c in moving)  # and it did before the fault
+    # and it did before the fault (the commands before the last second: the host's start-up,
+    # zeros, may take more than a second on a busy machine)
+    moving = [p.decode_payload(bytes.fromhex(f["payload"])) for f in sent[:-50]]
+    assert any(c.left != 0.0 for c in moving)
     rec = tmp_path / "run/seed-0"
     events = [json.loads(x) for x in (rec / "events.jsonl").read_text().splitlines()]
     fault = [e for e in events if e["event"] == "motor_fault"]

@@ -112,6 +112,7 @@ class VehicleEmulator:
         self.scans = 0
         self.fault_at = math.inf  # [s] fault injection: the motor driver fails at this time
         self.motor_fault = False
+        self.reset_seen = False  # the fault is armed by a run's SimReset, not by start-up time
         self.port = port
         self.log = log
         self.fec = cfg.plant.serial.fec if fec is None else fec
@@ -160,6 +161,7 @@ class VehicleEmulator:
                 self.plant.reset(np.array([msg.x, msg.y, msg.theta], dtype=float))
                 self.setpoint = np.zeros(2)
                 self.motor_fault = False  # a new run (simulation only)
+                self.reset_seen = True
                 if self.lidar is not None:
                     self.lidar.reset()
                     self._scan_t = -math.inf
@@ -180,7 +182,7 @@ class VehicleEmulator:
                 wheel_speed=self.plant.wheel_speed.tolist(),
             )
         pl = self.plant
-        if not self.motor_fault and pl.t >= self.fault_at - 1e-9:
+        if not self.motor_fault and self.reset_seen and pl.t >= self.fault_at - 1e-9:
             self.motor_fault = True  # a driver fault: the firmware cuts the motors and says so
             self.log_event("motor_fault", sim_time=pl.t)
         stopped = self.tripped or self.motor_fault
@@ -317,8 +319,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--motor-fault-at",
         type=float,
-        help="[s] fault injection: the motor driver fails at this simulated time after a reset "
-        "(motors cut, MOTOR_FAULT set)",
+        help="[s] fault injection: the motor driver fails at this simulated time after a run's "
+        "reset (motors cut, MOTOR_FAULT set); the time before the host's first reset (its "
+        "start-up) does not count",
     )
     ap.add_argument(
         "--seed",
