@@ -527,8 +527,13 @@ def _ring_scene():
     return _scene([6.0, 6.0], ring, bounds=(0.0, 10.0, 0.0, 10.0))
 
 
+# a plan's time budget (eq. 17, 0.5 s) where a test asks what the plan is, not how long it
+# takes: a busy machine must not turn a behaviour test into a PlannerTimedOut
+ROOMY = 30.0
+
+
 def test_unreachable_target_raises_typed_failure():
-    planner = _planner(RFNNConfig())
+    planner = _planner(RFNNConfig(time_budget=ROOMY))
     with pytest.raises(RFNNPlanFailed) as info:
         planner.plan(np.array([1.0, 1.0, 0.0]), 0.0, _ring_scene())
     assert isinstance(info.value, PlanningFailure)
@@ -538,7 +543,7 @@ def test_unreachable_target_raises_typed_failure():
 
 
 def test_unreachable_target_message_gives_the_step_limit_used():
-    planner = _planner(RFNNConfig())
+    planner = _planner(RFNNConfig(time_budget=ROOMY))
     pose = np.array([1.0, 1.0, 0.0])
     limit = planner.step_limit(pose, np.array([6.0, 6.0]))
     assert limit == 256

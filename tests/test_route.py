@@ -79,6 +79,9 @@ def test_subgoal_is_the_target_when_it_is_in_sight():
 
 
 def _rfnn(**kw) -> RFNNPlanner:
+    """The planner, its time budget (eq. 17) roomy: these tests ask what a plan is, not how
+    long it takes (a busy machine must not make them a PlannerTimedOut)."""
+    kw = {"time_budget": 30.0, **kw}
     return RFNNPlanner(RFNNConfig(**kw), RobotConfig(), 0.2, 10.0, np.random.default_rng(3))
 
 
