@@ -78,17 +78,24 @@ def test_a_step_the_sqp_does_not_finish_is_fatrops_and_says_so(recorded):
 
 
 def test_interpreted_qp_data_give_the_compiled_solution(recorded, monkeypatch):
+    """Compiled, the solve runs in one numba call (`sqp_loop.solve`, calling the C code);
+    interpreted, in the SQP's Python loop: the same solves, step for step."""
     cfg, ref, got = recorded
     compiled = _sqp(cfg, ref)
     interpreted = _sqp(cfg, ref, codegen=False)
     if HAVE_CC:
         assert compiled._variants[-1].sqp.how.startswith("compiled")
+        assert compiled._variants[-1].sqp._entry is not None  # the numba loop
     else:  # a machine without a C compiler: interpreted, said so
         assert compiled._variants[-1].sqp.how == "interpreted (no C compiler)"
     assert interpreted._variants[-1].sqp.how == "interpreted"
+    assert interpreted._variants[-1].sqp._entry is None  # the Python loop
     for p, guess, _ in got[:30]:
         a, b = compiled.solve(p, guess), interpreted.solve(p, guess)
         np.testing.assert_allclose(a.inputs, b.inputs, atol=1e-10)
+        assert (a.status, a.iterations) == (b.status, b.iterations)
+        sa, sb = compiled._variants[-1].sqp.stats(), interpreted._variants[-1].sqp.stats()
+        assert sa["qp_iterations"] == sb["qp_iterations"]
     monkeypatch.setattr(sqp_module.shutil, "which", lambda *_a, **_k: None)
     none = _sqp(cfg, ref)
     assert none._variants[-1].sqp.how == "interpreted (no C compiler)"

@@ -582,11 +582,11 @@ class NMPCProblem:
         wopt = var.x.copy()
         gval = var.g
         cost = float(var.f[0])
-        viol = max(
-            float(np.max(np.maximum(var.lbg - gval, 0.0), initial=0.0)),
-            float(np.max(np.maximum(gval - var.ubg, 0.0), initial=0.0)),
-            float(np.max(np.maximum(self.lbx - wopt, 0.0), initial=0.0)),
-            float(np.max(np.maximum(wopt - self.ubx, 0.0), initial=0.0)),
+        viol = max(  # each max(0, the largest excess), as np.max(np.maximum(., 0)) would be
+            float(np.max(var.lbg - gval, initial=0.0)),
+            float(np.max(gval - var.ubg, initial=0.0)),
+            float(np.max(self.lbx - wopt, initial=0.0)),
+            float(np.max(wopt - self.ubx, initial=0.0)),
         )
         if not (np.all(np.isfinite(wopt)) and math.isfinite(cost)):
             viol = math.inf
@@ -620,6 +620,8 @@ class NMPCProblem:
     def _variant_for(self, p: np.ndarray) -> _Variant:
         """The smallest solver that states every obstacle slot in use (keep-out radius > 0;
         `params` puts the ones in use first)."""
+        if len(self._variants) == 1:  # obstacle_rows = "all": the one states every slot
+            return self._variants[0]
         start = sum(self._p_sizes[:5])
         radii = p[start + 2 : start + 2 + OBS_ROW * max(self.n_obs, 1) : OBS_ROW]
         used = np.flatnonzero(radii > 0.0)

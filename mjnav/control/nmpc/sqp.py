@@ -28,6 +28,14 @@ into a cache directory (keyed by the code's hash); without a compiler it stays i
 xN] and the constraints [gap0 con0 gap1 con1 ... conN] (`NMPCProblem` states them so); the
 gaps read ``x_{k+1} - F``, negated here to ``dx_{k+1} = A dx_k + B du_k + c``.
 
+Two loops run these iterations, with the same results (to round-off): when the QP data are
+compiled, `mjnav.control.nmpc.sqp_loop.solve` runs the whole solve in one numba call, which
+calls the generated C function through its entry point (loaded with ctypes; `SQP._c_entry`)
+on this solver's own buffers, so a solve pays numba's dispatch once, not per QP, and no
+interpreter between the steps; interpreted (no compiler, ``codegen = false``, or a library
+that does not load), `SQP._python_loop` calls the function through CasADi's buffer interface
+and numba's kernels one by one. The two are kept step for step alike (tests compare them).
+
 The solver keeps the last converged solve's multipliers and QP slacks to start the next
 solve from, a stage on (`WARM_SOLVES`): a run's solves depend on the ones before, as a
 warm-started MPC's do (the same run gives the same solves).
@@ -35,6 +43,7 @@ warm-started MPC's do (the same run gives the same solves).
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import logging
 import os
@@ -72,14 +81,15 @@ def cache_dir() -> Path:
     return Path(root) / "casadi"
 
 
-def compiled(fn: Any) -> tuple[Any, str]:
-    """(function, how): ``fn`` compiled to a shared library once (cached by the generated
-    code's hash), or ``fn`` itself when no C compiler is found or compiling fails."""
+def compiled(fn: Any) -> tuple[Any, str, Path | None]:
+    """(function, how, library): ``fn`` compiled to a shared library once (cached by the
+    generated code's hash) and that library's path, or ``fn`` itself and None when no C
+    compiler is found or compiling fails."""
     import casadi as ca
 
     cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
     if cc is None:
-        return fn, "interpreted (no C compiler)"
+        return fn, "interpreted (no C compiler)", None
     with tempfile.TemporaryDirectory() as tmp:
         name = fn.name()
         src = Path(tmp) / f"{name}.c"
@@ -101,8 +111,8 @@ def compiled(fn: Any) -> tuple[Any, str]:
             except (OSError, subprocess.SubprocessError) as exc:
                 part.unlink(missing_ok=True)
                 log.warning("compiling %s failed (%s): interpreted", name, exc)
-                return fn, f"interpreted (compiling failed: {type(exc).__name__})"
-    return ca.external(name, str(lib)), f"compiled ({lib.name})"
+                return fn, f"interpreted (compiling failed: {type(exc).__name__})", None
+    return ca.external(name, str(lib)), f"compiled ({lib.name})", lib
 
 
 class SQP:
@@ -204,7 +214,7 @@ class SQP:
         put("gradL", [grad_l], (w.numel(),))
         put("gradf", [grad_f], (w.numel(),))
         data = ca.Function("mjnav_nmpc_sqp_blocks", [w, p, lam], [ca.vertcat(*parts)])
-        self.data, self.how = compiled(data) if cfg.codegen else (data, "interpreted")
+        self.data, self.how, lib = compiled(data) if cfg.codegen else (data, "interpreted", None)
         self._stats: dict[str, Any] = {}
         self._rows_for: tuple[Any, ...] | None = None
         # CasADi's buffer interface: the function reads and writes these arrays in place
@@ -226,6 +236,36 @@ class SQP:
         self._b = b
         self._qp_args = (b["Hxx"], b["Hux"], b["Huu"], b["qx"], b["qu"], b["A"], b["B"], b["c"],
                          b["C"], b["D"], b["gv"][0])  # fmt: skip
+        self._entry = self._c_entry(lib) if lib is not None else None
+
+    def _c_entry(self, lib: Path) -> tuple[int, ...] | None:
+        """The addresses `mjnav.control.nmpc.sqp_loop.solve` calls the compiled QP-data
+        function with: its C entry point, the arg and res pointer arrays (to this SQP's w, p,
+        lam and the flat block vector, which live as long as it does) and the int and real
+        work arrays, sized by the library's ``_work``; None if the library does not load."""
+        name = self.data.name()
+        try:
+            so = ctypes.CDLL(str(lib))
+            entry = getattr(so, name)
+            work = getattr(so, f"{name}_work")
+        except (OSError, AttributeError) as exc:
+            log.warning("loading %s failed (%s): the SQP's Python loop", lib.name, exc)
+            return None
+        sizes = [ctypes.c_longlong(0) for _ in range(4)]  # casadi_int: long long
+        work.restype = ctypes.c_int
+        if work(*(ctypes.byref(v) for v in sizes)) != 0:
+            return None
+        n_arg, n_res, n_iw, n_w = (max(int(v.value), 1) for v in sizes)
+        self._so = so  # kept loaded
+        self._c_arg = np.zeros(n_arg, dtype=np.uint64)
+        self._c_arg[:3] = [a.ctypes.data for a in (self._w, self._p, self._lam)]
+        self._c_res = np.zeros(n_res, dtype=np.uint64)
+        self._c_res[0] = self._out.ctypes.data
+        self._c_iw = np.zeros(n_iw, dtype=np.int64)
+        self._c_w = np.zeros(n_w)
+        fn = ctypes.cast(entry, ctypes.c_void_p).value
+        return tuple(int(a) for a in (fn, self._c_arg.ctypes.data, self._c_res.ctypes.data,
+                                      self._c_iw.ctypes.data, self._c_w.ctypes.data))  # fmt: skip
 
     def stats(self) -> dict[str, Any]:
         return self._stats
@@ -299,8 +339,6 @@ class SQP:
                    for k in range(1, n - 1))  # fmt: skip
 
     def __call__(self, *, x0: Any, p: Any, lbx: Any, ubx: Any, lbg: Any, ubg: Any) -> dict:
-        from mjnav.control.nmpc.riccati import kkt_error, l1_violation, qp_step
-
         rows_for = self._rows_for
         if (rows_for is None or rows_for[0] is not lbx or rows_for[1] is not ubx
                 or rows_for[2] is not lbg or rows_for[3] is not ubg):  # fmt: skip
@@ -322,9 +360,62 @@ class SQP:
                 self._t_qp,
                 self._lam_qp,
             )
+            blocks = (*self._qp_args, b["f"], b["gradL"][0], b["gradf"][0])
+            self._loop_args = (
+                self._entry,
+                self._w,
+                self._p,
+                self._lam,
+                blocks,
+                *self._bounds,
+                self._structure,
+                self.free_g,
+                self._w_new,
+                self._lam_new,
+                self._lam_u,
+                self._t_qp,
+                self._lam_qp,
+                self._w0,
+                self._lam0,
+                self._gv0,
+                self._gf0,
+                self._shift_g,
+                self._shift_qp,
+            )
+        x0 = np.asarray(x0, dtype=float).ravel()
+        p = np.asarray(p, dtype=float).ravel()
+        if self._entry is not None:  # the whole loop in numba, calling the compiled C code
+            from mjnav.control.nmpc.sqp_loop import STATUS, solve
+
+            warm_start = WARM_SOLVES and self._have_last
+            opts = (WARM, ADAPT, QP_TOL, QP_TOL_LOOSE, QP_MAX_ITER, CONVEXIFY, LINE_SEARCH,
+                    KKT_ACCEPT, MAX_BACKTRACK, TOL_PR, TOL_DU, TOL_CO)  # fmt: skip
+            code, it, qp_iters, shift, backtracks = solve(x0, p, warm_start, *self._loop_args,
+                                                          self.cfg.sqp_max_iter, opts)  # fmt: skip
+            status = STATUS[code]
+        else:
+            status, it, qp_iters, shift, backtracks = self._python_loop(x0, p, lbg, ubg)
+        self._have_last = status == "converged"
+        self._stats = {
+            "success": status == "converged",
+            "iter_count": it,
+            "return_status": status,
+            "qp_iterations": qp_iters,
+            "hessian_shift": shift,
+            "backtracks": backtracks,
+        }
+        b = self._b
+        return {"x": self._w.copy(), "f": float(b["f"][0, 0]), "g": b["gv"][0].copy()}
+
+    def _python_loop(self, x0: np.ndarray, p: np.ndarray, lbg: Any, ubg: Any) -> tuple:
+        """The SQP's iterations around the QP-data function called through CasADi (the
+        interpreted path; `mjnav.control.nmpc.sqp_loop.solve` mirrors it step for step):
+        (status, iterations, QP iterations, largest diagonal shift, back-tracking steps)."""
+        from mjnav.control.nmpc.riccati import kkt_error, l1_violation, qp_step
+
         w, lam = self._w, self._lam
-        np.copyto(w, np.asarray(x0, dtype=float).ravel())
-        np.copyto(self._p, np.asarray(p, dtype=float).ravel())
+        np.copyto(w, x0)
+        np.copyto(self._p, p)
         warm0 = 0.0
         if WARM_SOLVES and self._have_last:  # the last solve's multipliers, a stage on
             np.take(self._lam_new, self._shift_g, out=lam)
@@ -390,14 +481,4 @@ class SQP:
                     status = "converged"
                     break
             kkt = max(pr, du, co)
-        self._have_last = status == "converged"
-        self._stats = {
-            "success": status == "converged",
-            "iter_count": it,
-            "return_status": status,
-            "qp_iterations": qp_iters,
-            "hessian_shift": shift,
-            "backtracks": backtracks,
-        }
-        b = self._b
-        return {"x": w.copy(), "f": float(b["f"][0, 0]), "g": b["gv"][0].copy()}
+        return status, it, qp_iters, shift, backtracks
