@@ -313,7 +313,9 @@ def nmpc_solve_times(
     by the SQP (the default solver), by plain Opti + ipopt (`OptiNMPC`), by the tracker's own
     ``nlpsol`` with ipopt, and with ``peers`` by do-mpc when it imports
     (`mjnav.study.peers.DoMpcNMPC`). Only the tracker's solution drives the robot.
-    Returns the per-solve wall times [ms], failures and the largest first-input differences."""
+    Returns the per-solve wall and CPU times [ms] (both of the whole call: for mjnav's
+    solvers `NMPCProblem.solve` with its checks and the `Solution` it builds, for the peers
+    their ``solve``), failures and the largest first-input differences."""
     from dataclasses import replace
 
     from mjnav.control.nmpc import NMPCProblem
@@ -357,26 +359,26 @@ def nmpc_solve_times(
     def solve_and_compare(p, guess):
         with Stopwatch() as sw:
             sol = solve(p, guess)  # the tracker's solve: it drives the robot
-        note("nmpc", sol.solve_ms, sw.cpu_ms, sol.ok, sol.inputs[0], sol)
+        note("nmpc", sw.wall_ms, sw.cpu_ms, sol.ok, sol.inputs[0], sol)
         par = problem.unpack(p)
         with Stopwatch() as sw:
             other = ipopt.solve(p, guess)
-        note("ipopt", other.solve_ms, sw.cpu_ms, other.ok, other.inputs[0], sol)
+        note("ipopt", sw.wall_ms, sw.cpu_ms, other.ok, other.inputs[0], sol)
         # the same step with obstacle_rows = within_reach: its own parameters from the same data
         used = par["obs"][par["obs"][:, 2] > 0.0]
         p_reach = reach.params(par["x0"], par["u_prev"], par["z"], par["v"], par["dist"], used,
                                par["planes"])  # fmt: skip
         with Stopwatch() as sw:
             other = reach.solve(p_reach, guess)
-        note("reach", other.solve_ms, sw.cpu_ms, other.ok, other.inputs[0], sol)
+        note("reach", sw.wall_ms, sw.cpu_ms, other.ok, other.inputs[0], sol)
         with Stopwatch() as sw:  # the SQP, warm from its own last solve (as in a run)
             other = sqp.solve(p, guess)
-        note("sqp", other.solve_ms, sw.cpu_ms, other.ok, other.inputs[0], sol)
+        note("sqp", sw.wall_ms, sw.cpu_ms, other.ok, other.inputs[0], sol)
         for name, peer in (("opti", opti), ("dompc", dompc)):  # (wall ms, ok, first input)
             if peer is not None:
                 with Stopwatch() as sw:
-                    ms, ok, u0 = peer.solve(par)
-                note(name, ms, sw.cpu_ms, ok, u0, sol)
+                    _, ok, u0 = peer.solve(par)  # (its own wall time: the stopwatch's is used)
+                note(name, sw.wall_ms, sw.cpu_ms, ok, u0, sol)
         return sol
 
     problem.solve = solve_and_compare  # type: ignore[method-assign]
