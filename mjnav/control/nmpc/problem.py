@@ -1,7 +1,7 @@
-"""The tube NMPC's optimal control problem (eqs. 20-25), stated once in CasADi (`NMPCProblem`,
-a ``nlpsol``: fatrop by default; with ``solver = "sqp"`` mjnav's SQP, `mjnav.control.nmpc.sqp`,
-with fatrop for the steps it does not finish) and re-solved every control step with new
-parameters.
+"""The tube NMPC's optimal control problem (eqs. 20-25), stated once in CasADi (`NMPCProblem`)
+and re-solved every control step with new parameters: by default (``solver = "auto"``, that
+is ``"sqp"``) by mjnav's SQP, `mjnav.control.nmpc.sqp`, with fatrop's ``nlpsol`` for the steps
+it does not finish; with ``solver = "fatrop"`` or ``"ipopt"`` by that ``nlpsol`` alone.
 
 Model (eq. 52 plus the estimate, eq. 26): with ``A(theta) = [[cos, 0], [sin, 0], [0, 1]]``,
 
@@ -125,7 +125,7 @@ class SolveStatus(StrEnum):
 
 def interior_point() -> str:
     """fatrop when this CasADi build has it, else ipopt: the NLP solver that takes over a step
-    the SQP does not finish, and ``solver = "fatrop"``'s reference."""
+    the SQP does not finish."""
     import casadi as ca
 
     return "fatrop" if ca.has_nlpsol("fatrop") else "ipopt"
