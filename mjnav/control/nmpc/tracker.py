@@ -62,14 +62,6 @@ def _f64(a: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.float64)
 
 
-def _plan_arrays(plan: Plan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A plan's times (M,), states (M, 3) and commands (M-1, 2) for a kernel."""
-    states, commands = _f64(plan.states), _f64(plan.commands)
-    if states.ndim != 2 or states.shape[1] != 3 or commands.ndim != 2 or commands.shape[1] != 2:
-        states = commands = np.zeros((0, 0))  # not a plan's: `_reference_numpy` says why
-    return _f64(plan.times), states, commands
-
-
 class Rung(StrEnum):
     """What the tracker applied this step: the rungs of the failure ladder."""
 
@@ -154,10 +146,10 @@ class NMPCTracker:
         """The plan's states (N+1, 3) and commands (N, 2) at the NMPC steps from ``t``:
         compiled (`mjnav.control.kernels.horizon_reference`), equal to `_reference_numpy`."""
         n = self.cfg.horizon
-        times, states, commands = _plan_arrays(plan)
+        times, states, commands = _f64(plan.times), _f64(plan.states), _f64(plan.commands)
         m = times.size
-        if m < 2 or states.shape[:1] != (m,) or commands.shape[:1] != (m - 1,):
-            return self._reference_numpy(t, plan)  # (a plan of one state; or malformed)
+        if m < 2 or states.shape != (m, 3) or commands.shape != (m - 1, 2):
+            return self._reference_numpy(t, plan)  # a plan of one state, or malformed: it says why
         z, v = np.empty((n + 1, 3)), np.empty((n, 2))
         kernels.horizon_reference(times, states, commands, t, self.dt, z, v)
         return z, v
