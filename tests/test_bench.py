@@ -25,6 +25,11 @@ def test_opti_baseline_solves_the_trackers_problem():
     assert max(r["ms"]["du_reach"]) < 1e-4
     # the SQP on the movers' problems: fatrop's optimum, each step its own (none handed over)
     assert max(r["ms"]["du_sqp"]) < 1e-4 and r["handed_over"] == 0
+    # replayed alone, in order, to fresh solvers: the same problems, so the same SQP solves
+    for name in ("sqp", "nmpc"):
+        assert len(r["ms"][f"alone_{name}"]) == len(r["ms"][f"alone_cpu_{name}"]) == n
+    assert r["ms"]["alone_dompc"] == []
+    assert len(r["ms"]["alone_du_sqp"]) == n and max(r["ms"]["alone_du_sqp"]) == 0.0
 
 
 @pytest.mark.slow

@@ -183,7 +183,8 @@ def run_bench(
     sqp_ms, sqp_cpu = n["ms"]["sqp"], n["ms"]["cpu_sqp"]
     rows.append(
         bench_row(
-            "  NMPC solve, solver = sqp (the default: exact-Hessian SQP, numba's Riccati QPs)",
+            "  NMPC solve, solver = sqp (the default: exact-Hessian SQP, numba's Riccati QPs), "
+            "interleaved (each step's problem solved by the six solvers in turn)",
             "ms",
             float(np.median(sqp_ms)),
             "the NMPC solve above (fatrop)",
@@ -207,6 +208,59 @@ def run_bench(
             base_cpu=float(np.percentile(n["ms"]["cpu_nmpc"], 99)),
         )
     )
+    alone = n["ms"]["alone_sqp"]
+    if alone:  # the same problems replayed to each solver by itself (no other solver between)
+        a_cpu, f_cpu = n["ms"]["alone_cpu_sqp"], n["ms"]["alone_cpu_nmpc"]
+        rows.append(
+            bench_row(
+                "  NMPC solve, solver = sqp, alone (the run's problems replayed in order, one "
+                "solver after the other)",
+                "ms",
+                float(np.median(alone)),
+                "fatrop, alone on the same replay",
+                float(np.median(n["ms"]["alone_nmpc"])),
+                float(np.median(n["ms"]["alone_nmpc"])) / float(np.median(alone)),
+                goal="nmpc_m14",
+                cpu=float(np.median(a_cpu)),
+                base_cpu=float(np.median(f_cpu)),
+            )
+        )
+        rows.append(
+            bench_row(
+                "  its p99 (solver = sqp, alone)",
+                "ms",
+                float(np.percentile(alone, 99)),
+                "fatrop's p99, alone",
+                float(np.percentile(n["ms"]["alone_nmpc"], 99)),
+                float(np.percentile(n["ms"]["alone_nmpc"], 99)) / float(np.percentile(alone, 99)),
+                goal="nmpc_m14_p99",
+                cpu=float(np.percentile(a_cpu, 99)),
+                base_cpu=float(np.percentile(f_cpu, 99)),
+            )
+        )
+        if n["ms"]["alone_dompc"]:
+            d_ms, d_cpu = n["ms"]["alone_dompc"], n["ms"]["alone_cpu_dompc"]
+            rows.append(
+                bench_row(
+                    "  NMPC solve, solver = sqp, alone",
+                    "ms",
+                    float(np.median(alone)),
+                    "do-mpc 5 make_step, alone on the same replay",
+                    float(np.median(d_ms)),
+                    float(np.median(d_ms)) / float(np.median(alone)),
+                    goal="nmpc_peer",
+                    cpu=float(np.median(a_cpu)),
+                    base_cpu=float(np.median(d_cpu)),
+                )
+            )
+        du = n["ms"]["alone_du_sqp"]
+        notes.append(
+            "alone: each solver replays the run's problems by itself, warm from its own last "
+            "solve; the interleaved rows solve each step's problem with five solvers in turn, "
+            "each after the others have taken its caches. The replayed SQP's first input "
+            f"against the interleaved SQP's: {max(du, default=0.0):.1e} at most over "
+            f"{len(du)} solves"
+        )
     du = n["ms"]["du_sqp"]
     notes.append(
         f"solver = sqp: the same first input as fatrop to {max(du):.1e} (median "

@@ -301,18 +301,30 @@ def loop_rtf(
     }
 
 
+ALONE = ("sqp", "nmpc", "dompc")  # the solvers `nmpc_solve_times` also times by themselves
+
+
 def nmpc_solve_times(
     scenario: str = "paper-static",
     disturbance: str = "d1",
     seed: int = 0,
     overrides: tuple[str, ...] = (),
     peers: bool = False,
+    alone: bool = True,
 ) -> dict[str, Any]:
     """Track the scenario's A* plan (kinematic plant) with the NMPC solved by fatrop (the
     reference); at every control step the very problem the tracker just solved is solved again
     by the SQP (the default solver), by plain Opti + ipopt (`OptiNMPC`), by the tracker's own
     ``nlpsol`` with ipopt, and with ``peers`` by do-mpc when it imports
     (`mjnav.study.peers.DoMpcNMPC`). Only the tracker's solution drives the robot.
+
+    Interleaved so, each solve follows the other solvers' solves of the same step, which have
+    taken its caches. With ``alone`` the run's problems are then replayed in order to a fresh
+    SQP, a fresh fatrop and (with ``peers``) a fresh do-mpc, one solver after the other, each
+    warm from its own last solve as in a run: the same work, each solver by itself
+    (``alone_<name>`` times; ``alone_du_sqp`` the replayed SQP's first input against the
+    interleaved one's, which saw the same problems in the same order).
+
     Returns the per-solve wall and CPU times [ms] (both of the whole call: for mjnav's
     solvers `NMPCProblem.solve` with its checks and the `Solution` it builds, for the peers
     their ``solve``), failures and the largest first-input differences."""
@@ -340,6 +352,9 @@ def nmpc_solve_times(
     sqp = NMPCProblem(replace(cfg.tracker.nmpc, solver="sqp"), cfg.robot, dt)
     names = ("nmpc", "opti", "ipopt", "dompc", "reach", "sqp")
     rec: dict[str, list] = {f"{pre}{k}": [] for k in names for pre in ("", "cpu_", "du_")}
+    rec.update({f"alone_{pre}{k}": [] for k in ALONE for pre in ("", "cpu_")})
+    rec["alone_du_sqp"] = []
+    kept: list[tuple[np.ndarray, np.ndarray, dict, np.ndarray | None]] = []
     fails = dict.fromkeys(names, 0)
     dompc = None
     if peers:
@@ -374,6 +389,10 @@ def nmpc_solve_times(
         with Stopwatch() as sw:  # the SQP, warm from its own last solve (as in a run)
             other = sqp.solve(p, guess)
         note("sqp", sw.wall_ms, sw.cpu_ms, other.ok, other.inputs[0], sol)
+        pc = p.copy()  # (par views p, which the tracker made for this step only)
+        kept.append(
+            (pc, guess.copy(), problem.unpack(pc), other.inputs[0].copy() if other.ok else None)
+        )
         for name, peer in (("opti", opti), ("dompc", dompc)):  # (wall ms, ok, first input)
             if peer is not None:
                 with Stopwatch() as sw:
@@ -383,6 +402,28 @@ def nmpc_solve_times(
 
     problem.solve = solve_and_compare  # type: ignore[method-assign]
     ep = run_episode(cfg, nav)
+    problem.solve = solve  # type: ignore[method-assign]
+    if alone:
+        fresh: dict[str, Any] = {
+            "sqp": NMPCProblem(replace(cfg.tracker.nmpc, solver="sqp"), cfg.robot, dt),
+            "nmpc": NMPCProblem(cfg.tracker.nmpc, cfg.robot, dt),  # fatrop, as the tracker's
+        }
+        if dompc is not None:
+            from mjnav.study.peers import DoMpcNMPC
+
+            fresh["dompc"] = DoMpcNMPC(cfg.tracker.nmpc, cfg.robot, dt, problem.P)
+        for name, solver in fresh.items():  # one solver after the other
+            for p, guess, par, u_sqp in kept:
+                if name == "dompc":
+                    with Stopwatch() as sw:
+                        solver.solve(par)
+                else:
+                    with Stopwatch() as sw:
+                        out = solver.solve(p, guess)
+                    if name == "sqp" and out.ok and u_sqp is not None:
+                        rec["alone_du_sqp"].append(float(np.max(np.abs(out.inputs[0] - u_sqp))))
+                rec[f"alone_{name}"].append(sw.wall_ms)
+                rec[f"alone_cpu_{name}"].append(sw.cpu_ms)
     return {
         "cfg": cfg,
         "episode": ep,
