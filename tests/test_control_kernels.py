@@ -212,3 +212,22 @@ def test_violation_and_finiteness_are_numpys():
         assert got == expected or (np.isnan(got) and np.isnan(expected)), (got, expected)
         for a in (g, w):
             assert kernels.all_finite(a) == bool(np.all(np.isfinite(a)))
+
+
+def test_pairwise_sum_is_numpys_sum():
+    rng = np.random.default_rng(7)
+    for n in [*range(0, 300), 1000, 4097]:
+        a = rng.normal(size=n) * 10.0 ** rng.integers(-9, 9, n)  # magnitudes that round
+        assert kernels.pairwise_sum(a, 0, n) == np.sum(a), n  # exact
+        if n > 3:
+            assert kernels.pairwise_sum(a, 2, n - 3) == np.sum(a[2 : n - 1]), n
+
+
+def test_slack_sums_are_the_numpy_expression():
+    rng = np.random.default_rng(8)
+    for n in (1, 7, 8, 9, 20, 40, 129):
+        controls = rng.uniform(0.0, 0.3, (n, 4)) * (rng.random((n, 4)) < 0.6)  # zeros too
+        got = kernels.slack_sums(controls, 2, 1e-3)
+        for c in range(2):
+            sl = controls[:, 2 + c]
+            assert got[c] == float(np.sum(sl**2 + 1e-3 * sl)), (n, c)

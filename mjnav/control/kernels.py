@@ -260,3 +260,79 @@ def violation(lbg, g, ubg, lbx, w, ubx):
         if v > out:
             out = v
     return out
+
+
+@njit(cache=True)
+def _block_sum(a, lo, n):
+    """NumPy's pairwise summation of ``a[lo:lo + n]`` for n <= 128: 8 running sums."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[lo + i]
+        return res
+    r = np.empty(8)
+    for j in range(8):
+        r[j] = a[lo + j]
+    i = 8
+    while i < n - (n % 8):
+        for j in range(8):
+            r[j] += a[lo + i + j]
+        i += 8
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def pairwise_sum(a, lo, n):
+    """``np.sum`` of ``a[lo:lo + n]`` (a float64 vector) in NumPy's order: its pairwise
+    summation (8 running sums over blocks of up to 128; beyond, the sum of the two halves,
+    the first a multiple of 8), from 0. The halving runs on an explicit stack (numba's cache
+    does not keep a recursive function safely)."""
+    if n <= 128:
+        return _block_sum(a, lo, n)
+    depth = 64
+    los = np.empty(depth, dtype=np.int64)
+    ns = np.empty(depth, dtype=np.int64)
+    stage = np.zeros(depth, dtype=np.int64)  # 0: left half to do, 1: right half to do
+    left = np.empty(depth)
+    los[0], ns[0], stage[0], top = lo, n, 0, 0
+    value = 0.0
+    while True:
+        if ns[top] <= 128:  # a leaf: its value goes up until a node still needs its right half
+            value = _block_sum(a, los[top], ns[top])
+            top -= 1
+            while top >= 0 and stage[top] == 1:
+                value = left[top] + value
+                top -= 1
+            if top < 0:
+                return value
+            left[top] = value  # that node's left half is done: its right half next
+            stage[top] = 1
+            n2 = ns[top] // 2
+            n2 -= n2 % 8
+            los[top + 1], ns[top + 1], stage[top + 1] = los[top] + n2, ns[top] - n2, 0
+            top += 1
+        else:  # split: the left half first
+            n2 = ns[top] // 2
+            n2 -= n2 % 8
+            los[top + 1], ns[top + 1], stage[top + 1] = los[top], n2, 0
+            top += 1
+
+
+@njit(cache=True)
+def slack_sums(controls, col, linear):
+    """``np.sum(s**2 + linear * s)`` for the slack columns ``s = controls[:, col]`` and
+    ``controls[:, col + 1]`` (`NMPCProblem.solve`'s price of the margins given up): each term
+    as NumPy rounds it, summed in NumPy's order (`pairwise_sum`)."""
+    n = controls.shape[0]
+    terms = np.empty(n)
+    out = np.empty(2)
+    for c in range(2):
+        for k in range(n):
+            s = controls[k, col + c]
+            terms[k] = s * s + linear * s
+        out[c] = pairwise_sum(terms, 0, n)
+    return out[0], out[1]

@@ -72,7 +72,7 @@ from typing import Any
 import numpy as np
 
 from mjnav.config import NMPCConfig, RobotConfig
-from mjnav.control.kernels import all_finite, pack_guess, violation
+from mjnav.control.kernels import all_finite, pack_guess, slack_sums, violation
 
 NX = 5  # [x, y, theta, v_prev, omega_prev]
 NU = 2  # [v, omega]
@@ -644,8 +644,9 @@ class NMPCProblem:
         controls = wopt[self._u_at]
         inputs, slack, slack_o = controls[:, :NU], controls[:, NU], controls[:, NU + 1]
         # J_min of eq. 24 is eq. 22's cost: the price of the margins given up is not in it
-        for sl in (slack, slack_o):
-            cost -= float(self.cfg.margin_weight * np.sum(sl**2 + SLACK_LINEAR * sl))
+        # (`slack_sums`: np.sum(sl**2 + SLACK_LINEAR * sl) of each slack column, to the bit)
+        for total in slack_sums(controls, NU, SLACK_LINEAR):
+            cost -= self.cfg.margin_weight * total
         return Solution(
             success and viol <= self.cfg.violation_tol,
             success,
