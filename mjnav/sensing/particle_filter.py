@@ -94,6 +94,131 @@ def beam_cells(particles, ranges, angles, ox, oy, x0, y0, inv_res, rows, cols):
     return out
 
 
+@njit(cache=True)
+def _search_right(arr: np.ndarray, keys: np.ndarray) -> np.ndarray:
+    """``np.searchsorted(arr, keys, side="right")`` step for step as NumPy's binary search
+    does it (the bounds carried from one key to the next, NaN sorted last), so an array out
+    of order (a cumulative sum whose forced last 1.0 is below the one before) gives NumPy's
+    indices too."""
+    n = arr.shape[0]
+    out = np.empty(keys.shape[0], dtype=np.intp)
+    lo, hi = 0, n
+    if keys.shape[0] == 0:
+        return out
+    last = keys[0]
+    for k in range(keys.shape[0]):
+        key = keys[k]
+        # NumPy's float "less" (NaN largest); side right: arr[mid] <= key is not key < arr[mid]
+        if not (key < last or (last != last and key == key)):  # last <= key
+            hi = n
+        else:
+            lo = 0
+            hi = hi + 1 if hi < n else n
+        last = key
+        while lo < hi:
+            mid = lo + ((hi - lo) >> 1)
+            v = arr[mid]
+            if not (key < v or (v != v and key == key)):  # v <= key
+                lo = mid + 1
+            else:
+                hi = mid
+        out[k] = lo
+    return out
+
+
+@njit(cache=True)
+def _systematic_draws(weights: np.ndarray, n: int, u: float) -> np.ndarray:
+    """`systematic_resample` in one kernel: the cumulative sum in index order, the positions
+    ``(u + k) / n``, NumPy's search (`_search_right`)."""
+    m = weights.shape[0]
+    cumsum = np.empty(m)
+    s = 0.0
+    for i in range(m):
+        s += weights[i]
+        cumsum[i] = s
+    cumsum[m - 1] = 1.0
+    positions = np.empty(n)
+    for k in range(n):
+        positions[k] = (u + float(k)) / n
+    ordered = True  # then every search gives the one answer: a merge of the sorted positions
+    for i in range(1, m):
+        if not cumsum[i - 1] <= cumsum[i]:  # (NaN too)
+            ordered = False
+            break
+    if ordered and m > 0 and cumsum[0] == cumsum[0]:
+        for k in range(1, n):
+            if not positions[k - 1] <= positions[k]:
+                ordered = False
+                break
+    if ordered:
+        idx = np.empty(n, dtype=np.intp)
+        j = 0
+        for k in range(n):
+            while j < m and cumsum[j] <= positions[k]:  # how many are <= the position
+                j += 1
+            idx[k] = j
+    else:
+        idx = _search_right(cumsum, positions)
+    for k in range(n):
+        if idx[k] > m - 1:
+            idx[k] = m - 1
+    return idx
+
+
+@njit(cache=True)
+def _kld_kernel(weights, particles, u, perm, bin_xy, bin_th, table, n_min):
+    """`ParticleFilter.kld_size` after its two draws (offset ``u``, permutation ``perm``):
+    the same bins, keys and count; -1 when a value is not finite (the caller then takes the
+    NumPy path, whose float-to-int casts of NaN are NumPy's own)."""
+    n_max = perm.shape[0]
+    draws = _systematic_draws(weights, n_max, u)
+    keys = np.empty(n_max, dtype=np.int64)
+    size = 1
+    while size < 2 * n_max:
+        size *= 2
+    mask = size - 1
+    used = np.zeros(size, dtype=np.bool_)
+    table_keys = np.empty(size, dtype=np.int64)
+    k = 0
+    two_pi = 2 * np.pi
+    for i in range(n_max):
+        j = draws[perm[i]]
+        x, y, th = particles[j, 0], particles[j, 1], particles[j, 2]
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
+            return -1
+        # wrap() as NumPy computes it: pi - mod(pi - th, 2 pi), mod by fmod and Python's sign
+        a = np.pi - th
+        mod = np.fmod(a, two_pi)
+        if mod != 0.0:
+            if mod < 0.0:
+                mod += two_pi
+        else:
+            mod = 0.0
+        wth = np.pi - mod
+        fx, fy = math.floor(x / bin_xy), math.floor(y / bin_xy)
+        ft = math.floor((wth + np.pi) / bin_th)
+        if not (abs(fx) < 2.0**62 and abs(fy) < 2.0**62 and abs(ft) < 2.0**62):
+            return -1
+        bx, by, bt = np.int64(fx), np.int64(fy), np.int64(ft)
+        keys[i] = ((bx + (1 << 20)) << 40) | ((by + (1 << 20)) << 16) | bt
+        # k(n): the bins among the first n draws, counted as they come (an open-addressing
+        # set of the keys seen): the first n that satisfies the bound ends the count
+        z = np.uint64(keys[i])  # splitmix64's finaliser: every bit of the key moves the slot
+        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+        h = np.int64((z ^ (z >> np.uint64(31))) & np.uint64(mask))
+        while used[h] and table_keys[h] != keys[i]:
+            h = (h + 1) & mask
+        if not used[h]:
+            used[h] = True
+            table_keys[h] = keys[i]
+            k += 1
+        n = i + 1
+        if float(n) >= table[k] and n >= n_min:
+            return n
+    return n_max
+
+
 UPDATE_MIN_D = 0.01  # [m] weights change only after this much travel (AMCL update_min_d) ...
 UPDATE_MIN_A = 0.02  # [rad] ... or this much turning: a repeated scan is not new evidence
 
@@ -327,11 +452,44 @@ class ParticleFilter:
 
     def kld_size(self) -> int:
         """Particle count by KLD sampling: draws in random order until ``n >= kld(k(n))`` and
-        ``n >= particles_min``, ``k(n)`` the bins the first ``n`` draws occupy (Fox 2003)."""
+        ``n >= particles_min``, ``k(n)`` the bins the first ``n`` draws occupy (Fox 2003).
+
+        One kernel (`_kld_kernel`) after the two draws; `kld_size_numpy` is the reference it
+        is held equal to (tests) and the path for non-finite particles."""
         cfg = self.cfg
         n_max = cfg.particles_max
-        draws = systematic_resample(self.weights, n_max, float(self.rng.random()))
-        draws = draws[self.rng.permutation(n_max)]
+        u = float(self.rng.random())
+        perm = self.rng.permutation(n_max)
+        n = _kld_kernel(
+            np.ascontiguousarray(self.weights, dtype=float),
+            np.ascontiguousarray(self.particles, dtype=float),
+            u,
+            perm,
+            float(cfg.kld_bin[0]),
+            float(cfg.kld_bin[1]),
+            self._kld_table(),
+            int(cfg.particles_min),
+        )
+        if n < 0:
+            return self.kld_size_numpy(u, perm)
+        return max(cfg.particles_min, min(n, n_max))  # (particles_min <= particles_max)
+
+    def _kld_table(self) -> np.ndarray:
+        """`kld_count` of 0 .. particles_max bins, computed once (as one array: the same
+        elementwise values `kld_count` gives the bin counts of a draw)."""
+        cfg = self.cfg
+        key = (cfg.particles_max, cfg.kld_err, cfg.kld_z)
+        if getattr(self, "_kld_key", None) != key:
+            self._kld_key = key
+            self._kld_tab = kld_count(np.arange(cfg.particles_max + 1), cfg.kld_err, cfg.kld_z)
+        return self._kld_tab
+
+    def kld_size_numpy(self, u: float, perm: np.ndarray) -> int:
+        """`kld_size` in NumPy, given its draws: offset ``u`` and permutation ``perm``."""
+        cfg = self.cfg
+        n_max = cfg.particles_max
+        draws = systematic_resample(self.weights, n_max, u)
+        draws = draws[perm]
         q = self.particles[draws]
         bx = np.floor(q[:, 0] / cfg.kld_bin[0]).astype(np.int64)
         by = np.floor(q[:, 1] / cfg.kld_bin[0]).astype(np.int64)
@@ -353,8 +511,11 @@ class ParticleFilter:
         # obstacles; random particles then only blur a good estimate), and then the full set
         p_inject = max(0.0, 1.0 - self.w_fast / self.w_slow) if lost and self.w_slow > 0 else 0.0
         n = self.cfg.particles_max if lost else self.kld_size()
-        idx = systematic_resample(self.weights, n, float(self.rng.random()))
-        new = self.particles[idx].copy()
+        # (`systematic_resample` in one kernel: the same indices, tested)
+        idx = _systematic_draws(
+            np.ascontiguousarray(self.weights, dtype=float), n, float(self.rng.random())
+        )
+        new = self.particles[idx]
         inject = self.rng.random(n) < p_inject
         m = int(inject.sum())
         if m:
