@@ -27,6 +27,11 @@ from typing import IO, Any
 import numpy as np
 
 import mjnav
+
+try:  # the step and event lines' writer (a dependency; the standard library's json without it)
+    import orjson
+except ImportError:  # pragma: no cover - installed with mjnav
+    orjson = None
 from mjnav.config import Config, config_to_dict
 
 MARKER = "COMPLETE"
@@ -51,6 +56,47 @@ def to_jsonable(x: Any) -> Any:
     if isinstance(x, float) and not np.isfinite(x):
         return None
     return x
+
+
+class _NotFast(Exception):
+    """A value the fast line writer leaves to `to_jsonable` and json (see `dumps_line`)."""
+
+
+def _fast_default(x: Any) -> Any:
+    """orjson's hook for what it does not write itself: NumPy arrays and scalars of bool,
+    int and float, as `to_jsonable` turns them into Python values; a non-finite float among
+    them (json writes NaN or Infinity there, orjson would write null) and anything else go
+    back to the json path."""
+    if isinstance(x, np.ndarray | np.generic) and x.dtype.itemsize <= 8:
+        kind = x.dtype.kind
+        if kind == "f":
+            if not np.isfinite(x).all():
+                raise _NotFast
+            return x.tolist() if isinstance(x, np.ndarray) else x.item()
+        if kind in "biu":
+            return x.tolist() if isinstance(x, np.ndarray) else x.item()
+    raise _NotFast
+
+
+_FAST_OPTIONS = orjson.OPT_PASSTHROUGH_DATACLASS | orjson.OPT_PASSTHROUGH_DATETIME if orjson else 0
+
+
+def dumps_line(rec: Any) -> str:
+    """``json.dumps(to_jsonable(rec))`` as values: every key and value the same once parsed
+    (the text is orjson's compact form). orjson writes Python's non-finite floats as null,
+    as `to_jsonable` makes them; it refuses what it cannot write as json would (keys that
+    are not plain str, floats other than Python's and NumPy's, ints past 64 bits, dataclasses
+    ...) and such a record, one with a non-finite NumPy value, or one with text outside ASCII
+    (json escapes it) is written by the json path instead."""
+    if orjson is not None:
+        try:
+            out = orjson.dumps(rec, default=_fast_default, option=_FAST_OPTIONS)
+        except (orjson.JSONEncodeError, _NotFast):
+            pass
+        else:
+            if out.isascii():
+                return out.decode("ascii")
+    return json.dumps(to_jsonable(rec))
 
 
 def versions() -> dict[str, str]:
@@ -108,14 +154,18 @@ class RunRecord:
                 self.sinks.remove(sink)
 
     def step(self, rec: dict[str, Any]) -> None:
-        rec = to_jsonable(rec)
-        self._steps.write(json.dumps(rec) + "\n")
-        self._feed("step", rec)
+        self._write(self._steps, "step", rec)
 
     def event(self, rec: dict[str, Any]) -> None:
+        self._write(self._events, "event", rec)
+
+    def _write(self, f: IO[str], verb: str, rec: dict[str, Any]) -> None:
+        if not self.sinks:  # the line alone: `dumps_line` (the same values)
+            f.write(dumps_line(rec) + "\n")
+            return
         rec = to_jsonable(rec)
-        self._events.write(json.dumps(rec) + "\n")
-        self._feed("event", rec)
+        f.write(json.dumps(rec) + "\n")
+        self._feed(verb, rec)
 
     def finish(self, result: dict[str, Any]) -> None:
         self.close()

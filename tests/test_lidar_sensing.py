@@ -2,6 +2,7 @@
 pose, detects the moving robots from the scan, flags a kidnapping, and logs its health."""
 
 import json
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -14,6 +15,7 @@ from mjnav.disturbance import Disturbance
 from mjnav.errors import LocalizationLost
 from mjnav.loop import run_episode
 from mjnav.metrics import run_metrics
+from mjnav.sensing.lidar_sensing import rounded_ranges
 from mjnav.sensing.obstacles import cluster, fit_circle
 from mjnav.world import World
 
@@ -173,3 +175,30 @@ def test_cli_run_with_lidar_logs_filter_health_and_localization_rmse(capsys, tmp
         assert key in steps[-1]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["runs"][0]["localization_rmse_m"] < 0.1
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_rounded_ranges_are_pythons_round_to_the_bit(seed):
+    rng = np.random.default_rng(seed)
+    n = 500
+    kind = seed % 4
+    if kind == 0:
+        r = rng.random(n) * 30
+    elif kind == 1:  # ties and their neighbours: r 10^4 a half, or an ulp off one
+        r = (rng.integers(0, 300000, n) + 0.5) / 1e4
+        r = np.nextafter(r, rng.choice([-np.inf, np.inf, 0.0], n)) if seed % 2 else r
+    elif kind == 2:
+        r = rng.normal(0, 1e-4, n)  # signed zeros
+    else:
+        r = rng.random(n) * 10 ** rng.uniform(-8, 12, n) * rng.choice([-1, 1], n)
+    r[rng.random(n) < 0.05] = np.nan
+    r[rng.random(n) < 0.02] = np.inf
+    valid = rng.random(n) < 0.9
+    ref = [
+        round(float(x), 4) if ok and np.isfinite(x) else None
+        for x, ok in zip(r, valid, strict=True)
+    ]
+    got = rounded_ranges(r, valid)
+    assert [None if v is None else (v, math.copysign(1, v)) for v in got] == [
+        None if v is None else (v, math.copysign(1, v)) for v in ref
+    ]

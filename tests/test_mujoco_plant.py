@@ -12,7 +12,7 @@ from mjnav.disturbance import Disturbance
 from mjnav.errors import ConfigError
 from mjnav.loop import STOPPED_SPEED, run_episode
 from mjnav.metrics import run_metrics
-from mjnav.plants.kinematic import KinematicPlant
+from mjnav.plants.kinematic import KinematicPlant, wheel_setpoints
 from mjnav.world import World
 
 OPEN = [  # a large empty arena: nothing to hit
@@ -251,3 +251,32 @@ def test_paper_static_d1_on_the_mujoco_plant_10_seeds():
     assert [r["success"] for r in runs] == [True] * 10
     assert np.mean([r["tracking_error_m"] for r in runs]) <= 0.06
     assert min(r["min_clearance_m"] for r in runs) > 0
+
+
+@pytest.mark.parametrize("scenario", ["paper-static", "paper-dynamic"])
+def test_firmware_and_contacts_are_their_numpy_forms(scenario):
+    """Each wheel period of a drive with starts, stops, reversals and a crash: the firmware's
+    torques and state, and the contacts, as the NumPy forms give them."""
+    cfg = load_config(scenario)
+    plant = build_plant(cfg, Disturbance(cfg.disturbance, np.random.default_rng(0)))
+    plant.reset(np.asarray(cfg.world.start, dtype=float))
+    rng = np.random.default_rng(1)
+    checked = 0
+    for k in range(1200):  # then straight on, into whatever is ahead
+        u = np.array([0.0, 0.0]) if k % 40 < 5 else rng.uniform([-0.3, -2.0], [0.8, 2.0])
+        u = np.array([0.8, 0.0]) if k >= 300 else u
+        setpoint = wheel_setpoints(u, plant.b, plant.r)
+        state = (list(plant._enc_prev), list(plant._integral), list(plant._out_of_band),
+                 list(plant._wheel_meas))  # fmt: skip
+        plant.firmware(setpoint)
+        got = (plant.data.ctrl.copy(), plant._enc_prev[:], plant._integral[:],
+               plant._out_of_band[:], plant._wheel_meas[:])  # fmt: skip
+        plant._enc_prev[:], plant._integral[:], plant._out_of_band[:], plant._wheel_meas[:] = state
+        plant.firmware_numpy(setpoint)
+        ref = (plant.data.ctrl.copy(), plant._enc_prev[:], plant._integral[:],
+               plant._out_of_band[:], plant._wheel_meas[:])  # fmt: skip
+        assert np.array_equal(got[0], ref[0]) and got[1:] == ref[1:]
+        plant.wheel_tick(setpoint)
+        assert plant.obstacle_contacts() == plant.obstacle_contacts_numpy()
+        checked += bool(plant.obstacle_contacts())
+    assert checked > 0  # some periods with the robot against an obstacle or a wall

@@ -12,8 +12,12 @@ from mjnav.sensing.lidar import Scan, beam_angles
 from mjnav.sensing.occupancy import build_occupancy
 from mjnav.sensing.particle_filter import (
     ParticleFilter,
+    _search_right,
+    _systematic_draws,
+    beam_sums,
     effective_sample_size,
     kld_count,
+    ordered_row_sums,
     systematic_resample,
 )
 from mjnav.world import Shape
@@ -213,3 +217,118 @@ def test_update_of_1000_particles_by_60_beams_resamples_and_finds_the_pose():
     after = np.hypot(*(pf.particles[:, :2] - TRUE[:2]).T).mean()
     assert after < 0.6 * before  # the resampled cloud is nearer the true pose
     assert np.hypot(*(pf.estimate()[:2] - TRUE[:2])) < 0.1
+
+
+# ---------------------------------------------------------------- kernels against their NumPy form
+
+
+def _cloud(rng, n, spread):
+    """A particle cloud of ``n`` around (1, 0, 3) with ``spread`` [m] (heading 3 x that)."""
+    return np.column_stack(
+        [rng.normal(1.0, spread, n), rng.normal(0.0, spread, n), rng.normal(3.0, 3 * spread, n)]
+    )
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_kld_kernel_gives_the_numpy_count_to_the_particle(seed):
+    pf, cfg = make_pf(seed)
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(10, cfg.sensing.localization.particles_max + 1))
+    p = _cloud(rng, n, [0.01, 0.1, 0.5, 3.0][seed % 4])
+    if seed % 5 == 1:  # on the bins' edges, headings at +-pi
+        p[:, :2] = np.round(p[:, :2] / 0.5) * 0.5
+        p[: n // 2, 2] = np.pi * rng.choice([-1.0, 1.0], n // 2)
+    w = rng.random(n) ** 3
+    pf.particles, pf.weights = p, w / w.sum()
+    pf.rng = np.random.default_rng(seed + 100)
+    got = pf.kld_size()
+    ref = np.random.default_rng(seed + 100)  # the same two draws, to the NumPy path
+    u = float(ref.random())
+    assert got == pf.kld_size_numpy(u, ref.permutation(cfg.sensing.localization.particles_max))
+
+
+def test_kld_kernel_leaves_a_non_finite_particle_to_the_numpy_path():
+    pf, _ = make_pf(0)
+    p = _cloud(np.random.default_rng(0), 300, 0.2)
+    p[:, 0] = np.nan  # every draw: the kernel stops at the first
+    pf.particles, pf.weights = p, np.full(300, 1 / 300)
+    pf.rng = np.random.default_rng(5)
+    ref = np.random.default_rng(5)
+    u = float(ref.random())
+    with np.errstate(invalid="ignore"):
+        assert pf.kld_size() == pf.kld_size_numpy(u, ref.permutation(2000))
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_systematic_draws_and_search_are_numpys(seed):
+    rng = np.random.default_rng(seed)
+    m, n = int(rng.integers(1, 2500)), int(rng.integers(1, 2500))
+    w = rng.random(m) ** int(rng.integers(1, 8))
+    w[rng.random(m) < 0.3] = 0.0
+    w[0] += 1e-9
+    w /= w.sum()
+    u = float(rng.random())
+    assert np.array_equal(_systematic_draws(w, n, u), systematic_resample(w, n, u))
+    arr = rng.random(m)  # out of order, with a NaN: NumPy's own walk of the search
+    arr[int(rng.integers(0, m))] = np.nan
+    keys = rng.random(n) * 1.2 - 0.1
+    if seed % 2:
+        keys.sort()
+    assert np.array_equal(_search_right(arr, keys), np.searchsorted(arr, keys, side="right"))
+
+
+def test_systematic_draws_where_the_forced_last_sum_falls_below_the_one_before():
+    w = np.full(10, 0.1 + 1e-12)  # cumsum[-2] > 1.0 = the forced cumsum[-1]
+    for u in (0.0, 0.5, 0.9999999):
+        assert np.array_equal(_systematic_draws(w, 37, u), systematic_resample(w, 37, u))
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_beam_sums_are_the_row_sums_of_the_beam_likelihoods_and_their_logs(seed):
+    pf, _ = make_pf(seed)
+    rng = np.random.default_rng(seed)
+    pts = _cloud(rng, int(rng.integers(1, 500)), 0.3)
+    scan = ray_scan(TRUE, noise=0.02, rng=rng)
+    idx = pf.subsample(scan)
+    g = pf.grid
+    logw, p_sum = beam_sums(
+        pts, scan.ranges[idx], scan.angles[idx], scan.offset[0], scan.offset[1], g.origin[0],
+        g.origin[1], pf._inv_res, g.shape[0], g.shape[1], pf._prob, pf._log_prob,
+    )  # fmt: skip
+    p = pf.beam_likelihoods(pts, scan)
+    assert np.array_equal(logw, ordered_row_sums(np.log(p)))
+    assert np.array_equal(p_sum, ordered_row_sums(p))
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_covariance_kernel_is_the_numpy_covariance(seed):
+    pf, _ = make_pf(seed)
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 3000))
+    pf.particles = _cloud(rng, n, [0.05, 0.5, 2.0][seed % 3])
+    w = rng.random(n)
+    pf.weights = w / w.sum()
+    assert np.array_equal(pf.covariance(), pf.covariance_numpy())
+    mu = pf.estimate()
+    assert np.array_equal(pf.covariance(mu), pf.covariance_numpy(mu))
+
+
+def test_a_filtered_run_is_the_same_with_the_kld_kernel_as_with_numpy(monkeypatch):
+    """15 updates, resampling every time: the same particles and weights either way."""
+
+    def run(numpy_path):
+        pf, _ = make_pf(3)
+        pf.init_gaussian(TRUE, (0.2, 0.2, 0.1))
+        if numpy_path:
+            monkeypatch.setattr(
+                pf, "kld_size", lambda: pf.kld_size_numpy(float(pf.rng.random()),
+                                                          pf.rng.permutation(2000))
+            )  # fmt: skip
+        rng = np.random.default_rng(9)
+        for _ in range(15):
+            pf.predict(0.03, 0.01)
+            pf.update(ray_scan(TRUE, noise=0.02, rng=rng))
+        return pf.particles.copy(), pf.weights.copy()
+
+    (p1, w1), (p2, w2) = run(False), run(True)
+    assert np.array_equal(p1, p2) and np.array_equal(w1, w2)

@@ -1,13 +1,19 @@
-"""Run records survive a crash: a run killed with SIGKILL keeps every finished step."""
+"""Run records survive a crash: a run killed with SIGKILL keeps every finished step; the
+fast line writer gives the values of the json path."""
 
 import json
+import math
 import os
 import signal
 import subprocess
 import sys
 import time
 
-from mjnav.record import MARKER, read_jsonl
+import numpy as np
+import pytest
+
+from mjnav.cli import main
+from mjnav.record import MARKER, dumps_line, read_jsonl, to_jsonable
 
 
 def test_sigkill_midway_keeps_every_finished_step(tmp_path):
@@ -102,3 +108,51 @@ def test_to_jsonable_turns_numpy_into_python_and_non_finite_floats_into_none():
         sort_keys=True,
     )  # fmt: skip
     assert type(out["np_int"]) is int and type(out["np_float"]) is float
+
+
+def _same(a, b):
+    """Equal as parsed JSON, types included (1 is not 1.0), NaN equal to NaN."""
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, float):
+        return (a == b and math.copysign(1, a) == math.copysign(1, b)) or (a != a and b != b)
+    return a == b
+
+
+@pytest.mark.parametrize(
+    "rec",
+    [
+        {"k": 3, "t": 0.1, "pose": np.array([1e-5, -0.0, 1e16]), "ok": True, "none": None},
+        {"f32": np.array([0.1, 2.5], dtype=np.float32), "i": np.arange(3), "b": np.array([True])},
+        {"s": np.float64(0.30000000000000004), "n": np.int64(-7), "u": np.uint8(250)},
+        {"x": [float("nan"), float("inf"), 1.5], "tup": (1, (2.0, "a")), "nested": {"a": [{}]}},
+        {"nan_array": np.array([1.0, np.nan]), "inf_scalar": np.float64(np.inf)},
+        {1: "int key", "obj": np.array([None, 1.5], dtype=object)},
+        {"text": "ümlaut", "big": 2**70, "c": np.complex128(1 + 2j).real},
+        {"empty": np.zeros((0, 3)), "scalar0d": np.array(2.0), "grid": np.eye(2)[:, ::-1]},
+    ],
+)
+def test_record_line_parses_to_the_values_of_the_json_path(rec):
+    fast = dumps_line(rec)
+    assert _same(json.loads(fast), json.loads(json.dumps(to_jsonable(rec))))
+
+
+def test_record_lines_of_a_run_parse_to_the_json_paths_values(monkeypatch, tmp_path):
+    import mjnav.record as record
+
+    lines = []
+
+    def both(rec):
+        lines.append((record.json.dumps(to_jsonable(rec)), dumps_line(rec)))
+        return lines[-1][1]
+
+    monkeypatch.setattr(record, "dumps_line", both)
+    main(["run", "paper-static", "--plant", "mujoco", "--sensing", "lidar", "--no-video",
+          "--no-plot", "--set", "scenario.time_limit=3.0", "--out", str(tmp_path)])  # fmt: skip
+    assert len(lines) > 30
+    for ref, fast in lines:
+        assert _same(json.loads(fast), json.loads(ref))

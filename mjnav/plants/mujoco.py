@@ -94,6 +94,17 @@ def check_config(
     return wm
 
 
+def _clip(x: float, lo: float, hi: float) -> float:
+    """``np.clip`` of one float: NumPy's max then min, NaN kept."""
+    x = x if (x != x or x > lo) else lo
+    return x if (x != x or x < hi) else hi
+
+
+def _sign(x: float) -> float:
+    """``np.sign`` of one float (NaN for NaN: unequal to every sign, as NumPy's)."""
+    return 1.0 if x > 0 else -1.0 if x < 0 else 0.0 if x == 0 else x
+
+
 @dataclass
 class FrameLog:
     """Snapshots of the simulation at video frame times, for rendering after the run."""
@@ -165,13 +176,18 @@ class MujocoPlant(Plant):
         self._geom_kind = np.zeros(m.ngeom, dtype=np.int8)
         self._geom_kind[self._robot_geoms] = ROBOT
         self._geom_kind[self._obstacle_geoms] = OBSTACLE
+        self._geom_kinds = self._geom_kind.tolist()
         self._moving = self.world.has_moving
         self.frames: FrameLog | None = None
         self._n = 0  # physics steps since reset
-        self._enc_prev = np.zeros(2)
-        self._integral = np.zeros(2)
-        self._out_of_band = np.zeros(2, dtype=int)  # wheel periods spent outside the band
-        self._wheel_meas = np.zeros(2)
+        # the firmware's state per wheel (left, right), Python floats (`wheel_tick`)
+        self._enc_i = [int(i) for i in self._enc]
+        self._act_i = [int(i) for i in self._act]
+        self._torque_max = [float(v) for v in self.torque_max]
+        self._enc_prev = [0.0, 0.0]
+        self._integral = [0.0, 0.0]
+        self._out_of_band = [0, 0]  # wheel periods spent outside the band
+        self._wheel_meas = [0.0, 0.0]
 
     # ------------------------------------------------------------------ interface
 
@@ -193,9 +209,9 @@ class MujocoPlant(Plant):
         self.wm.set_mocap(d, 0.0)
         mujoco.mj_forward(m, d)
         self._n = 0
-        self._integral[:] = 0.0
-        self._enc_prev = d.sensordata[self._enc].copy()
-        self._wheel_meas[:] = 0.0
+        self._integral[:] = [0.0, 0.0]
+        self._enc_prev[:] = d.sensordata[self._enc].tolist()
+        self._wheel_meas[:] = [0.0, 0.0]
         if self.frames is not None:
             self.record_frames(self.frames.fps)
             self.frames.capture(0.0, d)
@@ -238,31 +254,8 @@ class MujocoPlant(Plant):
 
     def wheel_tick(self, setpoint: np.ndarray) -> None:
         """One period of the firmware: encoders -> speeds -> PI -> torque, then physics."""
+        self.firmware(setpoint)
         m, d = self.model, self.data
-        enc = d.sensordata[self._enc].copy()
-        self._wheel_meas = (enc - self._enc_prev) / self.period
-        self._enc_prev = enc
-        err = setpoint - self._wheel_meas
-        # an integral held outside the band (integral separation) can balance the P term and
-        # keep the wheel off its set-point for good (seen: wheels turning at 0.3 rad/s for a
-        # minute under a zero set-point): a wheel held out of the band for HELD_TICKS, or a
-        # zero set-point (a stop), clears its integral
-        self._out_of_band = np.where(np.abs(err) > self.i_band, self._out_of_band + 1, 0)
-        clear = (self._out_of_band > self.HELD_TICKS) | (setpoint == 0.0)
-        self._integral = np.where(clear, 0.0, self._integral)
-        raw = self.kp * err + self.ki * self._integral
-        tau = np.clip(raw, -self.torque_max, self.torque_max)
-        # conditional integration: not while saturated, unless the error unwinds the integral,
-        # and only near the set-point (integral separation: the wheel is an integrating plant,
-        # an integral wound up while the speed rises would have to be paid back by overshoot)
-        grow = ((raw == tau) | (np.sign(err) != np.sign(self._integral))) & (
-            np.abs(err) <= self.i_band
-        )
-        self._integral = np.where(grow, self._integral + err * self.period, self._integral)
-        if self.ki > 0:
-            lim = self.torque_max / self.ki
-            self._integral = np.clip(self._integral, -lim, lim)
-        d.ctrl[self._act] = tau
         if not self._moving and self.frames is None:
             mujoco.mj_step(m, d, self.substeps)
             self._n += self.substeps
@@ -278,8 +271,86 @@ class MujocoPlant(Plant):
             if self.frames is not None:
                 self.frames.capture(self._n * self.timestep, d)
 
+    def firmware(self, setpoint: np.ndarray) -> None:
+        """The firmware's period before physics: encoders -> speeds -> PI -> motor torques.
+
+        Per wheel in Python floats (two wheels: NumPy's cost per call was most of the tick),
+        each operation the one NumPy's elementwise form makes (`firmware_numpy`, tested)."""
+        sd = self.data.sensordata
+        period, i_band, kp, ki = self.period, self.i_band, self.kp, self.ki
+        tm, held = self._torque_max, self.HELD_TICKS
+        prev, integral, out = self._enc_prev, self._integral, self._out_of_band
+        meas = self._wheel_meas
+        tau = [0.0, 0.0]
+        for w in (0, 1):
+            enc = sd.item(self._enc_i[w])
+            meas[w] = (enc - prev[w]) / period
+            prev[w] = enc
+            sp = float(setpoint[w])
+            err = sp - meas[w]
+            # an integral held outside the band (integral separation) can balance the P term
+            # and keep the wheel off its set-point for good (seen: wheels turning at 0.3 rad/s
+            # for a minute under a zero set-point): a wheel held out of the band for
+            # HELD_TICKS, or a zero set-point (a stop), clears its integral
+            out[w] = out[w] + 1 if abs(err) > i_band else 0
+            if out[w] > held or sp == 0.0:
+                integral[w] = 0.0
+            raw = kp * err + ki * integral[w]
+            t = _clip(raw, -tm[w], tm[w])
+            # conditional integration: not while saturated, unless the error unwinds the
+            # integral, and only near the set-point (integral separation: the wheel is an
+            # integrating plant, an integral wound up while the speed rises would have to be
+            # paid back by overshoot)
+            if (raw == t or _sign(err) != _sign(integral[w])) and abs(err) <= i_band:
+                integral[w] = integral[w] + err * period
+            if ki > 0:
+                lim = tm[w] / ki
+                integral[w] = _clip(integral[w], -lim, lim)
+            tau[w] = t
+        ctrl = self.data.ctrl
+        ctrl[self._act_i[0]] = tau[0]
+        ctrl[self._act_i[1]] = tau[1]
+
+    def firmware_numpy(self, setpoint: np.ndarray) -> None:
+        """`firmware` in NumPy, per wheel at once (the reference it is held equal to)."""
+        d = self.data
+        enc = d.sensordata[self._enc].copy()
+        wheel_meas = (enc - np.array(self._enc_prev)) / self.period
+        err = setpoint - wheel_meas
+        out = np.where(np.abs(err) > self.i_band, np.array(self._out_of_band) + 1, 0)
+        clear = (out > self.HELD_TICKS) | (setpoint == 0.0)
+        integral = np.where(clear, 0.0, np.array(self._integral))
+        raw = self.kp * err + self.ki * integral
+        tau = np.clip(raw, -self.torque_max, self.torque_max)
+        grow = ((raw == tau) | (np.sign(err) != np.sign(integral))) & (np.abs(err) <= self.i_band)
+        integral = np.where(grow, integral + err * self.period, integral)
+        if self.ki > 0:
+            lim = self.torque_max / self.ki
+            integral = np.clip(integral, -lim, lim)
+        self._enc_prev[:] = enc.tolist()
+        self._wheel_meas[:] = wheel_meas.tolist()
+        self._out_of_band[:] = [int(v) for v in out]
+        self._integral[:] = integral.tolist()
+        d.ctrl[self._act] = tau
+
     def obstacle_contacts(self) -> set[int]:
-        """Obstacle and wall geoms the robot touches now."""
+        """Obstacle and wall geoms the robot touches now (a few contacts: read in Python)."""
+        d = self.data
+        n = d.ncon
+        if n == 0:
+            return set()
+        kind = self._geom_kinds  # per geom id (negative ids index from the end, as NumPy's)
+        out: set[int] = set()
+        for g0, g1 in d.contact.geom[:n].tolist():
+            k0, k1 = kind[g0], kind[g1]
+            if k0 == ROBOT and k1 == OBSTACLE:
+                out.add(g1)
+            elif k1 == ROBOT and k0 == OBSTACLE:
+                out.add(g0)
+        return out
+
+    def obstacle_contacts_numpy(self) -> set[int]:
+        """`obstacle_contacts` in NumPy (the reference)."""
         d = self.data
         if d.ncon == 0:
             return set()
@@ -294,7 +365,7 @@ class MujocoPlant(Plant):
     @property
     def wheel_speed(self) -> np.ndarray:
         """[rad/s] (left, right) wheel speeds the firmware measured in its last period."""
-        return self._wheel_meas.copy()
+        return np.array(self._wheel_meas)
 
     def encoder_angles(self) -> np.ndarray:
         """[rad] (left, right) wheel encoder angles now."""
@@ -338,7 +409,7 @@ class MujocoPlant(Plant):
             **(info or {}),
             "setpoint": body_setpoint.tolist(),  # [m/s, rad/s] incl. velocity disturbance
             "wheel_setpoint": setpoint.tolist(),  # [rad/s] (left, right)
-            "wheel_speed": self._wheel_meas.tolist(),  # [rad/s] encoder-measured
+            "wheel_speed": list(self._wheel_meas),  # [rad/s] encoder-measured
             "wheel_torque": d.ctrl[self._act].tolist(),  # [N m]
             "lateral_speed": lateral,  # [m/s] sideways skid of the base
             "gyro_z": float(d.sensordata[self._gyro + 2]),  # [rad/s]

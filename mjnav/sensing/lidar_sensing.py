@@ -50,6 +50,24 @@ class SensingTrace:
     particles: np.ndarray  # [m] (n, 2) world positions
 
 
+def rounded_ranges(ranges: np.ndarray, valid: np.ndarray, digits: int = 4) -> list:
+    """``[round(float(r), digits) if ok and np.isfinite(r) else None ...]`` of the beams, at
+    NumPy's speed. ``rint(r 10^d) / 10^d`` is Python's correctly rounded ``round`` wherever
+    the scaled value lies farther than 1e-6 from a half and below 2^30 (its rounding error,
+    under 2^-23, then cannot carry it across the half: the decimal rounding is that
+    integer, and the quotient the double nearest to it, as ``round`` returns); the rest go
+    through ``round`` itself (tested against it)."""
+    r = np.asarray(ranges, dtype=float)
+    ok = np.asarray(valid, dtype=bool) & np.isfinite(r)
+    scale = 10.0**digits
+    y = np.where(ok, r, 0.0) * scale  # (no return: not rounded, and no inf to warn of)
+    near = ~(np.abs(np.abs(y - np.floor(y)) - 0.5) > 1e-6) | ~(np.abs(y) < 2.0**30)
+    out = (np.rint(y) / scale).tolist()
+    for i in np.flatnonzero(near & ok).tolist():
+        out[i] = round(float(r[i]), digits)
+    return [v if m else None for v, m in zip(out, ok.tolist(), strict=True)]
+
+
 class LidarSensing:
     """Particle-filter localisation and scan obstacles; see the module docstring."""
 
@@ -128,11 +146,13 @@ class LidarSensing:
             tic = time.perf_counter()
             self.pf.update(scan)
             info["filter_ms"] = 1e3 * (time.perf_counter() - tic)
-            self._detect(scan, self.pf.estimate(), t)  # seen from where it was taken
-            info.update(self._remember(scan))
+            est = self.pf.estimate()
+            self._detect(scan, est, t)  # seen from where it was taken
+            info.update(self._remember(scan, est))
         if stamped:
             self.pf.predict(*self._odometry(enc))
-        pose = self.pf.estimate()
+        # the estimate (the filter unchanged since `est` was taken: the same value)
+        pose = est.copy() if fresh and not stamped else self.pf.estimate()
         target, dg, thg = self.beacon.locate(pose, t)
         obstacles = self.static + tuple(self.detected)
         vel = None
@@ -158,7 +178,7 @@ class LidarSensing:
             injected=h.injected,
             beams=h.beams,
             obstacles=len(self.detected),
-            spread_m=float(np.sqrt(max(np.trace(self.pf.covariance()[:2, :2]), 0.0))),
+            spread_m=float(np.sqrt(max(np.trace(self.pf.covariance(pose)[:2, :2]), 0.0))),
         )
         return Perception(pose, y, scene, info)
 
@@ -215,13 +235,13 @@ class LidarSensing:
     TRACE_PARTICLES = 150  # at most this many particles are kept for the video
     TRACE_MAX = 20000  # scans kept (about 33 min at 10 Hz)
 
-    def _remember(self, scan: Scan) -> dict[str, Any]:
+    def _remember(self, scan: Scan, pose: np.ndarray | None = None) -> dict[str, Any]:
         """One thinning of a fresh scan and of the particles, every ``TRACE_RAYS``-th beam and
         at most ``TRACE_PARTICLES`` particles, kept twice: in the trace for the run's video
         (while it has room), and returned as the run record keeps it (``sensing_scan``,
         ``sensing_particle_poses`` of that step: the beams from the sensor's pose in the
         estimate, no return as None; the particles' x, y, theta), for viewers and `mjnav
-        export`."""
+        export`. ``pose``: the filter's estimate, when at hand."""
         k = self.TRACE_RAYS
         angles, ranges, valid = scan.angles[::k], scan.ranges[::k], scan.valid[::k]
         parts = self.pf.particles
@@ -238,7 +258,7 @@ class LidarSensing:
                     parts[:, :2].copy(),
                 )
             )
-        pose = self.pf.estimate()
+        pose = self.pf.estimate() if pose is None else pose
         c, s_ = np.cos(pose[2]), np.sin(pose[2])
         ox, oy = scan.offset
         return {
@@ -247,10 +267,7 @@ class LidarSensing:
                 "sensor": [pose[0] + c * ox - s_ * oy, pose[1] + s_ * ox + c * oy, pose[2]],
                 "start_angle": float(angles[0]),
                 "end_angle": float(angles[-1]),
-                "ranges": [
-                    round(float(r), 4) if ok and np.isfinite(r) else None
-                    for r, ok in zip(ranges, valid, strict=True)
-                ],
+                "ranges": rounded_ranges(ranges, valid),
                 "max_range": scan.max_range,
             },
             "particle_poses": np.round(parts[:, :3], 4),

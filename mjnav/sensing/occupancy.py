@@ -9,6 +9,7 @@ Moving obstacles are not in the map: the LIDAR sees them as points the map does 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.ndimage import distance_transform_edt
@@ -40,10 +41,15 @@ class OccupancyGrid:
         inside = (i >= 0) & (i < rows) & (j >= 0) & (j < cols)
         return np.clip(i, 0, rows - 1), np.clip(j, 0, cols - 1), inside
 
+    @cached_property
+    def distance_max(self) -> float:
+        """[m] the largest distance of the field (what points off the grid read)."""
+        return float(self.distance.max())
+
     def distance_at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """[m] likelihood-field distance at world points (outside the grid: the largest)."""
         i, j, inside = self.cell(x, y)
-        return np.where(inside, self.distance[i, j], float(self.distance.max()))
+        return np.where(inside, self.distance[i, j], self.distance_max)
 
     def centers(self) -> tuple[np.ndarray, np.ndarray]:
         rows, cols = self.occupied.shape

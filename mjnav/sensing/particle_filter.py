@@ -95,6 +95,73 @@ def beam_cells(particles, ranges, angles, ox, oy, x0, y0, inv_res, rows, cols):
 
 
 @njit(cache=True)
+def beam_sums(particles, ranges, angles, ox, oy, x0, y0, inv_res, rows, cols, prob, log_prob):
+    """Per particle, the sums over beams (in beam order) of ``log_prob`` and of ``prob`` at
+    the cells `beam_cells` gives: ``ordered_row_sums(np.log(prob[cells]))`` and
+    ``ordered_row_sums(prob[cells])`` without the (n_particles, n_beams) arrays, with
+    ``log_prob = np.log(prob)`` taken once (the same elementwise logs). The cells are
+    `beam_cells`' expressions, operation for operation (tested)."""
+    n, m = particles.shape[0], ranges.shape[0]
+    bx, by = np.empty(m), np.empty(m)
+    for k in range(m):
+        bx[k] = ox + ranges[k] * math.cos(angles[k])
+        by[k] = oy + ranges[k] * math.sin(angles[k])
+    log_sum, sum_ = np.empty(n), np.empty(n)
+    for i in range(n):
+        c, s = math.cos(particles[i, 2]), math.sin(particles[i, 2])
+        px, py = particles[i, 0], particles[i, 1]
+        sl, sp = 0.0, 0.0
+        for k in range(m):
+            ex = px + c * bx[k] - s * by[k]
+            ey = py + s * bx[k] + c * by[k]
+            j = int(min(max((ex - x0) * inv_res, 0.0), cols - 1))
+            r = int(min(max((ey - y0) * inv_res, 0.0), rows - 1))
+            cell = r * cols + j
+            sl += log_prob[cell]
+            sp += prob[cell]
+        log_sum[i] = sl
+        sum_[i] = sp
+    return log_sum, sum_
+
+
+@njit(cache=True)
+def _wrap1(x: float) -> float:
+    """`wrap` of one value as NumPy computes it: ``pi - mod(pi - x, 2 pi)``, NumPy's mod
+    being fmod (exact) moved to the divisor's sign (``npy_divmod``), +0 for a zero."""
+    two_pi = 2 * np.pi
+    mod = np.fmod(np.pi - x, two_pi)
+    if mod != 0.0:  # (NaN too: it stays NaN)
+        if mod < 0.0:
+            mod += two_pi
+    else:
+        mod = 0.0
+    return np.pi - mod
+
+
+@njit(cache=True)
+def _covariance(p: np.ndarray, w: np.ndarray, mu: np.ndarray) -> np.ndarray:
+    """`ParticleFilter.covariance` about ``mu``: d = p - mu (heading wrapped), the sums of
+    (w d_i) d_j over particles in index order, as its NumPy form takes them."""
+    n = p.shape[0]
+    d = np.empty((n, 3))
+    wd = np.empty((n, 3))
+    for k in range(n):
+        d[k, 0] = p[k, 0] - mu[0]
+        d[k, 1] = p[k, 1] - mu[1]
+        d[k, 2] = _wrap1(p[k, 2] - mu[2])
+        for i in range(3):
+            wd[k, i] = d[k, i] * w[k]
+    out = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            s = 0.0
+            for k in range(n):
+                s += wd[k, i] * d[k, j]
+            out[i, j] = s
+    return out
+
+
+@njit(cache=True)
 def _search_right(arr: np.ndarray, keys: np.ndarray) -> np.ndarray:
     """``np.searchsorted(arr, keys, side="right")`` step for step as NumPy's binary search
     does it (the bounds carried from one key to the next, NaN sorted last), so an array out
@@ -180,21 +247,12 @@ def _kld_kernel(weights, particles, u, perm, bin_xy, bin_th, table, n_min):
     used = np.zeros(size, dtype=np.bool_)
     table_keys = np.empty(size, dtype=np.int64)
     k = 0
-    two_pi = 2 * np.pi
     for i in range(n_max):
         j = draws[perm[i]]
         x, y, th = particles[j, 0], particles[j, 1], particles[j, 2]
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
             return -1
-        # wrap() as NumPy computes it: pi - mod(pi - th, 2 pi), mod by fmod and Python's sign
-        a = np.pi - th
-        mod = np.fmod(a, two_pi)
-        if mod != 0.0:
-            if mod < 0.0:
-                mod += two_pi
-        else:
-            mod = 0.0
-        wth = np.pi - mod
+        wth = _wrap1(th)
         fx, fy = math.floor(x / bin_xy), math.floor(y / bin_xy)
         ft = math.floor((wth + np.pi) / bin_th)
         if not (abs(fx) < 2.0**62 and abs(fy) < 2.0**62 and abs(ft) < 2.0**62):
@@ -302,6 +360,7 @@ class ParticleFilter:
         # the outermost ring stands for everything off the grid (indices are clipped to it)
         prob[0, :] = prob[-1, :] = prob[:, 0] = prob[:, -1] = max(self._p_rand, 1e-300)
         self._prob = prob.ravel()
+        self._log_prob = np.log(self._prob)  # `beam_sums`: the logs update would take
         self._cols = grid.shape[1]
         self._inv_res = 1.0 / grid.resolution
         self._free = grid.free_cells(free_clearance)
@@ -409,9 +468,25 @@ class ParticleFilter:
                 self.lost, False, 0, 0,
             )  # fmt: skip
             return self.health
-        p = self.beam_likelihoods(self.particles, scan)
-        logw = ordered_row_sums(np.log(p))
-        w_avg = ordered_dot(self.weights, ordered_row_sums(p)) / p.shape[1]  # [1/m] mean beam
+        # sum over beams of log p (the particle's log likelihood) and of p: `beam_sums`, as
+        # ordered_row_sums(np.log(p)) and ordered_row_sums(p) of p = beam_likelihoods(...)
+        g = self.grid
+        rows, cols = g.shape
+        logw, p_sum = beam_sums(
+            np.ascontiguousarray(self.particles, dtype=float),
+            np.ascontiguousarray(scan.ranges[idx], dtype=float),
+            np.ascontiguousarray(scan.angles[idx], dtype=float),
+            float(scan.offset[0]),
+            float(scan.offset[1]),
+            g.origin[0],
+            g.origin[1],
+            self._inv_res,
+            rows,
+            cols,
+            self._prob,
+            self._log_prob,
+        )
+        w_avg = ordered_dot(self.weights, p_sum) / len(idx)  # [1/m] mean beam
         if self._first or self.w_slow == 0.0:
             self.w_slow = self.w_fast = w_avg
         else:
@@ -532,9 +607,21 @@ class ParticleFilter:
         th = np.arctan2(ordered_dot(w, np.sin(p[:, 2])), ordered_dot(w, np.cos(p[:, 2])))
         return np.array([ordered_dot(w, p[:, 0].copy()), ordered_dot(w, p[:, 1].copy()), th])
 
-    def covariance(self) -> np.ndarray:
+    def covariance(self, mu: np.ndarray | None = None) -> np.ndarray:
+        """[m^2, rad^2] weighted covariance of the particles about ``mu``, by default the
+        `estimate` (pass it when at hand: the same value). `_covariance` computes it as
+        `covariance_numpy` does (tested)."""
+        mu = self.estimate() if mu is None else mu
+        return _covariance(
+            np.ascontiguousarray(self.particles, dtype=float),
+            np.ascontiguousarray(self.weights, dtype=float),
+            np.ascontiguousarray(mu, dtype=float),
+        )
+
+    def covariance_numpy(self, mu: np.ndarray | None = None) -> np.ndarray:
+        """`covariance` in NumPy (the reference)."""
         w, p = self.weights, self.particles
-        mu = self.estimate()
+        mu = self.estimate() if mu is None else mu
         d = p - mu
         d[:, 2] = wrap(d[:, 2])
         wd = d * w[:, None]
