@@ -6,6 +6,7 @@ body frame [m/s, rad/s]; measurements are ``y = [d_g, theta_g, d_o, theta_o]`` (
 
 from __future__ import annotations
 
+import math
 from dataclasses import KW_ONLY, dataclass, field
 from enum import StrEnum
 from typing import TYPE_CHECKING, Any
@@ -18,10 +19,25 @@ if TYPE_CHECKING:
     from mjnav.maps.field import DistanceField
 
 
+_TWO_PI = 2 * np.pi
+
+
 def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
     """Wrap to (-pi, pi]."""
-    w = np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2 * np.pi)
+    if type(a) is float or type(a) is np.float64:
+        # one float: Python's float % is NumPy's float remainder (fmod, moved to the
+        # divisor's sign, +0 for a zero), without NumPy's cost per call
+        return math.pi - ((math.pi - float(a)) % _TWO_PI)
+    w = np.pi - np.mod(np.pi - np.asarray(a, dtype=float), _TWO_PI)
     return float(w) if np.ndim(w) == 0 else w
+
+
+def clip_float(x: float, lo: float, hi: float) -> float:
+    """``float(np.clip(x, lo, hi))`` of one float with scalar bounds, without NumPy's cost
+    per call: as NumPy takes it, ``lo`` where ``lo > x``, then ``hi`` where ``hi < x`` (a tie
+    keeps ``x``, its zero's sign too; a NaN ``x`` or bound gives NaN)."""
+    x = lo if (lo > x or lo != lo) else x
+    return hi if (hi < x or hi != hi) else x
 
 
 class Outcome(StrEnum):
@@ -155,10 +171,11 @@ class Plan:
         return float(np.linalg.norm(np.diff(self.states[:, :2], axis=0), axis=1).sum())
 
     def _index(self, t: float) -> tuple[int, float]:
-        tt = float(np.clip(t, self.times[0], self.times[-1]))
-        i = int(np.clip(np.searchsorted(self.times, tt, side="right") - 1, 0, len(self.times) - 2))
-        span = self.times[i + 1] - self.times[i]
-        return i, 0.0 if span <= 0 else (tt - self.times[i]) / span
+        times = self.times
+        tt = clip_float(float(t), float(times[0]), float(times[-1]))
+        i = min(max(int(np.searchsorted(times, tt, side="right")) - 1, 0), len(times) - 2)
+        span = times[i + 1] - times[i]
+        return i, 0.0 if span <= 0 else (tt - times[i]) / span
 
     def state_at(self, t: float) -> np.ndarray:
         """Reference state at time ``t``, linearly interpolated (heading on the circle)."""

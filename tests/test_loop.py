@@ -143,3 +143,28 @@ def test_without_a_plan_the_robot_is_held_out_of_a_crossing_obstacles_way(monkey
     # a tracker that does not look at obstacles holds by braking, and is hit where it stands
     pid = dataclasses.replace(cfg, tracker=dataclasses.replace(cfg.tracker, kind="pid"))
     assert run_episode(pid, build_navigator(pid, 0)).outcome == "collided"
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_field_along_plan_is_states_at_and_the_fields_distance(seed):
+    """`blocked_ahead`'s kernel: the plan's positions and the field there, to the bit."""
+    from mjnav.loop import _field_along_plan
+    from mjnav.maps import static_field
+    from mjnav.types import Plan
+    from mjnav.world import World
+
+    f = static_field(World(load_config("paper-static").world), 0.05)
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 40))
+    times = np.cumsum(rng.uniform(0.0 if seed % 3 == 0 else 0.05, 0.2, n)) + rng.uniform(0, 5)
+    if seed % 7 == 0:
+        times = rng.permutation(times)  # out of order: NumPy's search all the same
+    states = np.column_stack([rng.uniform(-2, 14, (n, 2)), rng.uniform(-3, 3, n)])
+    plan = Plan(times, states, np.zeros((n - 1, 2)), np.zeros((n, 4)), "test", 0.0)
+    t = float(rng.uniform(times.min() - 1, times.max() + 1))
+    ts = np.arange(t, t + 3.0, 0.1)
+    x, y, d, ok = _field_along_plan(times, states, ts, f.values, f.x0, f.y0, f.res)
+    pts = plan.states_at(ts)[:, :2]
+    assert ok
+    assert np.array_equal(x, pts[:, 0]) and np.array_equal(y, pts[:, 1])
+    assert np.array_equal(d, f.obstacle_distance(pts[:, 0], pts[:, 1]))

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from mjnav.types import Plan, wrap_angle
+from mjnav.types import Plan, clip_float, wrap_angle
 
 PI = math.pi
 
@@ -182,3 +182,66 @@ def test_states_and_commands_at_many_times_equal_the_one_at_a_time_reference():
     one = Plan(times[:1], states[:1], np.zeros((0, 2)), np.zeros((1, 4)), "test", 0.0)
     np.testing.assert_array_equal(one.states_at([0.0, 5.0]), np.tile(states[0], (2, 1)))
     np.testing.assert_array_equal(one.commands_at([0.0]), np.zeros((1, 2)))
+
+
+# ---------------------------------------------------------------- the scalar paths, to the bit
+
+
+def _bits_equal(a, b):
+    return (a == b and math.copysign(1, a) == math.copysign(1, b)) or (a != a and b != b)
+
+
+def _scalar_edges():
+    rng = np.random.default_rng(0)
+    vals = [*rng.normal(0, 5, 20000), *rng.normal(0, 1e6, 2000), *rng.uniform(-1e-300, 1e-300, 200)]
+    vals += [k * PI for k in range(-40, 41)] + [np.nextafter(k * PI, 0.0) for k in range(-40, 41)]
+    return [*vals, 0.0, -0.0, math.nan, math.inf, -math.inf, 1e308, -1e308, 5e-324]
+
+
+def test_wrap_angle_of_one_float_is_the_numpy_form():
+    with np.errstate(invalid="ignore"):
+        for v in _scalar_edges():
+            ref = float(np.pi - np.mod(np.pi - np.asarray(v, dtype=float), 2 * np.pi))
+            for x in (float(v), np.float64(v)):
+                got = wrap_angle(x)
+                assert type(got) is float and _bits_equal(got, ref), (v, got, ref)
+
+
+@pytest.mark.parametrize(
+    ("lo", "hi"),
+    [(-1.5, 1.5), (-0.0, 0.0), (0.0, -0.0), (0.0, 1.0), (-1.0, -0.0), (2.0, 1.0),
+     (-math.inf, math.inf), (math.nan, 1.0), (0.0, math.nan)],
+)  # fmt: skip
+def test_clip_float_is_numpys_clip_with_scalar_bounds(lo, hi):
+    vals = [*_scalar_edges()[::7], lo, hi, 0.0, -0.0]
+    arr = np.clip(np.array(vals), lo, hi)
+    for x, a in zip(vals, arr, strict=True):
+        got = clip_float(float(x), lo, hi)
+        assert _bits_equal(got, float(np.clip(x, lo, hi))) and _bits_equal(got, float(a))
+
+
+def _index_numpy(plan, t):
+    """`Plan._index` as it was, in NumPy."""
+    tt = float(np.clip(t, plan.times[0], plan.times[-1]))
+    i = int(np.clip(np.searchsorted(plan.times, tt, side="right") - 1, 0, len(plan.times) - 2))
+    span = plan.times[i + 1] - plan.times[i]
+    return i, 0.0 if span <= 0 else (tt - plan.times[i]) / span
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_plan_index_and_interpolation_are_the_numpy_forms(seed):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 40))
+    times = np.cumsum(rng.uniform(0.0 if seed % 3 == 0 else 0.05, 0.2, n)) + rng.uniform(0, 5)
+    states = np.column_stack([rng.uniform(-5, 5, (n, 2)), rng.uniform(-PI, PI, n)])
+    meas = rng.uniform(-PI, PI, (n, 4))
+    plan = Plan(times, states, np.zeros((n - 1, 2)), meas, "test", 0.0)
+    for t in [*rng.uniform(times[0] - 1, times[-1] + 1, 50), *times, times[0] - 0.0, -0.0]:
+        i, a = plan._index(t)
+        ri, ra = _index_numpy(plan, t)
+        assert i == ri and _bits_equal(float(a), float(ra))
+        z0, z1 = states[ri], states[ri + 1]
+        th = z0[2] + ra * wrap_angle(z1[2] - z0[2])
+        ref = np.array([z0[0] + ra * (z1[0] - z0[0]), z0[1] + ra * (z1[1] - z0[1]),
+                        wrap_angle(th)])  # fmt: skip
+        assert np.array_equal(plan.state_at(t), ref)

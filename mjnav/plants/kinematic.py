@@ -7,7 +7,7 @@ import numpy as np
 from mjnav.config import RobotConfig
 from mjnav.disturbance import Disturbance
 from mjnav.plants.base import Plant
-from mjnav.types import PlantState, wrap_angle
+from mjnav.types import PlantState, clip_float, wrap_angle
 from mjnav.world import World
 
 
@@ -18,8 +18,9 @@ def wheel_limited(u: np.ndarray, robot: RobotConfig) -> np.ndarray:
     above ``wheel_speed_max`` are scaled down together, which keeps the turning radius of
     eq. 51 (a motor driver that saturates one wheel alone would bend the path).
     """
-    v = float(np.clip(u[0], -robot.v_max, robot.v_max))
-    w = float(np.clip(u[1], -robot.omega_max, robot.omega_max))
+    vm, wm = float(robot.v_max), float(robot.omega_max)
+    v = clip_float(float(u[0]), -vm, vm)  # (np.clip's values)
+    w = clip_float(float(u[1]), -wm, wm)
     b = robot.half_track
     peak = max(abs(v + b * w), abs(v - b * w))
     if peak > robot.wheel_speed_max:

@@ -40,7 +40,7 @@ from mjnav.plants.kinematic import applied_command, wheel_setpoints
 from mjnav.sensing.base import Sensors
 from mjnav.sim import mujoco
 from mjnav.sim.world_model import WorldModel, build_world, robot_name
-from mjnav.types import PlantState
+from mjnav.types import PlantState, clip_float
 
 _SOURCE = "plant.kind = mujoco"
 _TOL = 1e-9
@@ -92,12 +92,6 @@ def check_config(
                 f"{model_value:g}",
             )
     return wm
-
-
-def _clip(x: float, lo: float, hi: float) -> float:
-    """``np.clip`` of one float: NumPy's max then min, NaN kept."""
-    x = x if (x != x or x > lo) else lo
-    return x if (x != x or x < hi) else hi
 
 
 def _sign(x: float) -> float:
@@ -296,7 +290,9 @@ class MujocoPlant(Plant):
             if out[w] > held or sp == 0.0:
                 integral[w] = 0.0
             raw = kp * err + ki * integral[w]
-            t = _clip(raw, -tm[w], tm[w])
+            # (NumPy's clip with array bounds treats a tie of zeros otherwise; the bounds
+            # here, +-torque and +-torque / ki, are never zero)
+            t = clip_float(raw, -tm[w], tm[w])
             # conditional integration: not while saturated, unless the error unwinds the
             # integral, and only near the set-point (integral separation: the wheel is an
             # integrating plant, an integral wound up while the speed rises would have to be
@@ -305,7 +301,7 @@ class MujocoPlant(Plant):
                 integral[w] = integral[w] + err * period
             if ki > 0:
                 lim = tm[w] / ki
-                integral[w] = _clip(integral[w], -lim, lim)
+                integral[w] = clip_float(integral[w], -lim, lim)
             tau[w] = t
         ctrl = self.data.ctrl
         ctrl[self._act_i[0]] = tau[0]

@@ -277,6 +277,24 @@ def _kld_kernel(weights, particles, u, perm, bin_xy, bin_th, table, n_min):
     return n_max
 
 
+_WARM = [False]
+
+
+def warm_up() -> None:
+    """Load the filter's kernels (numba caches them on disk) once per process, on the
+    argument types the filter passes, before a run's first update rather than inside it."""
+    if _WARM[0]:
+        return
+    w, p, r = np.full(2, 0.5), np.zeros((2, 3)), np.ones(1)
+    beam_sums(p, r, r, 0.0, 0.0, 0.0, 0.0, 1.0, 2, 2, np.ones(4), np.zeros(4))
+    _kld_kernel(w, p, 0.5, np.arange(2), 0.5, 0.5, np.ones(3), 1)
+    _systematic_draws(w, 2, 0.5)
+    _covariance(p, w, np.zeros(3))
+    ordered_dot(w, w)
+    ordered_sum(w)
+    _WARM[0] = True
+
+
 UPDATE_MIN_D = 0.01  # [m] weights change only after this much travel (AMCL update_min_d) ...
 UPDATE_MIN_A = 0.02  # [rad] ... or this much turning: a repeated scan is not new evidence
 
@@ -347,6 +365,7 @@ class ParticleFilter:
                 f"particles_max = {cfg.particles_max}"
             )
         self.cfg, self.grid, self.rng = cfg, grid, rng
+        warm_up()
         self.max_range = max_range
         a = cfg.alpha
         self.alpha = tuple(float(x) for x in a)
