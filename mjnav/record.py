@@ -67,6 +67,11 @@ def _fast_default(x: Any) -> Any:
     int and float, as `to_jsonable` turns them into Python values; a non-finite float among
     them (json writes NaN or Infinity there, orjson would write null) and anything else go
     back to the json path."""
+    if type(x) is np.ndarray and x.ndim == 1 and x.dtype == np.float64:  # most of a record
+        v = x.tolist()
+        if not all(map(math.isfinite, v)):
+            raise _NotFast
+        return v
     if isinstance(x, np.ndarray | np.generic) and x.dtype.itemsize <= 8:
         kind = x.dtype.kind
         if kind == "f":

@@ -57,6 +57,9 @@ class Shape:
 
     def signed_distance(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """[m] signed distance from points to the surface (negative inside), vectorised."""
+        if type(x) is float and type(y) is float and self.kind == "circle":
+            # one point (a NumPy float, as below): the same operations without the arrays
+            return np.hypot(x - self.cx, y - self.cy) - self.radius
         dx, dy = np.asarray(x, float) - self.cx, np.asarray(y, float) - self.cy
         if self.kind == "circle":
             return np.hypot(dx, dy) - self.radius
@@ -127,6 +130,10 @@ class World:
             _shape(ob, np.asarray(ob.center, float)) for ob in cfg.obstacles if ob.path is None
         ]
         self._moving_index = [i for i, ob in enumerate(cfg.obstacles) if ob.path is not None]
+        # per obstacle: its shape as `obstacles_at` builds it when it does not move, else None
+        self._all_static = [
+            _shape(ob, np.asarray(ob.center)) if ob.path is None else None for ob in cfg.obstacles
+        ]
 
     @property
     def moving_indices(self) -> list[int]:
@@ -187,11 +194,20 @@ class World:
         """
         px, py = float(p[0]), float(p[1])
         best, idx = self.wall_distance(px, py), -1
-        for i, sh in enumerate(self.obstacles_at(t)):
+        for i, sh in enumerate(self._shapes_at(t)):
             d = float(sh.signed_distance(px, py))
             if d < best:
                 best, idx = d, i
         return best, idx
+
+    def _shapes_at(self, t: float) -> list[Shape]:
+        """`obstacles_at`, the static shapes built once (the same shapes: frozen)."""
+        if self._moving_index:
+            return [
+                _shape(ob, path_position(ob.path, t)) if ob.path is not None else sh
+                for ob, sh in zip(self.cfg.obstacles, self._all_static, strict=True)
+            ]
+        return self._all_static
 
     def clearance_along(self, points: np.ndarray, times: np.ndarray) -> np.ndarray:
         """[m] `clearance` of each point (N, 2) at its own time (N,), vectorised: exact, as

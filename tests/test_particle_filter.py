@@ -332,3 +332,14 @@ def test_a_filtered_run_is_the_same_with_the_kld_kernel_as_with_numpy(monkeypatc
 
     (p1, w1), (p2, w2) = run(False), run(True)
     assert np.array_equal(p1, p2) and np.array_equal(w1, w2)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_estimate_kernel_is_the_numpy_estimate(seed):
+    pf, _ = make_pf(seed)
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 3000))
+    pf.particles = _cloud(rng, n, [0.05, 0.5, 2.0][seed % 3])
+    w = rng.random(n)
+    pf.weights = w / w.sum()
+    assert np.array_equal(pf.estimate(), pf.estimate_numpy())

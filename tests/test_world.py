@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from mjnav.config import ObstacleConfig, PathConfig, TargetConfig, WorldConfig
+from mjnav.config import ObstacleConfig, PathConfig, TargetConfig, WorldConfig, load_config
 from mjnav.world import Shape, World, clearance_grid, path_position
 
 C30, S30 = math.cos(math.pi / 6), math.sin(math.pi / 6)
@@ -367,3 +367,26 @@ def test_clearance_along_is_the_pointwise_clearance_at_each_time():
     expected = [world.clearance(p, t)[0] for p, t in zip(pts, times, strict=True)]
     np.testing.assert_array_equal(world.clearance_along(pts, times), expected)
     assert world.has_moving
+
+
+@pytest.mark.parametrize("scenario", ["paper-static", "paper-dynamic", "paper-indoor"])
+def test_clearance_and_a_circles_distance_at_one_point_are_the_array_forms(scenario):
+    """`World.clearance` (static shapes built once) and `Shape.signed_distance` of one float
+    point (no arrays) give the values the arrays give, to the bit."""
+    world = World(load_config(scenario).world)
+    rng = np.random.default_rng(0)
+    xmin, xmax, ymin, ymax = world.bounds
+    for _ in range(300):
+        px, py, t = (
+            rng.uniform(xmin - 1, xmax + 1),
+            rng.uniform(ymin - 1, ymax + 1),
+            rng.uniform(0, 60),
+        )
+        best, idx = world.wall_distance(px, py), -1
+        for i, sh in enumerate(world.obstacles_at(t)):
+            d = float(sh.signed_distance(np.asarray(px), np.asarray(py)))
+            fast = sh.signed_distance(float(px), float(py))
+            assert type(fast) is np.float64 and float(fast) == d
+            if d < best:
+                best, idx = d, i
+        assert world.clearance(np.array([px, py]), t) == (best, idx)

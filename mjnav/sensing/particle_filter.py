@@ -125,6 +125,18 @@ def beam_sums(particles, ranges, angles, ox, oy, x0, y0, inv_res, rows, cols, pr
 
 
 @njit(cache=True)
+def _estimate_sums(w, p, sin_th, cos_th):
+    """``ordered_dot(w, .)`` of x, y, sin(theta), cos(theta): four sums in index order."""
+    sx = sy = ss = sc = 0.0
+    for i in range(w.shape[0]):
+        sx += w[i] * p[i, 0]
+        sy += w[i] * p[i, 1]
+        ss += w[i] * sin_th[i]
+        sc += w[i] * cos_th[i]
+    return sx, sy, ss, sc
+
+
+@njit(cache=True)
 def _wrap1(x: float) -> float:
     """`wrap` of one value as NumPy computes it: ``pi - mod(pi - x, 2 pi)``, NumPy's mod
     being fmod (exact) moved to the divisor's sign (``npy_divmod``), +0 for a zero."""
@@ -290,6 +302,7 @@ def warm_up() -> None:
     _kld_kernel(w, p, 0.5, np.arange(2), 0.5, 0.5, np.ones(3), 1)
     _systematic_draws(w, 2, 0.5)
     _covariance(p, w, np.zeros(3))
+    _estimate_sums(w, p, w, w)
     ordered_dot(w, w)
     ordered_sum(w)
     _WARM[0] = True
@@ -622,6 +635,18 @@ class ParticleFilter:
 
     def estimate(self) -> np.ndarray:
         """[m, m, rad] weighted mean pose (heading: circular mean)."""
+        w, p = self.weights, self.particles
+        # the four `ordered_dot`s in one kernel (`_estimate_sums`: each its own sum in order)
+        sx, sy, ss, sc = _estimate_sums(
+            np.ascontiguousarray(w, dtype=float),
+            np.ascontiguousarray(p, dtype=float),
+            np.sin(p[:, 2]),
+            np.cos(p[:, 2]),
+        )
+        return np.array([sx, sy, np.arctan2(ss, sc)])
+
+    def estimate_numpy(self) -> np.ndarray:
+        """`estimate` with one `ordered_dot` per sum (the reference)."""
         w, p = self.weights, self.particles
         th = np.arctan2(ordered_dot(w, np.sin(p[:, 2])), ordered_dot(w, np.cos(p[:, 2])))
         return np.array([ordered_dot(w, p[:, 0].copy()), ordered_dot(w, p[:, 1].copy()), th])
