@@ -14,6 +14,7 @@ vectors (field notes), -1 means no hit.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -182,7 +183,8 @@ class Beacon:
         rng_m = float(np.hypot(*rel)) + self.noise[0] * float(self.rng.standard_normal())
         bearing = float(np.arctan2(rel[1], rel[0]) - heading)
         bearing += self.noise[1] * float(self.rng.standard_normal())
-        return max(rng_m, 0.0), float(np.pi - np.mod(np.pi - bearing, 2 * np.pi))
+        # (Python's float % is NumPy's float remainder: the same wrap)
+        return max(rng_m, 0.0), math.pi - (math.pi - bearing) % (2 * math.pi)
 
     def locate(self, pose: np.ndarray, t: float) -> tuple[np.ndarray, float, float]:
         """The target where the reading puts it seen from ``pose`` (the estimate), and the

@@ -15,6 +15,7 @@ sample size, particle count, mean beam likelihood, the "lost" flag, and the time
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -306,10 +307,13 @@ class LidarSensing:
     def _odometry(self, enc: np.ndarray) -> tuple[float, float]:
         """Arc length [m] and turn [rad] from the last encoder reading to ``enc`` [rad] (left,
         right), eqs. 49-50: v = r (w_r + w_l) / 2, omega = r (w_r - w_l) / (2 b)."""
-        if self._enc is None or not np.all(np.isfinite(enc)):
-            self._enc = enc if np.all(np.isfinite(enc)) else np.zeros(2)
+        e = np.asarray(enc, dtype=float).tolist()  # (in Python floats: the same arithmetic)
+        finite = all(map(math.isfinite, e))
+        if self._enc is None or not finite:
+            self._enc = enc if finite else np.zeros(2)
             return 0.0, 0.0
-        dl, dr = (enc - self._enc) * self.r
+        prev = np.asarray(self._enc, dtype=float).tolist()
+        dl, dr = ((a - b) * self.r for a, b in zip(e, prev, strict=True))
         self._enc = enc
         return float((dr + dl) / 2), float((dr - dl) / (2 * self.b))
 
