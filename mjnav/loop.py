@@ -144,7 +144,7 @@ def blocked_ahead(
         v = np.zeros(2) if vel is None else np.asarray(vel[k], dtype=float)
         dx, dy = v[0] * (ts - scene.t), v[1] * (ts - scene.t)
         d = np.minimum(d, sh.signed_distance(x - dx, y - dy))  # the shape moved by (dx, dy)
-    return bool(np.any(d < radius))
+    return bool((d < radius).any())
 
 
 @dataclass

@@ -382,8 +382,8 @@ class MujocoPlant(Plant):
     def pose(self) -> np.ndarray:
         """[m, m, rad] ground-truth pose of the base frame."""
         d = self.data
-        x, y = d.xpos[self._base, :2]
-        qw, qx, qy, qz = d.xquat[self._base]
+        x, y = d.xpos[self._base, :2].tolist()  # (Python floats: the same arithmetic)
+        qw, qx, qy, qz = d.xquat[self._base].tolist()
         th = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
         return np.array([x, y, th])
 
