@@ -27,17 +27,15 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from mjnav.config import Config, LoopConfig
 from mjnav.control.base import Tracker
 from mjnav.errors import LocalizationLost, PlanningFailure
-from mjnav.maps.field import DistanceField
+from mjnav.maps.field import DistanceField, field_along_plan
 from mjnav.planning.base import Planner
 from mjnav.plants.base import Plant
 from mjnav.record import RunRecord
 from mjnav.sensing.base import Sensing
-from mjnav.sensing.particle_filter import _search_right
 from mjnav.types import Control, Outcome, Perception, Plan, PlantState, wrap_angle
 
 STOPPED_SPEED = 1e-3  # [m/s, rad/s] "stopped": the brake holds until then; the success test
@@ -55,54 +53,10 @@ def deviation(plan: Plan, seen: Perception, t: float, loop: LoopConfig) -> float
     return float(e @ (q * e))
 
 
-@njit(cache=True)
-def _clip1(x: float, lo: float, hi: float) -> float:
-    """`mjnav.types.clip_float` in a kernel: ``np.clip`` of one float with scalar bounds."""
-    x = lo if (lo > x or lo != lo) else x
-    return hi if (hi < x or hi != hi) else x
-
-
-@njit(cache=True)
-def _field_along_plan(times, states, ts, values, x0, y0, res):
-    """(x, y, d): ``plan.states_at(ts)[:, 0]``, ``[:, 1]`` and the field's
-    ``obstacle_distance`` there, each operation NumPy's (`Plan._indices`, `states_at`,
-    `DistanceField._bilinear` on its values; tested); ``ok`` False when a value is not
-    finite (the NumPy path then, whose casts of NaN are its own)."""
-    n = ts.shape[0]
-    m = times.shape[0]
-    lo, hi = times[0], times[m - 1]
-    tt = np.empty(n)
-    for k in range(n):
-        tt[k] = _clip1(ts[k], lo, hi)
-    idx = _search_right(times, tt)
-    x, y, d = np.empty(n), np.empty(n), np.empty(n)
-    ny, nx = values.shape
-    jmax, imax = float(max(nx - 2, 0)), float(max(ny - 2, 0))
-    di, dj = min(1, ny - 1), min(1, nx - 1)
-    for k in range(n):
-        i = min(max(idx[k] - 1, 0), m - 2)
-        span = times[i + 1] - times[i]
-        a = (tt[k] - times[i]) / span if span > 0 else 0.0
-        x[k] = states[i, 0] + a * (states[i + 1, 0] - states[i, 0])
-        y[k] = states[i, 1] + a * (states[i + 1, 1] - states[i, 1])
-        fx = (x[k] - x0) / res
-        fy = (y[k] - y0) / res
-        if not (np.isfinite(fx) and np.isfinite(fy)):
-            return x, y, d, False
-        cj = int(_clip1(np.floor(fx), 0.0, jmax))
-        ci = int(_clip1(np.floor(fy), 0.0, imax))
-        tx = _clip1(fx - cj, 0.0, 1.0) if nx > 1 else 0.0
-        ty = _clip1(fy - ci, 0.0, 1.0) if ny > 1 else 0.0
-        va = values[ci, cj] * (1 - tx) + values[ci, cj + dj] * tx
-        vb = values[ci + di, cj] * (1 - tx) + values[ci + di, cj + dj] * tx
-        d[k] = va * (1 - ty) + vb * ty
-    return x, y, d, True
-
-
 def _warm_up() -> None:
-    if not _field_along_plan.signatures:
+    if not field_along_plan.signatures:
         z = np.zeros(2)
-        _field_along_plan(z, np.zeros((2, 3)), z, np.zeros((2, 2)), 0.0, 0.0, 1.0)
+        field_along_plan(z, np.zeros((2, 3)), z, np.zeros((2, 2)), 0.0, 0.0, 1.0)
 
 
 def blocked_ahead(
@@ -124,7 +78,7 @@ def blocked_ahead(
     )
     if fast:  # the positions and the field there in one kernel (the same numbers)
         f = scene.field
-        x, y, d, fast = _field_along_plan(
+        x, y, d, fast = field_along_plan(
             np.ascontiguousarray(plan.times, dtype=float),
             np.ascontiguousarray(plan.states, dtype=float),
             ts,

@@ -148,8 +148,8 @@ def test_without_a_plan_the_robot_is_held_out_of_a_crossing_obstacles_way(monkey
 @pytest.mark.parametrize("seed", range(40))
 def test_field_along_plan_is_states_at_and_the_fields_distance(seed):
     """`blocked_ahead`'s kernel: the plan's positions and the field there, to the bit."""
-    from mjnav.loop import _field_along_plan
     from mjnav.maps import static_field
+    from mjnav.maps.field import field_along_plan
     from mjnav.types import Plan
     from mjnav.world import World
 
@@ -163,7 +163,7 @@ def test_field_along_plan_is_states_at_and_the_fields_distance(seed):
     plan = Plan(times, states, np.zeros((n - 1, 2)), np.zeros((n, 4)), "test", 0.0)
     t = float(rng.uniform(times.min() - 1, times.max() + 1))
     ts = np.arange(t, t + 3.0, 0.1)
-    x, y, d, ok = _field_along_plan(times, states, ts, f.values, f.x0, f.y0, f.res)
+    x, y, d, ok = field_along_plan(times, states, ts, f.values, f.x0, f.y0, f.res)
     pts = plan.states_at(ts)[:, :2]
     assert ok
     assert np.array_equal(x, pts[:, 0]) and np.array_equal(y, pts[:, 1])

@@ -8,11 +8,11 @@ from filterpy.monte_carlo import resampling as filterpy_resampling
 from filterpy.monte_carlo import systematic_resample as filterpy_systematic
 
 from mjnav.config import config_from_dict
+from mjnav.maps.field import searchsorted_right
 from mjnav.sensing.lidar import Scan, beam_angles
 from mjnav.sensing.occupancy import build_occupancy
 from mjnav.sensing.particle_filter import (
     ParticleFilter,
-    _search_right,
     _systematic_draws,
     beam_sums,
     effective_sample_size,
@@ -274,7 +274,7 @@ def test_systematic_draws_and_search_are_numpys(seed):
     keys = rng.random(n) * 1.2 - 0.1
     if seed % 2:
         keys.sort()
-    assert np.array_equal(_search_right(arr, keys), np.searchsorted(arr, keys, side="right"))
+    assert np.array_equal(searchsorted_right(arr, keys), np.searchsorted(arr, keys, side="right"))
 
 
 def test_systematic_draws_where_the_forced_last_sum_falls_below_the_one_before():

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from mjnav.world import Shape
 
@@ -331,3 +332,82 @@ def grid_nodes(bounds, res: float) -> tuple[np.ndarray, np.ndarray]:
 def static_field(world, resolution: float) -> DistanceField:
     """The field of a `mjnav.world.World`'s static obstacles and walls."""
     return DistanceField.from_shapes(world.bounds, world.static_obstacles(), resolution)
+
+
+# ---------------------------------------------------------------- NumPy's operations in kernels
+
+
+@njit(cache=True)
+def searchsorted_right(arr: np.ndarray, keys: np.ndarray) -> np.ndarray:
+    """``np.searchsorted(arr, keys, side="right")`` step for step as NumPy's binary search
+    does it (the bounds carried from one key to the next, NaN sorted last), so an array out
+    of order (a cumulative sum whose forced last 1.0 is below the one before) gives NumPy's
+    indices too."""
+    n = arr.shape[0]
+    out = np.empty(keys.shape[0], dtype=np.intp)
+    lo, hi = 0, n
+    if keys.shape[0] == 0:
+        return out
+    last = keys[0]
+    for k in range(keys.shape[0]):
+        key = keys[k]
+        # NumPy's float "less" (NaN largest); side right: arr[mid] <= key is not key < arr[mid]
+        if not (key < last or (last != last and key == key)):  # last <= key
+            hi = n
+        else:
+            lo = 0
+            hi = hi + 1 if hi < n else n
+        last = key
+        while lo < hi:
+            mid = lo + ((hi - lo) >> 1)
+            v = arr[mid]
+            if not (key < v or (v != v and key == key)):  # v <= key
+                lo = mid + 1
+            else:
+                hi = mid
+        out[k] = lo
+    return out
+
+
+@njit(cache=True)
+def clip_scalar(x: float, lo: float, hi: float) -> float:
+    """`mjnav.types.clip_float` in a kernel: ``np.clip`` of one float with scalar bounds."""
+    x = lo if (lo > x or lo != lo) else x
+    return hi if (hi < x or hi != hi) else x
+
+
+@njit(cache=True)
+def field_along_plan(times, states, ts, values, x0, y0, res):
+    """(x, y, d): ``plan.states_at(ts)[:, 0]``, ``[:, 1]`` and the field's
+    ``obstacle_distance`` there, each operation NumPy's (`Plan._indices`, `states_at`,
+    `DistanceField._bilinear` on its values; tested); ``ok`` False when a value is not
+    finite (the NumPy path then, whose casts of NaN are its own)."""
+    n = ts.shape[0]
+    m = times.shape[0]
+    lo, hi = times[0], times[m - 1]
+    tt = np.empty(n)
+    for k in range(n):
+        tt[k] = clip_scalar(ts[k], lo, hi)
+    idx = searchsorted_right(times, tt)
+    x, y, d = np.empty(n), np.empty(n), np.empty(n)
+    ny, nx = values.shape
+    jmax, imax = float(max(nx - 2, 0)), float(max(ny - 2, 0))
+    di, dj = min(1, ny - 1), min(1, nx - 1)
+    for k in range(n):
+        i = min(max(idx[k] - 1, 0), m - 2)
+        span = times[i + 1] - times[i]
+        a = (tt[k] - times[i]) / span if span > 0 else 0.0
+        x[k] = states[i, 0] + a * (states[i + 1, 0] - states[i, 0])
+        y[k] = states[i, 1] + a * (states[i + 1, 1] - states[i, 1])
+        fx = (x[k] - x0) / res
+        fy = (y[k] - y0) / res
+        if not (np.isfinite(fx) and np.isfinite(fy)):
+            return x, y, d, False
+        cj = int(clip_scalar(np.floor(fx), 0.0, jmax))
+        ci = int(clip_scalar(np.floor(fy), 0.0, imax))
+        tx = clip_scalar(fx - cj, 0.0, 1.0) if nx > 1 else 0.0
+        ty = clip_scalar(fy - ci, 0.0, 1.0) if ny > 1 else 0.0
+        va = values[ci, cj] * (1 - tx) + values[ci, cj + dj] * tx
+        vb = values[ci + di, cj] * (1 - tx) + values[ci + di, cj + dj] * tx
+        d[k] = va * (1 - ty) + vb * ty
+    return x, y, d, True

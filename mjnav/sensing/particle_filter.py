@@ -31,6 +31,7 @@ import numpy as np
 from numba import njit
 
 from mjnav.config import LocalizationConfig
+from mjnav.maps.field import searchsorted_right
 from mjnav.sensing.lidar import Scan
 from mjnav.sensing.occupancy import OccupancyGrid
 
@@ -174,41 +175,9 @@ def _covariance(p: np.ndarray, w: np.ndarray, mu: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def _search_right(arr: np.ndarray, keys: np.ndarray) -> np.ndarray:
-    """``np.searchsorted(arr, keys, side="right")`` step for step as NumPy's binary search
-    does it (the bounds carried from one key to the next, NaN sorted last), so an array out
-    of order (a cumulative sum whose forced last 1.0 is below the one before) gives NumPy's
-    indices too."""
-    n = arr.shape[0]
-    out = np.empty(keys.shape[0], dtype=np.intp)
-    lo, hi = 0, n
-    if keys.shape[0] == 0:
-        return out
-    last = keys[0]
-    for k in range(keys.shape[0]):
-        key = keys[k]
-        # NumPy's float "less" (NaN largest); side right: arr[mid] <= key is not key < arr[mid]
-        if not (key < last or (last != last and key == key)):  # last <= key
-            hi = n
-        else:
-            lo = 0
-            hi = hi + 1 if hi < n else n
-        last = key
-        while lo < hi:
-            mid = lo + ((hi - lo) >> 1)
-            v = arr[mid]
-            if not (key < v or (v != v and key == key)):  # v <= key
-                lo = mid + 1
-            else:
-                hi = mid
-        out[k] = lo
-    return out
-
-
-@njit(cache=True)
 def _systematic_draws(weights: np.ndarray, n: int, u: float) -> np.ndarray:
     """`systematic_resample` in one kernel: the cumulative sum in index order, the positions
-    ``(u + k) / n``, NumPy's search (`_search_right`)."""
+    ``(u + k) / n``, NumPy's search (`searchsorted_right`)."""
     m = weights.shape[0]
     cumsum = np.empty(m)
     s = 0.0
@@ -237,7 +206,7 @@ def _systematic_draws(weights: np.ndarray, n: int, u: float) -> np.ndarray:
                 j += 1
             idx[k] = j
     else:
-        idx = _search_right(cumsum, positions)
+        idx = searchsorted_right(cumsum, positions)
     for k in range(n):
         if idx[k] > m - 1:
             idx[k] = m - 1
