@@ -31,6 +31,7 @@ import numpy as np
 from mjnav.config import Config, LoopConfig
 from mjnav.control.base import Tracker
 from mjnav.errors import LocalizationLost, PlanningFailure
+from mjnav.maps.field import DistanceField, field_along_plan
 from mjnav.planning.base import Planner
 from mjnav.plants.base import Plant
 from mjnav.record import RunRecord
@@ -52,6 +53,12 @@ def deviation(plan: Plan, seen: Perception, t: float, loop: LoopConfig) -> float
     return float(e @ (q * e))
 
 
+def _warm_up() -> None:
+    if not field_along_plan.signatures:
+        z = np.zeros(2)
+        field_along_plan(z, np.zeros((2, 3)), z, np.zeros((2, 2)), 0.0, 0.0, 1.0)
+
+
 def blocked_ahead(
     plan: Plan, seen: Perception, t: float, horizon: float, radius: float, predict: bool = True
 ) -> bool:
@@ -63,17 +70,35 @@ def blocked_ahead(
     if horizon <= 0 or (not scene.obstacles and scene.field is None):
         return False  # (an online map's obstacles are all in its field)
     ts = np.arange(t, min(t + horizon, plan.t_end) + 1e-9, 0.1)
-    pts = plan.states_at(ts)[:, :2]
-    x, y = pts[:, 0], pts[:, 1]
-    d = np.full(len(ts), np.inf)
-    if scene.field is not None:  # the field for the static ones
-        d = np.minimum(d, scene.field.obstacle_distance(x, y))
+    fast = (
+        type(scene.field) is DistanceField
+        and len(plan.times) > 1
+        and len(ts) > 0
+        and plan.times.dtype == plan.states.dtype == scene.field.values.dtype == np.float64
+    )
+    if fast:  # the positions and the field there in one kernel (the same numbers)
+        f = scene.field
+        x, y, d, fast = field_along_plan(
+            np.ascontiguousarray(plan.times, dtype=float),
+            np.ascontiguousarray(plan.states, dtype=float),
+            ts,
+            np.ascontiguousarray(f.values, dtype=float),
+            float(f.x0),
+            float(f.y0),
+            float(f.res),
+        )
+    if not fast:
+        pts = plan.states_at(ts)[:, :2]
+        x, y = pts[:, 0], pts[:, 1]
+        d = np.full(len(ts), np.inf)
+        if scene.field is not None:  # the field for the static ones
+            d = np.minimum(d, scene.field.obstacle_distance(x, y))
     vel = scene.dynamic_velocities() if predict else None
     for k, sh in enumerate(scene.dynamic()):
         v = np.zeros(2) if vel is None else np.asarray(vel[k], dtype=float)
         dx, dy = v[0] * (ts - scene.t), v[1] * (ts - scene.t)
         d = np.minimum(d, sh.signed_distance(x - dx, y - dy))  # the shape moved by (dx, dy)
-    return bool(np.any(d < radius))
+    return bool((d < radius).any())
 
 
 @dataclass
@@ -276,6 +301,7 @@ def run_episode(
     The outcome is an `Outcome`: reached, collided, timeout, plan_failed or lost.
     """
     loop, limit = cfg.loop, cfg.scenario.time_limit
+    _warm_up()  # (numba's cached kernel loaded before the clock starts, as the planner's)
     ep, wall0 = Episode(), time.perf_counter()
     log = EventLog(ep, record)
     state = nav.plant.reset(np.asarray(cfg.world.start, dtype=float))

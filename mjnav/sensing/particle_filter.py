@@ -31,6 +31,7 @@ import numpy as np
 from numba import njit
 
 from mjnav.config import LocalizationConfig
+from mjnav.maps.field import searchsorted_right
 from mjnav.sensing.lidar import Scan
 from mjnav.sensing.occupancy import OccupancyGrid
 
@@ -92,6 +93,188 @@ def beam_cells(particles, ranges, angles, ox, oy, x0, y0, inv_res, rows, cols):
             r = int(min(max((ey - y0) * inv_res, 0.0), rows - 1))
             out[i, k] = r * cols + j
     return out
+
+
+@njit(cache=True)
+def beam_sums(particles, ranges, angles, ox, oy, x0, y0, inv_res, rows, cols, prob, log_prob):
+    """Per particle, the sums over beams (in beam order) of ``log_prob`` and of ``prob`` at
+    the cells `beam_cells` gives: ``ordered_row_sums(np.log(prob[cells]))`` and
+    ``ordered_row_sums(prob[cells])`` without the (n_particles, n_beams) arrays, with
+    ``log_prob = np.log(prob)`` taken once (the same elementwise logs). The cells are
+    `beam_cells`' expressions, operation for operation (tested)."""
+    n, m = particles.shape[0], ranges.shape[0]
+    bx, by = np.empty(m), np.empty(m)
+    for k in range(m):
+        bx[k] = ox + ranges[k] * math.cos(angles[k])
+        by[k] = oy + ranges[k] * math.sin(angles[k])
+    log_sum, sum_ = np.empty(n), np.empty(n)
+    for i in range(n):
+        c, s = math.cos(particles[i, 2]), math.sin(particles[i, 2])
+        px, py = particles[i, 0], particles[i, 1]
+        sl, sp = 0.0, 0.0
+        for k in range(m):
+            ex = px + c * bx[k] - s * by[k]
+            ey = py + s * bx[k] + c * by[k]
+            j = int(min(max((ex - x0) * inv_res, 0.0), cols - 1))
+            r = int(min(max((ey - y0) * inv_res, 0.0), rows - 1))
+            cell = r * cols + j
+            sl += log_prob[cell]
+            sp += prob[cell]
+        log_sum[i] = sl
+        sum_[i] = sp
+    return log_sum, sum_
+
+
+@njit(cache=True)
+def _estimate_sums(w, p, sin_th, cos_th):
+    """``ordered_dot(w, .)`` of x, y, sin(theta), cos(theta): four sums in index order."""
+    sx = sy = ss = sc = 0.0
+    for i in range(w.shape[0]):
+        sx += w[i] * p[i, 0]
+        sy += w[i] * p[i, 1]
+        ss += w[i] * sin_th[i]
+        sc += w[i] * cos_th[i]
+    return sx, sy, ss, sc
+
+
+@njit(cache=True)
+def _wrap1(x: float) -> float:
+    """`wrap` of one value as NumPy computes it: ``pi - mod(pi - x, 2 pi)``, NumPy's mod
+    being fmod (exact) moved to the divisor's sign (``npy_divmod``), +0 for a zero."""
+    two_pi = 2 * np.pi
+    mod = np.fmod(np.pi - x, two_pi)
+    if mod != 0.0:  # (NaN too: it stays NaN)
+        if mod < 0.0:
+            mod += two_pi
+    else:
+        mod = 0.0
+    return np.pi - mod
+
+
+@njit(cache=True)
+def _covariance(p: np.ndarray, w: np.ndarray, mu: np.ndarray) -> np.ndarray:
+    """`ParticleFilter.covariance` about ``mu``: d = p - mu (heading wrapped), the sums of
+    (w d_i) d_j over particles in index order, as its NumPy form takes them."""
+    n = p.shape[0]
+    d = np.empty((n, 3))
+    wd = np.empty((n, 3))
+    for k in range(n):
+        d[k, 0] = p[k, 0] - mu[0]
+        d[k, 1] = p[k, 1] - mu[1]
+        d[k, 2] = _wrap1(p[k, 2] - mu[2])
+        for i in range(3):
+            wd[k, i] = d[k, i] * w[k]
+    out = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            s = 0.0
+            for k in range(n):
+                s += wd[k, i] * d[k, j]
+            out[i, j] = s
+    return out
+
+
+@njit(cache=True)
+def _systematic_draws(weights: np.ndarray, n: int, u: float) -> np.ndarray:
+    """`systematic_resample` in one kernel: the cumulative sum in index order, the positions
+    ``(u + k) / n``, NumPy's search (`searchsorted_right`)."""
+    m = weights.shape[0]
+    cumsum = np.empty(m)
+    s = 0.0
+    for i in range(m):
+        s += weights[i]
+        cumsum[i] = s
+    cumsum[m - 1] = 1.0
+    positions = np.empty(n)
+    for k in range(n):
+        positions[k] = (u + float(k)) / n
+    ordered = True  # then every search gives the one answer: a merge of the sorted positions
+    for i in range(1, m):
+        if not cumsum[i - 1] <= cumsum[i]:  # (NaN too)
+            ordered = False
+            break
+    if ordered and m > 0 and cumsum[0] == cumsum[0]:
+        for k in range(1, n):
+            if not positions[k - 1] <= positions[k]:
+                ordered = False
+                break
+    if ordered:
+        idx = np.empty(n, dtype=np.intp)
+        j = 0
+        for k in range(n):
+            while j < m and cumsum[j] <= positions[k]:  # how many are <= the position
+                j += 1
+            idx[k] = j
+    else:
+        idx = searchsorted_right(cumsum, positions)
+    for k in range(n):
+        if idx[k] > m - 1:
+            idx[k] = m - 1
+    return idx
+
+
+@njit(cache=True)
+def _kld_kernel(weights, particles, u, perm, bin_xy, bin_th, table, n_min):
+    """`ParticleFilter.kld_size` after its two draws (offset ``u``, permutation ``perm``):
+    the same bins, keys and count; -1 when a value is not finite (the caller then takes the
+    NumPy path, whose float-to-int casts of NaN are NumPy's own)."""
+    n_max = perm.shape[0]
+    draws = _systematic_draws(weights, n_max, u)
+    keys = np.empty(n_max, dtype=np.int64)
+    size = 1
+    while size < 2 * n_max:
+        size *= 2
+    mask = size - 1
+    used = np.zeros(size, dtype=np.bool_)
+    table_keys = np.empty(size, dtype=np.int64)
+    k = 0
+    for i in range(n_max):
+        j = draws[perm[i]]
+        x, y, th = particles[j, 0], particles[j, 1], particles[j, 2]
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
+            return -1
+        wth = _wrap1(th)
+        fx, fy = math.floor(x / bin_xy), math.floor(y / bin_xy)
+        ft = math.floor((wth + np.pi) / bin_th)
+        if not (abs(fx) < 2.0**62 and abs(fy) < 2.0**62 and abs(ft) < 2.0**62):
+            return -1
+        bx, by, bt = np.int64(fx), np.int64(fy), np.int64(ft)
+        keys[i] = ((bx + (1 << 20)) << 40) | ((by + (1 << 20)) << 16) | bt
+        # k(n): the bins among the first n draws, counted as they come (an open-addressing
+        # set of the keys seen): the first n that satisfies the bound ends the count
+        z = np.uint64(keys[i])  # splitmix64's finaliser: every bit of the key moves the slot
+        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+        h = np.int64((z ^ (z >> np.uint64(31))) & np.uint64(mask))
+        while used[h] and table_keys[h] != keys[i]:
+            h = (h + 1) & mask
+        if not used[h]:
+            used[h] = True
+            table_keys[h] = keys[i]
+            k += 1
+        n = i + 1
+        if float(n) >= table[k] and n >= n_min:
+            return n
+    return n_max
+
+
+_WARM = [False]
+
+
+def warm_up() -> None:
+    """Load the filter's kernels (numba caches them on disk) once per process, on the
+    argument types the filter passes, before a run's first update rather than inside it."""
+    if _WARM[0]:
+        return
+    w, p, r = np.full(2, 0.5), np.zeros((2, 3)), np.ones(1)
+    beam_sums(p, r, r, 0.0, 0.0, 0.0, 0.0, 1.0, 2, 2, np.ones(4), np.zeros(4))
+    _kld_kernel(w, p, 0.5, np.arange(2), 0.5, 0.5, np.ones(3), 1)
+    _systematic_draws(w, 2, 0.5)
+    _covariance(p, w, np.zeros(3))
+    _estimate_sums(w, p, w, w)
+    ordered_dot(w, w)
+    ordered_sum(w)
+    _WARM[0] = True
 
 
 UPDATE_MIN_D = 0.01  # [m] weights change only after this much travel (AMCL update_min_d) ...
@@ -164,6 +347,7 @@ class ParticleFilter:
                 f"particles_max = {cfg.particles_max}"
             )
         self.cfg, self.grid, self.rng = cfg, grid, rng
+        warm_up()
         self.max_range = max_range
         a = cfg.alpha
         self.alpha = tuple(float(x) for x in a)
@@ -177,6 +361,7 @@ class ParticleFilter:
         # the outermost ring stands for everything off the grid (indices are clipped to it)
         prob[0, :] = prob[-1, :] = prob[:, 0] = prob[:, -1] = max(self._p_rand, 1e-300)
         self._prob = prob.ravel()
+        self._log_prob = np.log(self._prob)  # `beam_sums`: the logs update would take
         self._cols = grid.shape[1]
         self._inv_res = 1.0 / grid.resolution
         self._free = grid.free_cells(free_clearance)
@@ -284,9 +469,25 @@ class ParticleFilter:
                 self.lost, False, 0, 0,
             )  # fmt: skip
             return self.health
-        p = self.beam_likelihoods(self.particles, scan)
-        logw = ordered_row_sums(np.log(p))
-        w_avg = ordered_dot(self.weights, ordered_row_sums(p)) / p.shape[1]  # [1/m] mean beam
+        # sum over beams of log p (the particle's log likelihood) and of p: `beam_sums`, as
+        # ordered_row_sums(np.log(p)) and ordered_row_sums(p) of p = beam_likelihoods(...)
+        g = self.grid
+        rows, cols = g.shape
+        logw, p_sum = beam_sums(
+            np.ascontiguousarray(self.particles, dtype=float),
+            np.ascontiguousarray(scan.ranges[idx], dtype=float),
+            np.ascontiguousarray(scan.angles[idx], dtype=float),
+            float(scan.offset[0]),
+            float(scan.offset[1]),
+            g.origin[0],
+            g.origin[1],
+            self._inv_res,
+            rows,
+            cols,
+            self._prob,
+            self._log_prob,
+        )
+        w_avg = ordered_dot(self.weights, p_sum) / len(idx)  # [1/m] mean beam
         if self._first or self.w_slow == 0.0:
             self.w_slow = self.w_fast = w_avg
         else:
@@ -327,11 +528,44 @@ class ParticleFilter:
 
     def kld_size(self) -> int:
         """Particle count by KLD sampling: draws in random order until ``n >= kld(k(n))`` and
-        ``n >= particles_min``, ``k(n)`` the bins the first ``n`` draws occupy (Fox 2003)."""
+        ``n >= particles_min``, ``k(n)`` the bins the first ``n`` draws occupy (Fox 2003).
+
+        One kernel (`_kld_kernel`) after the two draws; `kld_size_numpy` is the reference it
+        is held equal to (tests) and the path for non-finite particles."""
         cfg = self.cfg
         n_max = cfg.particles_max
-        draws = systematic_resample(self.weights, n_max, float(self.rng.random()))
-        draws = draws[self.rng.permutation(n_max)]
+        u = float(self.rng.random())
+        perm = self.rng.permutation(n_max)
+        n = _kld_kernel(
+            np.ascontiguousarray(self.weights, dtype=float),
+            np.ascontiguousarray(self.particles, dtype=float),
+            u,
+            perm,
+            float(cfg.kld_bin[0]),
+            float(cfg.kld_bin[1]),
+            self._kld_table(),
+            int(cfg.particles_min),
+        )
+        if n < 0:
+            return self.kld_size_numpy(u, perm)
+        return max(cfg.particles_min, min(n, n_max))  # (particles_min <= particles_max)
+
+    def _kld_table(self) -> np.ndarray:
+        """`kld_count` of 0 .. particles_max bins, computed once (as one array: the same
+        elementwise values `kld_count` gives the bin counts of a draw)."""
+        cfg = self.cfg
+        key = (cfg.particles_max, cfg.kld_err, cfg.kld_z)
+        if getattr(self, "_kld_key", None) != key:
+            self._kld_key = key
+            self._kld_tab = kld_count(np.arange(cfg.particles_max + 1), cfg.kld_err, cfg.kld_z)
+        return self._kld_tab
+
+    def kld_size_numpy(self, u: float, perm: np.ndarray) -> int:
+        """`kld_size` in NumPy, given its draws: offset ``u`` and permutation ``perm``."""
+        cfg = self.cfg
+        n_max = cfg.particles_max
+        draws = systematic_resample(self.weights, n_max, u)
+        draws = draws[perm]
         q = self.particles[draws]
         bx = np.floor(q[:, 0] / cfg.kld_bin[0]).astype(np.int64)
         by = np.floor(q[:, 1] / cfg.kld_bin[0]).astype(np.int64)
@@ -353,8 +587,11 @@ class ParticleFilter:
         # obstacles; random particles then only blur a good estimate), and then the full set
         p_inject = max(0.0, 1.0 - self.w_fast / self.w_slow) if lost and self.w_slow > 0 else 0.0
         n = self.cfg.particles_max if lost else self.kld_size()
-        idx = systematic_resample(self.weights, n, float(self.rng.random()))
-        new = self.particles[idx].copy()
+        # (`systematic_resample` in one kernel: the same indices, tested)
+        idx = _systematic_draws(
+            np.ascontiguousarray(self.weights, dtype=float), n, float(self.rng.random())
+        )
+        new = self.particles[idx]
         inject = self.rng.random(n) < p_inject
         m = int(inject.sum())
         if m:
@@ -368,12 +605,36 @@ class ParticleFilter:
     def estimate(self) -> np.ndarray:
         """[m, m, rad] weighted mean pose (heading: circular mean)."""
         w, p = self.weights, self.particles
+        # the four `ordered_dot`s in one kernel (`_estimate_sums`: each its own sum in order)
+        sx, sy, ss, sc = _estimate_sums(
+            np.ascontiguousarray(w, dtype=float),
+            np.ascontiguousarray(p, dtype=float),
+            np.sin(p[:, 2]),
+            np.cos(p[:, 2]),
+        )
+        return np.array([sx, sy, np.arctan2(ss, sc)])
+
+    def estimate_numpy(self) -> np.ndarray:
+        """`estimate` with one `ordered_dot` per sum (the reference)."""
+        w, p = self.weights, self.particles
         th = np.arctan2(ordered_dot(w, np.sin(p[:, 2])), ordered_dot(w, np.cos(p[:, 2])))
         return np.array([ordered_dot(w, p[:, 0].copy()), ordered_dot(w, p[:, 1].copy()), th])
 
-    def covariance(self) -> np.ndarray:
+    def covariance(self, mu: np.ndarray | None = None) -> np.ndarray:
+        """[m^2, rad^2] weighted covariance of the particles about ``mu``, by default the
+        `estimate` (pass it when at hand: the same value). `_covariance` computes it as
+        `covariance_numpy` does (tested)."""
+        mu = self.estimate() if mu is None else mu
+        return _covariance(
+            np.ascontiguousarray(self.particles, dtype=float),
+            np.ascontiguousarray(self.weights, dtype=float),
+            np.ascontiguousarray(mu, dtype=float),
+        )
+
+    def covariance_numpy(self, mu: np.ndarray | None = None) -> np.ndarray:
+        """`covariance` in NumPy (the reference)."""
         w, p = self.weights, self.particles
-        mu = self.estimate()
+        mu = self.estimate() if mu is None else mu
         d = p - mu
         d[:, 2] = wrap(d[:, 2])
         wd = d * w[:, None]
