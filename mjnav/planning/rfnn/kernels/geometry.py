@@ -186,9 +186,17 @@ def first_blocking(px, py, gx, gy, reach, R, tau, exclude, G):
 
 @njit(cache=True)
 def measure(z, tx, ty, tau, max_range, G):
+    """eq. 53's y at the pose z toward the target (tx, ty)."""
+    y = np.empty(4)
+    measure_into(z, tx, ty, tau, max_range, G, y)
+    return y
+
+
+@njit(cache=True)
+def measure_into(z, tx, ty, tau, max_range, G, y):
+    """`measure` into ``y`` (4,)."""
     px, py, th = z[0], z[1], z[2]
     gx, gy = tx - px, ty - py
-    y = np.empty(4)
     y[0] = math.hypot(gx, gy)
     y[1] = wrap(math.atan2(gy, gx) - th)
     j, d, nx, ny = near_surface(px, py, tau, G, False)
@@ -197,7 +205,6 @@ def measure(z, tx, ty, tau, max_range, G):
     else:
         y[2] = max(d, 0.0)
         y[3] = wrap(math.atan2(-ny, -nx) - th)
-    return y
 
 
 @njit(cache=True)

@@ -21,12 +21,13 @@ from mjnav.planning.rfnn.kernels.geometry import (
     clearance,
     first_blocking,
     measure,
+    measure_into,
     near_surface,
     surface,
     wrap,
 )
-from mjnav.planning.rfnn.kernels.network import ekf_update, forward
-from mjnav.planning.rfnn.network import N_OUT, N_RULES, N_W
+from mjnav.planning.rfnn.kernels.network import ekf_update_split, ekf_work, forward_ws
+from mjnav.planning.rfnn.network import N_RULES, N_W
 
 
 class RolloutParams(NamedTuple):
@@ -95,7 +96,9 @@ def rollout_one(
     out = np.zeros(2)
     gain = np.zeros(2)
     zero16 = np.zeros(N_RULES)
-    forward(y, a, zero16, net, 0.0, s3, out, gain)
+    fws = np.empty(28)  # forward_ws's temporaries
+    work = ekf_work()  # ekf_update_split's
+    forward_ws(y, a, zero16, net, 0.0, s3, out, gain, fws)
     states[0], ys[0], weights[0] = z, y, a
     side, side_of = 0.0, -1
     tau = 0.0
@@ -103,7 +106,9 @@ def rollout_one(
     reached, collided = False, False
     desired = np.zeros(3)
     s3_new = np.zeros(N_RULES)
-    Gm = np.zeros((2, N_W))
+    g0 = np.zeros(N_RULES)  # G's nonzero halves (ekf_update_split)
+    g1 = np.zeros(N_RULES)
+    e = np.zeros(3)
     Jv = np.zeros((3, 2))
     o = np.zeros(3)
     mask = np.zeros(3, dtype=np.bool_)
@@ -164,7 +169,7 @@ def rollout_one(
         c0, s0 = math.cos(th), math.sin(th)
         # ---- EKF training of the weights (updates per step)
         for _ in range(params.first_updates if k == 0 else updates):
-            forward(yin, a, s3, net, gamma, s3_new, out, gain)
+            forward_ws(yin, a, s3, net, gamma, s3_new, out, gain, fws)
             v0, w0 = scale_v * out[0], scale_w * out[1]
             x1 = px + dt * v0 * c0
             y1 = py + dt * v0 * s0
@@ -201,25 +206,22 @@ def rollout_one(
             for i, jr in enumerate((j0, j1, j2)):
                 Jv[i, 0] = dt * (jr[0] * c0 + jr[1] * s0)
                 Jv[i, 1] = dt * jr[2]
-            for r_ in range(N_RULES):
-                Gm[0, r_ * N_OUT] = scale_v * gain[0] * s3_new[r_]
-                Gm[0, r_ * N_OUT + 1] = 0.0
-                Gm[1, r_ * N_OUT] = 0.0
-                Gm[1, r_ * N_OUT + 1] = scale_w * gain[1] * s3_new[r_]
-            e = np.empty(3)
+            for r_ in range(N_RULES):  # G = d v / d a: row 0 at a[2 r], row 1 at a[2 r + 1]
+                g0[r_] = scale_v * gain[0] * s3_new[r_]
+                g1[r_] = scale_w * gain[1] * s3_new[r_]
             for i in range(3):
                 e[i] = (o[i] - desired[i]) if mask[i] else 0.0
-            ekf_update(a, P, Gm, Jv, e, mask, q)
+            ekf_update_split(a, P, g0, g1, Jv, e, mask, q, work)
         # ---- take the step with the trained network
-        forward(yin, a, s3, net, gamma, s3_new, out, gain)
+        forward_ws(yin, a, s3, net, gamma, s3_new, out, gain, fws)
         v = min(max(scale_v * out[0], 0.0), v_max)
         w = min(max(scale_w * out[1], -w_max), w_max)
-        z = np.array([px + dt * v * c0, py + dt * v * s0, wrap(th + dt * w)])
+        z[0], z[1], z[2] = px + dt * v * c0, py + dt * v * s0, wrap(th + dt * w)
         s3[:] = s3_new
         tau = tau1
         commands[k, 0], commands[k, 1] = v, w
         k += 1
-        y = measure(z, tx, ty, tau, max_range, G)
+        measure_into(z, tx, ty, tau, max_range, G, y)
         states[k], ys[k], weights[k] = z, y, a
         if clearance(z[0], z[1], tau, bounds, G) < radius:
             collided = True
