@@ -184,6 +184,63 @@ def first_blocking(px, py, gx, gy, reach, R, tau, exclude, G):
     return -1
 
 
+# [m] a bound on an obstacle's distance must clear R by this much before a sample is skipped:
+# far more than the rounding of the few operations a distance or a sample point takes (about
+# 1e-13 m at coordinates of 100 m), far less than any geometry here
+BOUND_MARGIN = 1e-6
+
+
+@njit(cache=True)
+def first_blocking_bounded(px, py, gx, gy, reach, R, tau, exclude, G, dwork, kwork):
+    """`first_blocking`, the same answer from fewer surface evaluations: an obstacle's surface
+    distance is 1-Lipschitz in the query point (a circle's, a swept circle's capsule's, a
+    box's signed distance), and consecutive samples lie ``length / 15`` apart, so an obstacle
+    found at distance d at sample k is farther than R at every sample k' with
+    d - (k' - k) length / 15 > R + `BOUND_MARGIN`; there its distance cannot pass the test
+    ``d < R``, and it is not evaluated. The labelled static obstacle is bounded while the
+    label stays the same, each moving one (``G.dyn``) by its own last distance. ``dwork``
+    (float) and ``kwork`` (int) hold at least ``len(G.dyn)`` entries."""
+    n = G.c.shape[0]
+    if n == 0:
+        return -1
+    ux, uy = gx - px, gy - py
+    L = max(math.hypot(ux, uy), 1e-9)
+    ux, uy = ux / L, uy / L
+    length = min(reach, L)
+    samples = 16
+    step = length * (1.0 / (samples - 1))
+    lim = R + BOUND_MARGIN
+    m = G.dyn.shape[0]
+    for jj in range(m):
+        kwork[jj] = -1  # no bound yet
+    last_lab, last_d, last_k = -1, 0.0, 0
+    for k in range(1, samples):
+        f = k * (1.0 / (samples - 1))  # as np.linspace(0, 1, samples)[k]
+        qx, qy = px + f * length * ux, py + f * length * uy
+        best, bj = np.inf, -1
+        if G.use_field:  # the nearest static obstacle, if within R and not the excluded one
+            lab = field_label(G, qx, qy)
+            far = lab == last_lab and last_d - (k - last_k) * step > lim
+            if lab >= 0 and lab != exclude and not far:
+                d = surface(qx, qy, lab, tau, G)[0]  # the labelled shape, exactly
+                last_lab, last_d, last_k = lab, d, k
+                if d < R:
+                    best, bj = d, lab
+        for jj in range(m):
+            j = G.dyn[jj]
+            if j == exclude:
+                continue
+            if kwork[jj] >= 0 and dwork[jj] - (k - kwork[jj]) * step > lim:
+                continue
+            d = surface(qx, qy, j, tau, G)[0]
+            dwork[jj], kwork[jj] = d, k
+            if d < R and d < best:
+                best, bj = d, j
+        if bj >= 0:
+            return bj
+    return -1
+
+
 @njit(cache=True)
 def measure(z, tx, ty, tau, max_range, G):
     """eq. 53's y at the pose z toward the target (tx, ty)."""

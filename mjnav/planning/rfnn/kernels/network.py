@@ -230,12 +230,44 @@ class EKFWork(NamedTuple):
     PG1: np.ndarray  # (32,) column 1
     T0: np.ndarray  # (32,) PG Mid, column 0
     T1: np.ndarray  # (32,)
-    small: np.ndarray  # (64,) the 3 x 3 algebra
 
 
 @njit(cache=True)
 def ekf_work():
-    return EKFWork(np.zeros(N_W), np.zeros(N_W), np.zeros(N_W), np.zeros(N_W), np.zeros(64))
+    return EKFWork(np.zeros(N_W), np.zeros(N_W), np.zeros(N_W), np.zeros(N_W))
+
+
+@njit(cache=True)
+def _opo(ji0, ji1, jj0, jj1, a00, a01, a10, a11):
+    """OPO[i, j] of `ekf_update`: sum over (c, d) of Jm[i, c] A[c, d] Jm[j, d], from +0.0."""
+    s = 0.0
+    s += ji0 * a00 * jj0
+    s += ji0 * a01 * jj1
+    s += ji1 * a10 * jj0
+    s += ji1 * a11 * jj1
+    return s
+
+
+@njit(cache=True)
+def _solve3(L00, L10, L11, L20, L21, L22, b0, b1, b2):
+    """One column of `solve_spd3`'s two substitutions with its factor L (3 x 3)."""
+    x0 = b0 / L00
+    s = b1
+    s -= L10 * x0
+    x1 = s / L11
+    s = b2
+    s -= L20 * x0
+    s -= L21 * x1
+    x2 = s / L22
+    x2 = x2 / L22
+    s = x1
+    s -= L21 * x2
+    x1 = s / L11
+    s = x0
+    s -= L10 * x1
+    s -= L20 * x2
+    x0 = s / L00
+    return x0, x1, x2
 
 
 @njit(cache=True)
@@ -248,25 +280,21 @@ def ekf_update_split(a, P, g0, g1, Jv, e, mask, q, W):
     the same operations in the same order: the same bits as `ekf_update` (P finite; it is
     tested). P is symmetric to the bit (every update writes one value to both P[i, j] and
     P[j, i]), so its rows stand for its columns. No heap allocations (``W``: `EKFWork`)."""
-    M = 3
-    PG0, PG1, T0, T1, sm = W
-    Jm = sm[0:6]  # Jm[2 i + c]
-    em = sm[6:9]
-    A = sm[9:13]  # A[2 c + d]
-    OPO = sm[13:22]  # OPO[3 i + j]
-    H = sm[22:31]
-    rhs = sm[31:40]  # rhs[3 i + c]
-    L = sm[40:49]
-    x = sm[49:58]
+    PG0, PG1, T0, T1 = W
+    # the masked rows (an inactive row's Jacobian and error are zero, as in `ekf_update`)
     m = 0
-    for i in range(M):
-        if mask[i]:
-            m += 1
-            em[i] = e[i]
-            Jm[2 * i], Jm[2 * i + 1] = Jv[i, 0], Jv[i, 1]
-        else:
-            em[i] = 0.0
-            Jm[2 * i], Jm[2 * i + 1] = 0.0, 0.0
+    e0, j00, j01 = 0.0, 0.0, 0.0
+    e1, j10, j11 = 0.0, 0.0, 0.0
+    e2, j20, j21 = 0.0, 0.0, 0.0
+    if mask[0]:
+        m += 1
+        e0, j00, j01 = e[0], Jv[0, 0], Jv[0, 1]
+    if mask[1]:
+        m += 1
+        e1, j10, j11 = e[1], Jv[1, 0], Jv[1, 1]
+    if mask[2]:
+        m += 1
+        e2, j20, j21 = e[2], Jv[2, 0], Jv[2, 1]
     m = max(m, 1)
     # PG[i, c] = sum_k P[i, k] G[c, k], over the k where G[c, k] may be nonzero, k ascending
     for i in range(N_W):
@@ -288,63 +316,60 @@ def ekf_update_split(a, P, g0, g1, Jv, e, mask, q, W):
         a01 += g0[r] * PG1[2 * r]
         a10 += g1[r] * PG0[2 * r + 1]
         a11 += g1[r] * PG1[2 * r + 1]
-    A[0], A[1], A[2], A[3] = a00, a01, a10, a11
-    for i in range(M):
-        for j in range(M):
-            s = 0.0
-            for c in range(2):
-                for d in range(2):
-                    s += Jm[2 * i + c] * A[2 * c + d] * Jm[2 * j + d]
-            OPO[3 * i + j] = s
-    trace = OPO[0] + OPO[4] + OPO[8]
-    r = 0.5 * ((em[0] ** 2 + em[1] ** 2 + em[2] ** 2) / (64.0 * m) + 3.0 * trace / m)
-    for i in range(9):
-        H[i] = OPO[i]
-    for i in range(M):
-        H[4 * i] += max(r, 1e-12) if mask[i] else 1.0
-    for i in range(M):
-        rhs[3 * i] = em[i]
-        rhs[3 * i + 1] = Jm[2 * i]
-        rhs[3 * i + 2] = Jm[2 * i + 1]
-    # solve_spd3(H, rhs, 3), its loops on the flat arrays
-    for i in range(9):
-        L[i] = 0.0
-    for i in range(M):
-        for j in range(i + 1):
-            s = H[3 * i + j]
-            for k in range(j):
-                s -= L[3 * i + k] * L[3 * j + k]
-            if i == j:
-                L[4 * i] = math.sqrt(max(s, 1e-300))
-            else:
-                L[3 * i + j] = s / L[4 * j]
-    for i in range(9):
-        x[i] = rhs[i]
-    for c in range(3):
-        for i in range(M):
-            s = x[3 * i + c]
-            for k in range(i):
-                s -= L[3 * i + k] * x[3 * k + c]
-            x[3 * i + c] = s / L[4 * i]
-        for i in range(M - 1, -1, -1):
-            s = x[3 * i + c]
-            for k in range(i + 1, M):
-                s -= L[3 * k + i] * x[3 * k + c]
-            x[3 * i + c] = s / L[4 * i]
+    # the 3 x 3 algebra of `ekf_update` in scalars, each sum in its order from +0.0; the
+    # solve reads H's lower triangle only, so OPO's upper one is not formed
+    o00 = _opo(j00, j01, j00, j01, a00, a01, a10, a11)
+    o10 = _opo(j10, j11, j00, j01, a00, a01, a10, a11)
+    o11 = _opo(j10, j11, j10, j11, a00, a01, a10, a11)
+    o20 = _opo(j20, j21, j00, j01, a00, a01, a10, a11)
+    o21 = _opo(j20, j21, j10, j11, a00, a01, a10, a11)
+    o22 = _opo(j20, j21, j20, j21, a00, a01, a10, a11)
+    trace = o00 + o11 + o22
+    r = 0.5 * ((e0**2 + e1**2 + e2**2) / (64.0 * m) + 3.0 * trace / m)
+    h00 = o00 + (max(r, 1e-12) if mask[0] else 1.0)
+    h11 = o11 + (max(r, 1e-12) if mask[1] else 1.0)
+    h22 = o22 + (max(r, 1e-12) if mask[2] else 1.0)
+    # solve_spd3's Cholesky factor
+    L00 = math.sqrt(max(h00, 1e-300))
+    L10 = o10 / L00
+    s = h11
+    s -= L10 * L10
+    L11 = math.sqrt(max(s, 1e-300))
+    L20 = o20 / L00
+    s = o21
+    s -= L20 * L10
+    L21 = s / L11
+    s = h22
+    s -= L20 * L20
+    s -= L21 * L21
+    L22 = math.sqrt(max(s, 1e-300))
+    x00, x10, x20 = _solve3(L00, L10, L11, L20, L21, L22, e0, e1, e2)  # H^-1 e
+    x01, x11, x21 = _solve3(L00, L10, L11, L20, L21, L22, j00, j10, j20)  # H^-1 Jv[:, 0]
+    x02, x12, x22 = _solve3(L00, L10, L11, L20, L21, L22, j01, j11, j21)  # H^-1 Jv[:, 1]
     w0 = 0.0  # Jv^T H^-1 e
+    w0 += j00 * x00
+    w0 += j10 * x10
+    w0 += j20 * x20
     w1 = 0.0
+    w1 += j01 * x00
+    w1 += j11 * x10
+    w1 += j21 * x20
     m00 = 0.0  # Jv^T H^-1 Jv
+    m00 += j00 * x01
+    m00 += j10 * x11
+    m00 += j20 * x21
     m01 = 0.0
+    m01 += j00 * x02
+    m01 += j10 * x12
+    m01 += j20 * x22
     m10 = 0.0
+    m10 += j01 * x01
+    m10 += j11 * x11
+    m10 += j21 * x21
     m11 = 0.0
-    for i in range(M):
-        w0 += Jm[2 * i] * x[3 * i]
-        m00 += Jm[2 * i] * x[3 * i + 1]
-        m01 += Jm[2 * i] * x[3 * i + 2]
-    for i in range(M):
-        w1 += Jm[2 * i + 1] * x[3 * i]
-        m10 += Jm[2 * i + 1] * x[3 * i + 1]
-        m11 += Jm[2 * i + 1] * x[3 * i + 2]
+    m11 += j01 * x02
+    m11 += j11 * x12
+    m11 += j21 * x22
     for i in range(N_W):
         a[i] -= PG0[i] * w0 + PG1[i] * w1
     for i in range(N_W):

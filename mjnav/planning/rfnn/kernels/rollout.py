@@ -19,7 +19,7 @@ from numba import njit, prange
 
 from mjnav.planning.rfnn.kernels.geometry import (
     clearance,
-    first_blocking,
+    first_blocking_bounded,
     measure,
     measure_into,
     near_surface,
@@ -114,6 +114,8 @@ def rollout_one(
     mask = np.zeros(3, dtype=np.bool_)
     yin = np.zeros(4)
     reach = threat_d + radius + R
+    fb_d = np.zeros(G.dyn.shape[0])  # first_blocking_bounded's bounds
+    fb_k = np.zeros(G.dyn.shape[0], dtype=np.int64)
     while k < max_steps:
         if y[0] <= term_r:
             reached = True
@@ -122,7 +124,9 @@ def rollout_one(
         px, py, th = z[0], z[1], z[2]
         dg, thg, do, tho = y[0], y[1], y[2], y[3]
         V = min(speed, 0.5 * W * dg)
-        avoid = first_blocking(px, py, tx, ty, min(dg, reach + R), R, tau, -1, G)
+        avoid = first_blocking_bounded(
+            px, py, tx, ty, min(dg, reach + R), R, tau, -1, G, fb_d, fb_k
+        )
         tha, da = 0.0, np.inf
         if avoid >= 0:
             d, nx, ny, _, _, _ = surface(px, py, avoid, tau, G)
@@ -145,7 +149,7 @@ def rollout_one(
                 break
             hd = th + tha - t_star
             ax_, ay_ = px + reach * math.cos(hd), py + reach * math.sin(hd)
-            other = first_blocking(px, py, ax_, ay_, reach, R, tau, avoid, G)
+            other = first_blocking_bounded(px, py, ax_, ay_, reach, R, tau, avoid, G, fb_d, fb_k)
             if other < 0:
                 break
             d, nx, ny, _, _, _ = surface(px, py, other, tau, G)

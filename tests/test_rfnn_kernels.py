@@ -1,0 +1,139 @@
+"""The RFNN rollout's fast kernel variants equal their references to the bit.
+
+`forward_ws` and `ekf_update_split` (no heap allocations; the EKF on G's two nonzero halves)
+against `forward` and `ekf_update`, and `first_blocking_bounded` (samples skipped where a
+Lipschitz bound keeps an obstacle beyond R) against `first_blocking`. Equality here is exact:
+the same bits, the sign of a zero included.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+
+import numpy as np
+import pytest
+
+from mjnav.config import ObstacleConfig, PathConfig, RFNNConfig, load_config
+from mjnav.maps import static_field
+from mjnav.planning.rfnn.geometry import SceneGeometry
+from mjnav.planning.rfnn.kernels import geometry as K
+from mjnav.planning.rfnn.kernels.network import (
+    ekf_update,
+    ekf_update_split,
+    ekf_work,
+    forward,
+    forward_ws,
+    network_arrays,
+)
+from mjnav.planning.rfnn.network import N_W, RFNN
+from mjnav.scenarios.clutter import barn_like_field
+from mjnav.sensing.truth import scene_at
+from mjnav.world import World
+
+
+def _same(x, y) -> bool:
+    x, y = np.asarray(x), np.asarray(y)
+    return bool(np.array_equal(x, y) and np.array_equal(np.signbit(x), np.signbit(y)))
+
+
+@pytest.mark.parametrize(
+    "consequent, firing",
+    list(itertools.product(("sum", "sum_abs", "constant"), ("normalised", "product"))),
+)
+def test_forward_ws_equals_forward(consequent, firing):
+    net = network_arrays(RFNN(RFNNConfig(consequent=consequent, firing=firing)))
+    rng = np.random.default_rng(0)
+    ws = np.empty(28)
+    for _ in range(300):
+        y = rng.normal([5.0, 0.0, 3.0, 0.0], [8.0, 2.0, 5.0, 2.0])  # saturates at times
+        a = rng.normal(0.0, rng.choice([0.1, 1.0, 30.0]), N_W)
+        s3p = rng.random(16) * rng.choice([0.0, 1.0])
+        gamma = rng.choice([0.0, 0.3, 0.9])
+        ref = [np.zeros(16), np.zeros(2), np.zeros(2)]
+        new = [np.full(16, np.nan), np.full(2, np.nan), np.full(2, np.nan)]
+        forward(y, a, s3p, net, gamma, *ref)
+        forward_ws(y, a, s3p, net, gamma, *new, ws)
+        for r, n in zip(ref, new, strict=True):
+            assert _same(r, n)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_ekf_update_split_equals_ekf_update(seed):
+    """Long chains of updates (each from the last one's a and P), every mask, G's halves
+    with exact zeros and both signs, errors and Jacobians over several scales."""
+    rng = np.random.default_rng(seed)
+    p0 = float(rng.choice([1e-3, 1.0, 10.0, 1e3]))
+    q = float(rng.choice([0.0, 1e-2, 10.0]))
+    a_ref = rng.normal(0.0, 0.5, N_W)
+    a_new = a_ref.copy()
+    P_ref = p0 * np.eye(N_W)
+    P_new = P_ref.copy()
+    W = ekf_work()
+    masks = list(itertools.product((False, True), repeat=3))
+    for k in range(400):
+        scale = rng.choice([1e-3, 0.1, 1.0, 5.0])
+        g0 = rng.random(16) * scale * rng.choice([-1.0, 1.0])
+        g1 = rng.normal(0.0, scale, 16)
+        g0[rng.random(16) < 0.1] = 0.0
+        g1[rng.random(16) < 0.1] = -0.0 if k % 2 else 0.0
+        Gm = np.zeros((2, N_W))
+        Gm[0, 0::2] = g0
+        Gm[1, 1::2] = g1
+        Jv = rng.normal(0.0, rng.choice([0.01, 0.2, 1.0]), (3, 2))
+        Jv[[0, 2], 1] = 0.0  # as the rollout's rows 0 and 2
+        e = rng.normal(0.0, rng.choice([1e-3, 0.1, 2.0]), 3)
+        mask = np.array(masks[k % len(masks)])
+        ekf_update(a_ref, P_ref, Gm, Jv, e, mask, q)
+        ekf_update_split(a_new, P_new, g0, g1, Jv, e, mask, q, W)
+        assert _same(a_ref, a_new), k
+        assert _same(P_ref, P_new), k
+    assert np.isfinite(P_ref).all()
+
+
+def _scenes():
+    """SceneArrays over the cases first_blocking meets: the field with moving circles, boxes
+    and moving robots, dense clutter with a swept crossing circle, and no field at all."""
+    out = []
+    for name in ("paper-dynamic", "paper-indoor"):
+        cfg = load_config(name)
+        world = World(cfg.world)
+        out.append((scene_at(world, 0.0, static_field(world, 0.05)), False))
+    cfg = barn_like_field(np.random.default_rng(3))
+    crossing = ObstacleConfig(
+        shape="circle",
+        radius=0.3,
+        path=PathConfig(waypoints=((-5.0, 8.0), (1.0, 8.0)), speed=0.3),
+    )
+    cfg = dataclasses.replace(
+        cfg, world=dataclasses.replace(cfg.world, obstacles=(*cfg.world.obstacles, crossing))
+    )
+    world = World(cfg.world)
+    out.append((scene_at(world, 0.0, static_field(world, 0.05)), True))
+    out.append((scene_at(world, 0.0), True))  # every obstacle analytic
+    return out
+
+
+@pytest.mark.parametrize("which", range(4))
+def test_first_blocking_bounded_equals_first_blocking(which):
+    scene, sweep = _scenes()[which]
+    G = K.scene_arrays(SceneGeometry(scene, 3.0, 1.0, sweep))
+    m = max(len(G.dyn), 1)
+    dwork, kwork = np.zeros(m), np.zeros(m, dtype=np.int64)
+    b = scene.bounds
+    rng = np.random.default_rng(which)
+    n = G.c.shape[0]
+    hits = 0
+    for _ in range(3000):
+        px, py = rng.uniform(b[0], b[1]), rng.uniform(b[2], b[3])
+        ang, dist = rng.uniform(-np.pi, np.pi), rng.uniform(0.0, 6.0)
+        gx, gy = px + dist * np.cos(ang), py + dist * np.sin(ang)
+        reach = rng.uniform(0.1, 4.0)
+        R = rng.choice([0.2, 0.45, 0.8])
+        tau = rng.choice([0.0, 0.6, 1.7, 5.0])
+        exclude = -1 if rng.random() < 0.5 else int(rng.integers(n))
+        ref = K.first_blocking(px, py, gx, gy, reach, R, tau, exclude, G)
+        new = K.first_blocking_bounded(px, py, gx, gy, reach, R, tau, exclude, G, dwork, kwork)
+        assert ref == new, (px, py, gx, gy, reach, R, tau, exclude)
+        hits += ref >= 0
+    assert 300 < hits < 2700  # both answers were given often
