@@ -9,7 +9,7 @@ import math
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _cell(F, x, y):
     ny, nx = F.values.shape
     fx = (x - F.x0) / F.res
@@ -21,7 +21,7 @@ def _cell(F, x, y):
     return i, j, tx, ty, min(1, ny - 1), min(1, nx - 1)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def field_label(F, x, y):
     """The nearest shape's index at (x, y): that of the nearest node (-1: none)."""
     ny, nx = F.values.shape
@@ -30,20 +30,20 @@ def field_label(F, x, y):
     return F.labels[i, j]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def wall_distance(F, x, y):
     """[m] distance to the arena's edge (negative outside)."""
     b = F.bounds
     return min(min(x - b[0], b[1] - x), min(y - b[2], b[3] - y))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def field_clearance(F, x, y):
     """[m] signed distance to the nearest surface, obstacles and walls."""
     return min(field_distance(F, x, y), wall_distance(F, x, y))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def field_distance(F, x, y):
     """[m] signed distance to the nearest obstacle of the field ``F`` (`FieldArrays`)."""
     i, j, tx, ty, di, dj = _cell(F, x, y)
@@ -53,7 +53,7 @@ def field_distance(F, x, y):
     return a * (1 - ty) + b * ty
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def field_query(F, x, y):
     """(d, nx, ny): signed distance to the nearest obstacle and the unit outward normal (the
     gradient's direction; +x where it vanishes) at (x, y)."""
@@ -63,18 +63,19 @@ def field_query(F, x, y):
     b = v[i + di, j] * (1 - tx) + v[i + di, j + dj] * tx
     d = a * (1 - ty) + b * ty
     g = F.grad
-    out = [0.0, 0.0]
-    for k in range(2):
-        a = g[i, j, k] * (1 - tx) + g[i, j + dj, k] * tx
-        b = g[i + di, j, k] * (1 - tx) + g[i + di, j + dj, k] * tx
-        out[k] = a * (1 - ty) + b * ty
-    n = math.hypot(out[0], out[1])
+    a = g[i, j, 0] * (1 - tx) + g[i, j + dj, 0] * tx
+    b = g[i + di, j, 0] * (1 - tx) + g[i + di, j + dj, 0] * tx
+    g0 = a * (1 - ty) + b * ty
+    a = g[i, j, 1] * (1 - tx) + g[i, j + dj, 1] * tx
+    b = g[i + di, j, 1] * (1 - tx) + g[i + di, j + dj, 1] * tx
+    g1 = a * (1 - ty) + b * ty
+    n = math.hypot(g0, g1)
     if n > 1e-12:
-        return d, out[0] / max(n, 1e-12), out[1] / max(n, 1e-12)
+        return d, g0 / max(n, 1e-12), g1 / max(n, 1e-12)
     return d, 1.0, 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def box_surface(dx, dy, c, s, hx, hy):
     """(d, nx, ny, sx, sy, corner) of a box with half extents (hx, hy), yaw (cos c, sin s),
     seen from the offset (dx, dy) to its centre: signed distance, unit outward normal (inside,
@@ -98,7 +99,7 @@ def box_surface(dx, dy, c, s, hx, hy):
     return d, c * nlx - s * nly, s * nlx + c * nly, sx, sy, (ox > 0) and (oy > 0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def shape_surface(x, y, cx, cy, is_box, r, hx, hy, c, s):
     """(d, nx, ny): signed distance from (x, y) to one circle or box and the surface's unit
     outward normal there (`mjnav.world.Shape.surface`, one point)."""
@@ -111,7 +112,7 @@ def shape_surface(x, y, cx, cy, is_box, r, hx, hy, c, s):
     return d, nx, ny
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def field_surfaces(F, S, px, py, d_out, n_out):
     """`DistanceField.surface` at the points (px, py) into ``d_out`` (n,) and ``n_out`` (n, 2):
     the labelled shape's exact surface where a node's label names one of the shapes ``S``
@@ -141,7 +142,7 @@ def field_surfaces(F, S, px, py, d_out, n_out):
         n_out[q, 1] = ny
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def field_clearances(F, px, py, out):
     """`field_clearance` at every point (px, py) into ``out``."""
     for q in range(px.size):

@@ -79,12 +79,12 @@ def scene_arrays(geo) -> SceneArrays:
     )
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, inline="always")
 def wrap(a):
     return PI - ((PI - a) % TWO_PI)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _surface(
     px, py, j, tau, geo_c, geo_v, geo_box, geo_r, geo_h, geo_cos, geo_sin, horizon, lead, swept
 ):
@@ -114,7 +114,7 @@ def _surface(
     return d, nx, ny, ax, ay, corner
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def surface(px, py, j, tau, G, swept=True):
     """(d, nx, ny, ax, ay, anchored) of obstacle j of the scene ``G`` (`SceneArrays`)."""
     return _surface(
@@ -135,7 +135,7 @@ def surface(px, py, j, tau, G, swept=True):
     )
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def near_surface(px, py, tau, G, swept=True):
     """(j, d, nx, ny) of the nearest obstacle: its index (-1: none), distance and normal;
     the static ones from the field (its label, value and normal), the others analytic."""
@@ -190,7 +190,7 @@ def first_blocking(px, py, gx, gy, reach, R, tau, exclude, G):
 BOUND_MARGIN = 1e-6
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def first_blocking_bounded(px, py, gx, gy, reach, R, tau, exclude, G, dwork, kwork):
     """`first_blocking`, the same answer from fewer surface evaluations: an obstacle's surface
     distance is 1-Lipschitz in the query point (a circle's, a swept circle's capsule's, a
@@ -249,7 +249,7 @@ def measure(z, tx, ty, tau, max_range, G):
     return y
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def measure_into(z, tx, ty, tau, max_range, G, y):
     """`measure` into ``y`` (4,)."""
     px, py, th = z[0], z[1], z[2]
@@ -264,7 +264,7 @@ def measure_into(z, tx, ty, tau, max_range, G, y):
         y[3] = wrap(math.atan2(-ny, -nx) - th)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def clearance(px, py, tau, bounds, G):
     """[m] to the nearest obstacle surface or wall (the static world from the field)."""
     if G.use_field:
