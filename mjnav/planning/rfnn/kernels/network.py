@@ -179,3 +179,209 @@ def ekf_update(a, P, Gm, Jv, e, mask, q):
             P[j, i] = avg
     for i in range(N_W):
         P[i, i] += q
+
+
+@njit(cache=True)
+def forward_ws(y, a, s3_prev, net, gamma, s3, out, gain, ws):
+    """`forward` without heap allocations: ``ws`` (>= 28 floats) holds its temporaries.
+    The same operations in the same order, so the same bits (`tests/test_rfnn.py`)."""
+    centers, sigma, lo, hi, eta, rules, consequent, normalised = net
+    x = ws[0:4]
+    mem = ws[4:12]  # mem[2 i + m]
+    s2 = ws[12:28]
+    total = 0.0
+    for i in range(N_IN):
+        x[i] = min(max(y[i], lo[i]), hi[i])
+        if consequent == 0:
+            total += x[i]
+        elif consequent == 1:
+            total += abs(x[i])
+    if consequent == 2:
+        total = 1.0
+    for i in range(N_IN):
+        for m in range(2):
+            mem[2 * i + m] = math.exp(-((x[i] - centers[m, i]) ** 2) / sigma[i] ** 2)
+    for r in range(N_RULES):
+        s2[r] = 1.0
+        for i in range(N_IN):
+            s2[r] *= mem[2 * i + rules[r, i]]
+    if normalised:
+        norm = max(s2.sum(), FIRING_FLOOR)
+        for r in range(N_RULES):
+            s2[r] /= norm
+    s40 = 0.0
+    s41 = 0.0
+    for r in range(N_RULES):
+        s3[r] = (1.0 - gamma) * s2[r] + gamma * s3_prev[r]
+        s40 += a[r * N_OUT] * s3[r]
+        s41 += a[r * N_OUT + 1] * s3[r]
+    s40 *= total
+    s41 *= total
+    out[0] = s40 / (1.0 + eta[0] * abs(s40))
+    gain[0] = total / (1.0 + eta[0] * abs(s40)) ** 2
+    out[1] = s41 / (1.0 + eta[1] * abs(s41))
+    gain[1] = total / (1.0 + eta[1] * abs(s41)) ** 2
+
+
+class EKFWork(NamedTuple):
+    """Preallocated temporaries of `ekf_update_split` (one set per rollout)."""
+
+    PG0: np.ndarray  # (32,) P G^T, column 0
+    PG1: np.ndarray  # (32,) column 1
+    T0: np.ndarray  # (32,) PG Mid, column 0
+    T1: np.ndarray  # (32,)
+
+
+@njit(cache=True)
+def ekf_work():
+    return EKFWork(np.zeros(N_W), np.zeros(N_W), np.zeros(N_W), np.zeros(N_W))
+
+
+@njit(cache=True)
+def _opo(ji0, ji1, jj0, jj1, a00, a01, a10, a11):
+    """OPO[i, j] of `ekf_update`: sum over (c, d) of Jm[i, c] A[c, d] Jm[j, d], from +0.0."""
+    s = 0.0
+    s += ji0 * a00 * jj0
+    s += ji0 * a01 * jj1
+    s += ji1 * a10 * jj0
+    s += ji1 * a11 * jj1
+    return s
+
+
+@njit(cache=True)
+def _solve3(L00, L10, L11, L20, L21, L22, b0, b1, b2):
+    """One column of `solve_spd3`'s two substitutions with its factor L (3 x 3)."""
+    x0 = b0 / L00
+    s = b1
+    s -= L10 * x0
+    x1 = s / L11
+    s = b2
+    s -= L20 * x0
+    s -= L21 * x1
+    x2 = s / L22
+    x2 = x2 / L22
+    s = x1
+    s -= L21 * x2
+    x1 = s / L11
+    s = x0
+    s -= L10 * x1
+    s -= L20 * x2
+    x0 = s / L00
+    return x0, x1, x2
+
+
+@njit(cache=True)
+def ekf_update_split(a, P, g0, g1, Jv, e, mask, q, W):
+    """`ekf_update` for the G of one rollout step, given as its two nonzero halves: row 0 of
+    G is ``g0[r]`` at index ``2 r`` and zero at odd ones, row 1 ``g1[r]`` at ``2 r + 1`` and
+    zero at even ones (the consequent weight ``a[2 r + o]`` drives only output ``o``). The
+    products with those exact zeros are left out of the sums; a finite sum that starts at
+    +0.0 is never -0.0, so adding a +-0.0 product leaves it unchanged, and what is left are
+    the same operations in the same order: the same bits as `ekf_update` (P finite; it is
+    tested). P is symmetric to the bit (every update writes one value to both P[i, j] and
+    P[j, i]), so its rows stand for its columns. No heap allocations (``W``: `EKFWork`)."""
+    PG0, PG1, T0, T1 = W
+    # the masked rows (an inactive row's Jacobian and error are zero, as in `ekf_update`)
+    m = 0
+    e0, j00, j01 = 0.0, 0.0, 0.0
+    e1, j10, j11 = 0.0, 0.0, 0.0
+    e2, j20, j21 = 0.0, 0.0, 0.0
+    if mask[0]:
+        m += 1
+        e0, j00, j01 = e[0], Jv[0, 0], Jv[0, 1]
+    if mask[1]:
+        m += 1
+        e1, j10, j11 = e[1], Jv[1, 0], Jv[1, 1]
+    if mask[2]:
+        m += 1
+        e2, j20, j21 = e[2], Jv[2, 0], Jv[2, 1]
+    m = max(m, 1)
+    # PG[i, c] = sum_k P[i, k] G[c, k], over the k where G[c, k] may be nonzero, k ascending
+    for i in range(N_W):
+        PG0[i] = 0.0
+        PG1[i] = 0.0
+    for r in range(N_RULES):
+        Pe = P[2 * r]  # = P[:, 2 r]
+        Po = P[2 * r + 1]
+        ge, go = g0[r], g1[r]
+        for i in range(N_W):
+            PG0[i] += Pe[i] * ge
+            PG1[i] += Po[i] * go
+    a00 = 0.0
+    a01 = 0.0
+    a10 = 0.0
+    a11 = 0.0
+    for r in range(N_RULES):
+        a00 += g0[r] * PG0[2 * r]
+        a01 += g0[r] * PG1[2 * r]
+        a10 += g1[r] * PG0[2 * r + 1]
+        a11 += g1[r] * PG1[2 * r + 1]
+    # the 3 x 3 algebra of `ekf_update` in scalars, each sum in its order from +0.0; the
+    # solve reads H's lower triangle only, so OPO's upper one is not formed
+    o00 = _opo(j00, j01, j00, j01, a00, a01, a10, a11)
+    o10 = _opo(j10, j11, j00, j01, a00, a01, a10, a11)
+    o11 = _opo(j10, j11, j10, j11, a00, a01, a10, a11)
+    o20 = _opo(j20, j21, j00, j01, a00, a01, a10, a11)
+    o21 = _opo(j20, j21, j10, j11, a00, a01, a10, a11)
+    o22 = _opo(j20, j21, j20, j21, a00, a01, a10, a11)
+    trace = o00 + o11 + o22
+    r = 0.5 * ((e0**2 + e1**2 + e2**2) / (64.0 * m) + 3.0 * trace / m)
+    h00 = o00 + (max(r, 1e-12) if mask[0] else 1.0)
+    h11 = o11 + (max(r, 1e-12) if mask[1] else 1.0)
+    h22 = o22 + (max(r, 1e-12) if mask[2] else 1.0)
+    # solve_spd3's Cholesky factor
+    L00 = math.sqrt(max(h00, 1e-300))
+    L10 = o10 / L00
+    s = h11
+    s -= L10 * L10
+    L11 = math.sqrt(max(s, 1e-300))
+    L20 = o20 / L00
+    s = o21
+    s -= L20 * L10
+    L21 = s / L11
+    s = h22
+    s -= L20 * L20
+    s -= L21 * L21
+    L22 = math.sqrt(max(s, 1e-300))
+    x00, x10, x20 = _solve3(L00, L10, L11, L20, L21, L22, e0, e1, e2)  # H^-1 e
+    x01, x11, x21 = _solve3(L00, L10, L11, L20, L21, L22, j00, j10, j20)  # H^-1 Jv[:, 0]
+    x02, x12, x22 = _solve3(L00, L10, L11, L20, L21, L22, j01, j11, j21)  # H^-1 Jv[:, 1]
+    w0 = 0.0  # Jv^T H^-1 e
+    w0 += j00 * x00
+    w0 += j10 * x10
+    w0 += j20 * x20
+    w1 = 0.0
+    w1 += j01 * x00
+    w1 += j11 * x10
+    w1 += j21 * x20
+    m00 = 0.0  # Jv^T H^-1 Jv
+    m00 += j00 * x01
+    m00 += j10 * x11
+    m00 += j20 * x21
+    m01 = 0.0
+    m01 += j00 * x02
+    m01 += j10 * x12
+    m01 += j20 * x22
+    m10 = 0.0
+    m10 += j01 * x01
+    m10 += j11 * x11
+    m10 += j21 * x21
+    m11 = 0.0
+    m11 += j01 * x02
+    m11 += j11 * x12
+    m11 += j21 * x22
+    for i in range(N_W):
+        a[i] -= PG0[i] * w0 + PG1[i] * w1
+    for i in range(N_W):
+        T0[i] = PG0[i] * m00 + PG1[i] * m10
+        T1[i] = PG0[i] * m01 + PG1[i] * m11
+    # P[i, j] = (U[i, j] + U[j, i]) / 2, U = P - T PG^T; U[j, i] from row i (P symmetric)
+    for i in range(N_W):
+        t0, t1, p0, p1 = T0[i], T1[i], PG0[i], PG1[i]
+        Pi = P[i]
+        for j in range(N_W):
+            u = Pi[j] - (t0 * PG0[j] + t1 * PG1[j])  # U[i, j]
+            v = Pi[j] - (T0[j] * p0 + T1[j] * p1)  # U[j, i]
+            Pi[j] = 0.5 * (u + v)
+    for i in range(N_W):
+        P[i, i] += q
