@@ -110,6 +110,24 @@ def bench_row(
     return row
 
 
+def stat_row(
+    name: str, stat: str, ms: dict[str, list], key: str, base_name: str, base: str, goal: str
+) -> dict[str, Any]:
+    """`bench_row` of a statistic ("median" or "p99") of per-solve times [ms]: ``ms[key]``
+    (and ``ms["cpu_" + key]``, the CPU times; ``alone_x`` has ``alone_cpu_x``) against the
+    baseline's ``ms[base]``."""
+
+    def f(x: list) -> float:
+        return float(np.median(x)) if stat == "median" else float(np.percentile(x, 99))
+
+    def cpu(k: str) -> list:
+        return ms[k.replace("alone_", "alone_cpu_")] if k.startswith("alone_") else ms[f"cpu_{k}"]
+
+    value, base_value = f(ms[key]), f(ms[base])
+    return bench_row(name, "ms", value, base_name, base_value, base_value / value, goal=goal,
+                     cpu=f(cpu(key)), base_cpu=f(cpu(base)))  # fmt: skip
+
+
 def run_bench(
     repeats: int = 10,
     seeds: int = 5,
@@ -180,120 +198,54 @@ def run_bench(
     from mjnav.study.peers import acados_status
 
     notes = []
-    sqp_ms, sqp_cpu = n["ms"]["sqp"], n["ms"]["cpu_sqp"]
+    ms = n["ms"]
+    sqp_ms = ms["sqp"]
     rows.append(
-        bench_row(
+        stat_row(
             "  NMPC solve, solver = sqp (the default: exact-Hessian SQP, numba's Riccati QPs), "
             "interleaved (each step's problem solved by the six solvers in turn)",
-            "ms",
-            float(np.median(sqp_ms)),
-            "the NMPC solve above (fatrop)",
-            med["nmpc"],
-            med["nmpc"] / float(np.median(sqp_ms)),
-            goal="nmpc_m14",
-            cpu=float(np.median(sqp_cpu)),
-            base_cpu=cpu["nmpc"],
+            "median", ms, "sqp", "the NMPC solve above (fatrop)", "nmpc", "nmpc_m14",
         )
-    )
-    rows.append(
-        bench_row(
-            "  its p99 (solver = sqp)",
-            "ms",
-            float(np.percentile(sqp_ms, 99)),
-            "fatrop's p99",
-            float(np.percentile(n["ms"]["nmpc"], 99)),
-            float(np.percentile(n["ms"]["nmpc"], 99)) / float(np.percentile(sqp_ms, 99)),
-            goal="nmpc_m14_p99",
-            cpu=float(np.percentile(sqp_cpu, 99)),
-            base_cpu=float(np.percentile(n["ms"]["cpu_nmpc"], 99)),
-        )
-    )
-    alone = n["ms"]["alone_sqp"]
-    if alone:  # the same problems replayed to each solver by itself (no other solver between)
-        a_cpu, f_cpu = n["ms"]["alone_cpu_sqp"], n["ms"]["alone_cpu_nmpc"]
+    )  # fmt: skip
+    rows.append(stat_row("  its p99 (solver = sqp)", "p99", ms, "sqp", "fatrop's p99", "nmpc",
+                         "nmpc_m14_p99"))  # fmt: skip
+    if ms[
+        "alone_sqp"
+    ]:  # the same problems replayed to each solver by itself (no other solver between)
         rows.append(
-            bench_row(
+            stat_row(
                 "  NMPC solve, solver = sqp, alone (the run's problems replayed in order, one "
                 "solver after the other)",
-                "ms",
-                float(np.median(alone)),
-                "fatrop, alone on the same replay",
-                float(np.median(n["ms"]["alone_nmpc"])),
-                float(np.median(n["ms"]["alone_nmpc"])) / float(np.median(alone)),
-                goal="nmpc_m14",
-                cpu=float(np.median(a_cpu)),
-                base_cpu=float(np.median(f_cpu)),
+                "median", ms, "alone_sqp", "fatrop, alone on the same replay", "alone_nmpc",
+                "nmpc_m14",
             )
-        )
-        rows.append(
-            bench_row(
-                "  its p99 (solver = sqp, alone)",
-                "ms",
-                float(np.percentile(alone, 99)),
-                "fatrop's p99, alone",
-                float(np.percentile(n["ms"]["alone_nmpc"], 99)),
-                float(np.percentile(n["ms"]["alone_nmpc"], 99)) / float(np.percentile(alone, 99)),
-                goal="nmpc_m14_p99",
-                cpu=float(np.percentile(a_cpu, 99)),
-                base_cpu=float(np.percentile(f_cpu, 99)),
-            )
-        )
-        if n["ms"]["alone_dompc"]:
-            d_ms, d_cpu = n["ms"]["alone_dompc"], n["ms"]["alone_cpu_dompc"]
-            rows.append(
-                bench_row(
-                    "  NMPC solve, solver = sqp, alone",
-                    "ms",
-                    float(np.median(alone)),
-                    "do-mpc 5 make_step, alone on the same replay",
-                    float(np.median(d_ms)),
-                    float(np.median(d_ms)) / float(np.median(alone)),
-                    goal="nmpc_peer",
-                    cpu=float(np.median(a_cpu)),
-                    base_cpu=float(np.median(d_cpu)),
-                )
-            )
-        du = n["ms"]["alone_du_sqp"]
+        )  # fmt: skip
+        rows.append(stat_row("  its p99 (solver = sqp, alone)", "p99", ms, "alone_sqp",
+                             "fatrop's p99, alone", "alone_nmpc", "nmpc_m14_p99"))  # fmt: skip
+        if ms["alone_dompc"]:
+            rows.append(stat_row("  NMPC solve, solver = sqp, alone", "median", ms, "alone_sqp",
+                                 "do-mpc 5 make_step, alone on the same replay", "alone_dompc",
+                                 "nmpc_peer"))  # fmt: skip
+        du = ms["alone_du_sqp"]
         notes.append(
             "alone: each solver replays the run's problems by itself, warm from its own last "
-            "solve; the interleaved rows solve each step's problem with five solvers in turn, "
+            "solve; the interleaved rows solve each step's problem with six solvers in turn, "
             "each after the others have taken its caches. The replayed SQP's first input "
             f"against the interleaved SQP's: {max(du, default=0.0):.1e} at most over "
             f"{len(du)} solves"
         )
-    du = n["ms"]["du_sqp"]
+    du = ms["du_sqp"]
     notes.append(
         f"solver = sqp: the same first input as fatrop to {max(du):.1e} (median "
         f"{np.median(du):.1e}) over {len(du)} solves; {n['handed_over']} of {len(sqp_ms)} "
         f"handed over to fatrop; {n['failures']['sqp']} failed"
     )
     if n["dompc"]:
-        rows.append(
-            bench_row(
-                "  NMPC solve (the same)",
-                "ms",
-                med["nmpc"],
-                "do-mpc 5 make_step (the same OCP, ipopt)",
-                float(np.median(n["ms"]["dompc"])),
-                float(np.median(n["ms"]["dompc"])) / med["nmpc"],
-                goal="nmpc_peer",
-                cpu=cpu["nmpc"],
-                base_cpu=float(np.median(n["ms"]["cpu_dompc"])),
-            )
-        )
-        rows.append(
-            bench_row(
-                "  NMPC solve, solver = sqp",
-                "ms",
-                float(np.median(sqp_ms)),
-                "do-mpc 5 make_step (the same OCP, ipopt)",
-                float(np.median(n["ms"]["dompc"])),
-                float(np.median(n["ms"]["dompc"])) / float(np.median(sqp_ms)),
-                goal="nmpc_peer",
-                cpu=float(np.median(sqp_cpu)),
-                base_cpu=float(np.median(n["ms"]["cpu_dompc"])),
-            )
-        )
+        peer = "do-mpc 5 make_step (the same OCP, ipopt)"
+        rows.append(stat_row("  NMPC solve (the same)", "median", ms, "nmpc", peer, "dompc",
+                             "nmpc_peer"))  # fmt: skip
+        rows.append(stat_row("  NMPC solve, solver = sqp", "median", ms, "sqp", peer, "dompc",
+                             "nmpc_peer"))  # fmt: skip
         du = n["ms"]["du_dompc"]
         notes.append(
             f"do-mpc: the same first input to {max(du):.1e} (median {np.median(du):.1e}) over "
