@@ -300,14 +300,20 @@ def test_beam_sums_are_the_row_sums_of_the_beam_likelihoods_and_their_logs(seed)
     assert np.array_equal(p_sum, ordered_row_sums(p))
 
 
-@pytest.mark.parametrize("seed", range(10))
-def test_covariance_kernel_is_the_numpy_covariance(seed):
+def _weighted_cloud_pf(seed: int):
+    """A filter holding 1-3000 seeded particles (tight, medium or wide) with random weights."""
     pf, _ = make_pf(seed)
     rng = np.random.default_rng(seed)
     n = int(rng.integers(1, 3000))
     pf.particles = _cloud(rng, n, [0.05, 0.5, 2.0][seed % 3])
     w = rng.random(n)
     pf.weights = w / w.sum()
+    return pf
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_covariance_kernel_is_the_numpy_covariance(seed):
+    pf = _weighted_cloud_pf(seed)
     assert np.array_equal(pf.covariance(), pf.covariance_numpy())
     mu = pf.estimate()
     assert np.array_equal(pf.covariance(mu), pf.covariance_numpy(mu))
@@ -336,10 +342,5 @@ def test_a_filtered_run_is_the_same_with_the_kld_kernel_as_with_numpy(monkeypatc
 
 @pytest.mark.parametrize("seed", range(10))
 def test_estimate_kernel_is_the_numpy_estimate(seed):
-    pf, _ = make_pf(seed)
-    rng = np.random.default_rng(seed)
-    n = int(rng.integers(1, 3000))
-    pf.particles = _cloud(rng, n, [0.05, 0.5, 2.0][seed % 3])
-    w = rng.random(n)
-    pf.weights = w / w.sum()
+    pf = _weighted_cloud_pf(seed)
     assert np.array_equal(pf.estimate(), pf.estimate_numpy())

@@ -431,24 +431,24 @@ class ParticleFilter:
 
     def beam_likelihoods(self, particles: np.ndarray, scan: Scan) -> np.ndarray:
         """(n_particles, n_beams) likelihood-field beam likelihoods [1/m] (PR table 6.3)."""
-        idx = self.subsample(scan)
-        r = np.ascontiguousarray(scan.ranges[idx], dtype=float)
-        a = np.ascontiguousarray(scan.angles[idx], dtype=float)
+        cells = beam_cells(*self._beam_inputs(particles, scan, self.subsample(scan)))
+        return self._prob[cells]
+
+    def _beam_inputs(self, particles: np.ndarray, scan: Scan, idx: np.ndarray) -> tuple:
+        """The arguments `beam_cells` and `beam_sums` share: the particles, the beams ``idx``
+        (ranges, angles), the sensor's offset and the grid's origin, inverse cell and shape."""
         g = self.grid
-        rows, cols = g.shape
-        cells = beam_cells(
+        return (
             np.ascontiguousarray(particles, dtype=float),
-            r,
-            a,
+            np.ascontiguousarray(scan.ranges[idx], dtype=float),
+            np.ascontiguousarray(scan.angles[idx], dtype=float),
             float(scan.offset[0]),
             float(scan.offset[1]),
             g.origin[0],
             g.origin[1],
             self._inv_res,
-            rows,
-            cols,
+            *g.shape,
         )
-        return self._prob[cells]
 
     def subsample(self, scan: Scan) -> np.ndarray:
         """Indices of an even subsample of ``beams`` beams, those with a finite return."""
@@ -471,21 +471,8 @@ class ParticleFilter:
             return self.health
         # sum over beams of log p (the particle's log likelihood) and of p: `beam_sums`, as
         # ordered_row_sums(np.log(p)) and ordered_row_sums(p) of p = beam_likelihoods(...)
-        g = self.grid
-        rows, cols = g.shape
         logw, p_sum = beam_sums(
-            np.ascontiguousarray(self.particles, dtype=float),
-            np.ascontiguousarray(scan.ranges[idx], dtype=float),
-            np.ascontiguousarray(scan.angles[idx], dtype=float),
-            float(scan.offset[0]),
-            float(scan.offset[1]),
-            g.origin[0],
-            g.origin[1],
-            self._inv_res,
-            rows,
-            cols,
-            self._prob,
-            self._log_prob,
+            *self._beam_inputs(self.particles, scan, idx), self._prob, self._log_prob
         )
         w_avg = ordered_dot(self.weights, p_sum) / len(idx)  # [1/m] mean beam
         if self._first or self.w_slow == 0.0:
