@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -152,10 +152,17 @@ class EventLog:
 
 
 def make_plan(
-    nav: Navigator, seen: Perception, t: float, log: EventLog, reason: str
+    nav: Navigator,
+    seen: Perception,
+    t: float,
+    log: EventLog,
+    reason: str,
+    renew_fallback: float = 0.0,
 ) -> Plan | None:
     """Prediction of Algorithm 1: the planner's plan, the fallback's when it fails (logged),
-    None when both fail."""
+    None when both fail. A fallback's plan is renewed ``renew_fallback`` [s] after it starts
+    (``loop.fallback_renew``; 0: never), so that the planner is asked again and the fallback
+    carries the robot only as far as it must."""
     for planner in (nav.planner, nav.fallback):
         if planner is None:
             continue
@@ -168,6 +175,10 @@ def make_plan(
                 "plan_failure", t, planner=planner.name, error=type(exc).__name__, message=str(exc)
             )
             continue
+        if planner is nav.fallback and nav.planner is not None and renew_fallback > 0:
+            renew = t + renew_fallback
+            if plan.renew_at is None or renew < plan.renew_at:
+                plan = replace(plan, renew_at=renew)
         log.event(
             "plan",
             t,
@@ -320,7 +331,7 @@ def run_episode(
             ep.outcome = Outcome.TIMEOUT
             break
         if reason is not None:  # Prediction (eqs. 4-19), A* if the planner fails
-            plan = make_plan(nav, seen, state.t, log, reason)
+            plan = make_plan(nav, seen, state.t, log, reason, loop.fallback_renew)
             if plan is None:
                 failures += 1
                 if failures >= loop.max_plan_failures:

@@ -43,3 +43,28 @@ def test_with_no_fallback_the_planner_alone_fails(capsys, tmp_path):
     kinds = [e["event"] for e in events]
     assert "fallback" not in kinds and kinds.count("plan_failure") == 20  # max_plan_failures
     assert s["aggregate"]["success_rate_own_planner"] == 0.0
+
+
+def _events(out) -> list[dict]:
+    return [json.loads(line) for line in (out / "seed-0" / "events.jsonl").open()]
+
+
+def test_the_fallbacks_plan_is_renewed_so_that_the_planner_is_asked_again(capsys, tmp_path):
+    """loop.fallback_renew: each A* plan is renewed 1.0 s after it starts, and the RFNN is
+    asked (and fails) before every one of them; with 0 the first A* plan carries the run."""
+    assert main([*BASE, "--out", str(tmp_path / "o")]) == 0
+    argv = [*BASE, "--set", "loop.fallback_renew=0", "--out", str(tmp_path / "k")]
+    assert main(argv) == 0
+    capsys.readouterr()
+    events = _events(tmp_path / "o")
+    plans = [e for e in events if e["event"] == "plan"]
+    assert len(plans) >= 10 and {p["planner"] for p in plans} == {"astar"}
+    renewed = [b["t"] - a["t"] for a, b in zip(plans, plans[1:]) if b["reason"] == "renew"]
+    assert len(renewed) >= 5 and all(abs(dt - 1.0) < 1e-6 for dt in renewed)
+    for p in plans:  # the RFNN failed at the same time, just before
+        i = events.index(p)
+        assert events[i - 2]["event"] == "plan_failure" and events[i - 2]["planner"] == "rfnn"
+        assert events[i - 2]["t"] == p["t"]
+    kept = [e for e in _events(tmp_path / "k") if e["event"] == "plan"]
+    assert not any(p["reason"] == "renew" for p in kept)
+    assert len(kept) < len(plans)

@@ -168,3 +168,113 @@ def test_subgoal_keeps_the_routes_inflation_through_a_door():
     assert kept >= 0.335 - 1e-6  # no margin-priced cell: r + margin + half a cell diagonal
     assert kept_los < kept  # the line of sight alone passes nearer the jamb ...
     assert np.hypot(*(far - start)) > np.hypot(*(near - start))  # ... toward a farther point
+
+
+def test_circle_is_not_narrowed_below_the_passage_for_a_robot_drawn_near_a_surface():
+    """A robot 0.18 m from a circle's surface (inside A*'s soft inflation, where a disturbance
+    or the last plan put it), passing it on the way to the target: the line of sight from the
+    pose keeps less than the route ahead does, and the circle is sized on the route (the
+    passage is open: no other surface within a metre), not narrowed toward the robot's own
+    clearance (before: robot radius + twice the margin, 0.35 m, at every renewal)."""
+    from mjnav.planning.route import PATH_STEP, SIGHT_STEP
+
+    shapes = (Shape("circle", 2.0, 0.0, radius=0.5),)
+    scene = _scene(shapes, target=(5.0, 1.2))
+    robot = RobotConfig()
+    astar = AStarPlanner(AStarConfig(), robot, 0.2, 10.0)
+    routed = RoutedPlanner(_rfnn(), astar, RFNNConfig(), robot, 10.0)
+    pose = np.array([1.22, 0.5, 0.3])  # 0.18 m of footprint clearance from the circle
+    assert scene.clearance(pose[:1], pose[1:2])[0] - robot.radius == pytest.approx(0.18, abs=0.01)
+    path, _ = routed.route(pose, scene)
+    pts, s = along(path, PATH_STEP)
+    ahead = pts[(s <= RFNNConfig().lookahead + 1e-9) & (s >= 0.5)]
+    passage = float(np.min(scene.field.distance(ahead[:, 0], ahead[:, 1])))
+    assert passage > robot.radius + 2 * robot.safety_margin + 0.03  # the route keeps more
+    plan = routed.plan(pose, 0.0, scene)
+    circle = plan.info["safety_circle_m"]
+    assert circle >= passage - 0.5 * SIGHT_STEP - 1e-9
+    assert circle > robot.radius + 2 * robot.safety_margin + 0.02
+    clear = scene.clearance(plan.states[1:, 0], plan.states[1:, 1]) - robot.radius
+    assert clear.min() >= robot.safety_margin
+
+
+def test_reference_time_matches_the_speed_rule_integrated():
+    """`reference_time` against a slow, obvious reference: V = min(speed, turn_rate d / 2)
+    stepped at 1 ms until d reaches the end radius, after turning at turn_rate."""
+    from mjnav.planning.route import reference_time
+
+    speed, w, end = 0.6, 1.5, 0.2
+    for way, turn in [(0.5, 0.0), (0.79, 1.0), (3.0, -2.5), (0.15, 0.3)]:
+        d, t, h = way, abs(turn) / w, 1e-4
+        while d > end:
+            d -= h * min(speed, 0.5 * w * d)
+            t += h
+        assert reference_time(way, turn, speed, w, end) == pytest.approx(t, abs=2e-3)
+
+
+class _StubRFNN:
+    """A local planner whose n-th plan takes ``durations[n]`` seconds (None: fails); the real
+    RFNN's plan, held at its end for that long."""
+
+    def __init__(self, real: RFNNPlanner, durations) -> None:
+        self.real, self.durations, self.calls = real, durations, []
+        self.R0, self.speed, self.w_max = real.R0, real.speed, real.w_max
+        self.previous = None
+
+    def plan(self, pose, t, scene, *, R=None):
+        from dataclasses import replace
+
+        from mjnav.planning.rfnn.planner import RFNNPlanFailed
+
+        seconds = self.durations[len(self.calls)]
+        self.calls.append(R)
+        if seconds is None:
+            raise RFNNPlanFailed("no RFNN rollout of 8 reached the target clear: stub")
+        plan = self.real.plan(pose, t, scene, R=R)
+        n = int(round(seconds / 0.2))
+        states = np.repeat(plan.states[-1:], n + 1, axis=0)
+        self.previous = replace(
+            plan, times=t + 0.2 * np.arange(n + 1), states=states, commands=np.zeros((n, 2))
+        )
+        return self.previous
+
+
+def _routed_with(durations):
+    shapes = (Shape("circle", 2.0, 0.0, radius=0.5),)
+    scene = _scene(shapes, target=(5.0, 1.2))
+    robot = RobotConfig()
+    astar = AStarPlanner(AStarConfig(), robot, 0.2, 10.0)
+    local = _StubRFNN(_rfnn(), durations)
+    routed = RoutedPlanner(local, astar, RFNNConfig(), robot, 10.0)
+    return routed, local, scene, np.array([1.22, 0.5, 0.3])
+
+
+def test_a_wandering_plan_is_planned_again_with_the_narrow_circle_and_the_quicker_taken():
+    routed, local, scene, pose = _routed_with([60.0, 2.0])  # the wide circle's wanders
+    plan = routed.plan(pose, 0.0, scene)
+    assert len(local.calls) == 2 and local.calls[1] < local.calls[0]
+    assert plan.info["safety_circle_narrowed"] is True
+    assert plan.info["safety_circle_m"] == pytest.approx(local.calls[1])
+    assert plan.times[-1] == pytest.approx(2.0)
+    assert local.previous.times[-1] == pytest.approx(2.0)  # the warm start is the plan taken
+
+
+def test_a_plan_that_does_not_wander_is_taken_with_its_circle():
+    routed, local, scene, pose = _routed_with([2.0, 1.0])
+    plan = routed.plan(pose, 0.0, scene)
+    assert len(local.calls) == 1 and plan.info["safety_circle_narrowed"] is False
+
+
+def test_when_both_circles_wander_the_rfnn_fails_and_says_why():
+    from mjnav.planning.rfnn.planner import RFNNPlanFailed
+
+    routed, local, scene, pose = _routed_with([60.0, 50.0])
+    with pytest.raises(RFNNPlanFailed, match=r"the RFNN's plan wanders: 50\.0 s to a sub-goal"):
+        routed.plan(pose, 0.0, scene)
+    assert len(local.calls) == 2
+
+
+def test_when_the_wide_circle_fails_the_narrow_one_plans():
+    routed, local, scene, pose = _routed_with([None, 2.0])
+    plan = routed.plan(pose, 0.0, scene)
+    assert len(local.calls) == 2 and plan.info["safety_circle_narrowed"] is True

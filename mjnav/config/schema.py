@@ -701,6 +701,14 @@ class LoopConfig:
         "run measures the planner alone (its failures end the run as plan_failed)",
         choices=("astar", "none"),
     )
+    fallback_renew: float = _f(
+        1.0,
+        "[s] a plan the fallback made when the configured planner failed is renewed this long "
+        "after it starts, so that the configured planner plans again and the fallback carries "
+        "the robot no farther than it must (0: the fallback's plan is kept until it ends or "
+        "Delta, a blocked plan or the tracker asks for a new one)",
+        ge=0,
+    )
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -68,7 +68,9 @@ class PaperPolicy:
             if self.reason is not None:
                 self._log.event("replan", t, reason=self.reason, delta=delta)
         if self.reason is not None:  # Prediction (eqs. 4-19), the fallback if it fails
-            plan = make_plan(self.nav, seen, t, self._log, self.reason)
+            plan = make_plan(
+                self.nav, seen, t, self._log, self.reason, self.cfg.loop.fallback_renew
+            )
             if plan is None:  # never drive blind: hold where it is (the evasive rung)
                 self.control = None
                 u, _ = hold_command(self.nav, seen, t, self._log)

@@ -20,8 +20,13 @@ the way. `RoutedPlanner` gives it a global layer that does not change what it is
    theta_g of eq. 53 are measured to it; the obstacles (static from the field, moving with
    their predicted motion) are as before. In a passage narrower than the RFNN's safety
    circle (robot radius + ``safe_clearance``) the circle is narrowed for this plan to the
-   clearance the straight line to the sub-goal keeps (never below robot radius +
-   ``safety_margin``), so that a passage the route has checked is not a threat.
+   clearance the straight line to the sub-goal keeps, but not below the clearance of the
+   route's tightest point ahead (the passage itself; a robot already near a surface sees less
+   from where it stands) nor below robot radius + ``safety_margin``, so that a passage the
+   route has checked is not a threat. Where no rollout reaches the sub-goal with that circle
+   (in clutter the straight way to it grazes one surface after another), the RFNN plans once
+   more with the circle narrowed further, to no more than twice the margin (the plan's info
+   says ``safety_circle_narrowed``), before the loop's fallback is asked.
 4. **Renewal.** A plan toward a sub-goal carries ``renew_at``: the time it comes within
    ``renew_distance`` of the sub-goal, where the loop asks for the next plan (the RFNN slows
    down as it nears its goal; a pass-through point should not make the robot slow down).
@@ -35,6 +40,7 @@ run's record says so.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import replace
 
@@ -45,11 +51,12 @@ from mjnav.errors import NoValidPath
 from mjnav.maps import DistanceField
 from mjnav.measurement import measure_along
 from mjnav.planning.astar import AStarPlanner
-from mjnav.planning.rfnn.planner import RFNNPlanner
-from mjnav.types import Plan, Scene
+from mjnav.planning.rfnn.planner import RFNNPlanFailed, RFNNPlanner
+from mjnav.types import Plan, Scene, wrap_angle
 
 SIGHT_STEP = 0.05  # [m] spacing of the clearance samples along a line of sight
 PATH_STEP = 0.1  # [m] spacing of the candidate sub-goals along the route
+DETOUR = 1.5  # [-] a plan slower than this times `reference_time` to its sub-goal wanders
 
 
 def segment_clearance(field: DistanceField, a: np.ndarray, b: np.ndarray) -> float:
@@ -147,6 +154,27 @@ def subgoal(
     return pts[i].copy(), c, i == end
 
 
+def _duration(plan: Plan) -> float:
+    return float(plan.times[-1] - plan.times[0])
+
+
+def reference_time(way: float, turn: float, speed: float, turn_rate: float, end: float) -> float:
+    """[s] how long the RFNN's own speed rule takes on a straight way of ``way`` [m] to a
+    goal, after turning ``turn`` [rad] toward it at ``turn_rate``: the reference speed V =
+    min(``speed``, turn_rate d_g / 2) (the planner's slow-down near its goal) until d_g =
+    ``end`` (the terminal radius). Below V = speed, d_g decays exponentially at rate
+    turn_rate / 2."""
+    k = 0.5 * turn_rate
+    knee = speed / k  # [m] where the slow-down begins
+    t = abs(turn) / turn_rate
+    if way > knee:
+        t += (way - knee) / speed
+        way = knee
+    if way > end:
+        t += math.log(way / end) / k
+    return t
+
+
 class RoutedPlanner:
     """The RFNN toward sub-goals on a global route (module doc); the `Planner` verb ``plan``."""
 
@@ -188,18 +216,58 @@ class RoutedPlanner:
             cost_res=self.astar.cfg.resolution,
         )
         # the circle: what the line keeps (sampled every SIGHT_STEP of a 1-Lipschitz field: at
-        # most half a step lower between), but not below twice the margin where the route's
-        # tightest point ahead (past the robot's own half metre) leaves that much (the margin
-        # and as much again for the tracking error), and never below the margin
+        # most half a step lower between), but not below what the route's tightest point ahead
+        # (past the robot's own half metre) keeps, and never below the margin. The line starts
+        # at the robot: one that a disturbance or the last plan has drawn toward a surface sees
+        # less than the route keeps, and a circle sized on the line alone would draw each
+        # renewed plan closer (paper-static, MuJoCo + LIDAR, d1, seed 19: 0.35 m, a plan 0.046 m
+        # from the surface, then a collision)
         pts, s_along = along(path, PATH_STEP)
         ahead = pts[(s_along <= self.cfg.lookahead + 1e-9) & (s_along >= min(0.5, s_along[-1]))]
         passage = float(np.min(scene.field.distance(ahead[:, 0], ahead[:, 1])))
-        floor = max(r + margin, min(r + 2.0 * margin, passage - 0.5 * SIGHT_STEP))
+        floor = max(r + margin, passage - 0.5 * SIGHT_STEP)
         circle = min(self.local.R0, max(kept - 0.5 * SIGHT_STEP, floor))
+        # where no rollout reaches the sub-goal with that circle, or the one that does wanders
+        # (takes longer than DETOUR times the route's way there at the plan's speed: in clutter
+        # the straight way to the sub-goal grazes one surface after another), the RFNN plans
+        # again with its circle narrowed to the route's tightest point but no more than twice
+        # the margin, and the plan that arrives first is taken
+        narrow = min(circle, floor, r + 2.0 * margin)
         target = np.asarray(scene.target, dtype=float)
         if final:
             goal = target
-        plan = self.local.plan(pose, t, replace(scene, target=goal), R=circle)
+        way = float(s_along[np.argmin(np.hypot(*(pts - goal[None]).T))])
+        bearing = math.atan2(goal[1] - pose[1], goal[0] - pose[0])
+        slowest = DETOUR * reference_time(
+            way,
+            float(wrap_angle(bearing - pose[2])),
+            self.local.speed,
+            self.local.w_max,
+            self.cfg.terminal_radius,
+        )
+        toward = replace(scene, target=goal)
+        try:
+            plan = self.local.plan(pose, t, toward, R=circle)
+        except RFNNPlanFailed:
+            if narrow >= circle:
+                raise
+            plan = None
+        wide = circle
+        if narrow < circle and (plan is None or _duration(plan) > slowest):
+            try:
+                other = self.local.plan(pose, t, toward, R=narrow)
+            except RFNNPlanFailed:
+                if plan is None:
+                    raise
+                other = None
+            if other is not None and (plan is None or _duration(other) < _duration(plan)):
+                plan, circle = other, narrow
+            self.local.previous = plan  # the warm start of the next plan: the one taken
+        if _duration(plan) > slowest:
+            raise RFNNPlanFailed(
+                f"the RFNN's plan wanders: {_duration(plan):.1f} s to a sub-goal "
+                f"{way:.2f} m along the route ({DETOUR} x {slowest / DETOUR:.1f} s at most)"
+            )
         renew_at = None
         if not final and plan.steps > 0:
             d = np.hypot(*(plan.states[:, :2] - goal[None]).T)
@@ -221,6 +289,7 @@ class RoutedPlanner:
                 "subgoal_y": float(goal[1]),
                 "subgoal_final": bool(final),
                 "safety_circle_m": float(circle),
+                "safety_circle_narrowed": bool(circle < wide),
                 "predicted_terminal_error_m": float(np.hypot(*(plan.states[-1, :2] - target))),
             },
         )
