@@ -5,6 +5,7 @@ none` it ends as plan_failed."""
 
 from __future__ import annotations
 
+import itertools
 import json
 
 from mjnav.cli import main
@@ -59,7 +60,7 @@ def test_the_fallbacks_plan_is_renewed_so_that_the_planner_is_asked_again(capsys
     events = _events(tmp_path / "o")
     plans = [e for e in events if e["event"] == "plan"]
     assert len(plans) >= 10 and {p["planner"] for p in plans} == {"astar"}
-    renewed = [b["t"] - a["t"] for a, b in zip(plans, plans[1:]) if b["reason"] == "renew"]
+    renewed = [b["t"] - a["t"] for a, b in itertools.pairwise(plans) if b["reason"] == "renew"]
     assert len(renewed) >= 5 and all(abs(dt - 1.0) < 1e-6 for dt in renewed)
     for p in plans:  # the RFNN failed at the same time, just before
         i = events.index(p)

@@ -231,7 +231,7 @@ class _StubRFNN:
         if seconds is None:
             raise RFNNPlanFailed("no RFNN rollout of 8 reached the target clear: stub")
         plan = self.real.plan(pose, t, scene, R=R)
-        n = int(round(seconds / 0.2))
+        n = round(seconds / 0.2)
         states = np.repeat(plan.states[-1:], n + 1, axis=0)
         self.previous = replace(
             plan, times=t + 0.2 * np.arange(n + 1), states=states, commands=np.zeros((n, 2))
