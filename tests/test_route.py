@@ -278,3 +278,22 @@ def test_when_the_wide_circle_fails_the_narrow_one_plans():
     routed, local, scene, pose = _routed_with([None, 2.0])
     plan = routed.plan(pose, 0.0, scene)
     assert len(local.calls) == 2 and plan.info["safety_circle_narrowed"] is True
+
+
+def test_among_moving_obstacles_a_slow_plan_is_taken_as_it_is():
+    """A plan may be slow because it waits for a crossing obstacle to pass: with an obstacle
+    moving at 0.5 m/s in the scene the wide circle's 60 s plan is neither planned again nor
+    refused."""
+    from dataclasses import replace
+
+    routed, local, scene, pose = _routed_with([60.0, 2.0])
+    mover = Shape("circle", 4.0, -2.0, radius=0.3)
+    scene = replace(
+        scene,
+        obstacles=(*scene.obstacles, mover),
+        velocities=np.array([[0.0, 0.0], [0.0, 0.5]]),
+        static=np.array([True, False]),
+    )
+    plan = routed.plan(pose, 0.0, scene)
+    assert len(local.calls) == 1 and plan.times[-1] == pytest.approx(60.0)
+    assert plan.info["safety_circle_narrowed"] is False

@@ -23,10 +23,14 @@ the way. `RoutedPlanner` gives it a global layer that does not change what it is
    clearance the straight line to the sub-goal keeps, but not below the clearance of the
    route's tightest point ahead (the passage itself; a robot already near a surface sees less
    from where it stands) nor below robot radius + ``safety_margin``, so that a passage the
-   route has checked is not a threat. Where no rollout reaches the sub-goal with that circle
-   (in clutter the straight way to it grazes one surface after another), the RFNN plans once
-   more with the circle narrowed further, to no more than twice the margin (the plan's info
-   says ``safety_circle_narrowed``), before the loop's fallback is asked.
+   route has checked is not a threat. Where no rollout reaches the sub-goal with that circle,
+   or the one that does wanders (takes more than `DETOUR` times `reference_time`, what the
+   RFNN's own speed rule needs on the straight way there: in clutter the straight way to the
+   sub-goal grazes one surface after another), the RFNN plans once more with the circle
+   narrowed to no more than twice the margin, and the plan that arrives first is taken (its
+   info says ``safety_circle_narrowed``); if that one wanders too the RFNN has failed
+   (`RFNNPlanFailed`) and the loop's fallback plans. Among moving obstacles a slow plan may be
+   waiting for one to pass: it is taken as it is.
 4. **Renewal.** A plan toward a sub-goal carries ``renew_at``: the time it comes within
    ``renew_distance`` of the sub-goal, where the loop asks for the next plan (the RFNN slows
    down as it nears its goal; a pass-through point should not make the robot slow down).
@@ -57,6 +61,7 @@ from mjnav.types import Plan, Scene, wrap_angle
 SIGHT_STEP = 0.05  # [m] spacing of the clearance samples along a line of sight
 PATH_STEP = 0.1  # [m] spacing of the candidate sub-goals along the route
 DETOUR = 1.5  # [-] a plan slower than this times `reference_time` to its sub-goal wanders
+MOVING_SPEED = 0.05  # [m/s] an obstacle this fast moves (a scan's fit of a still one is slower)
 
 
 def segment_clearance(field: DistanceField, a: np.ndarray, b: np.ndarray) -> float:
@@ -152,6 +157,12 @@ def subgoal(
         pick = (i, in_sight(field, start, pts[i], floor)[1])
     i, c = pick
     return pts[i].copy(), c, i == end
+
+
+def _moving(scene: Scene) -> bool:
+    """Whether an obstacle of the scene moves (faster than `MOVING_SPEED`)."""
+    v = scene.dynamic_velocities()
+    return v is not None and len(v) > 0 and bool(np.max(np.hypot(v[:, 0], v[:, 1])) > MOVING_SPEED)
 
 
 def _duration(plan: Plan) -> float:
@@ -253,7 +264,9 @@ class RoutedPlanner:
                 raise
             plan = None
         wide = circle
-        if narrow < circle and (plan is None or _duration(plan) > slowest):
+        # a slow plan among moving obstacles may be waiting for one to pass: taken as it is
+        wanders = not _moving(scene) and plan is not None and _duration(plan) > slowest
+        if narrow < circle and (plan is None or wanders):
             try:
                 other = self.local.plan(pose, t, toward, R=narrow)
             except RFNNPlanFailed:
@@ -263,7 +276,7 @@ class RoutedPlanner:
             if other is not None and (plan is None or _duration(other) < _duration(plan)):
                 plan, circle = other, narrow
             self.local.previous = plan  # the warm start of the next plan: the one taken
-        if _duration(plan) > slowest:
+        if not _moving(scene) and _duration(plan) > slowest:
             raise RFNNPlanFailed(
                 f"the RFNN's plan wanders: {_duration(plan):.1f} s to a sub-goal "
                 f"{way:.2f} m along the route ({DETOUR} x {slowest / DETOUR:.1f} s at most)"
