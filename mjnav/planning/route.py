@@ -211,6 +211,41 @@ class RoutedPlanner:
         path, cost, _ = self.astar.path(np.asarray(pose, dtype=float), scene)
         return path, cost
 
+    def _plan_within(
+        self,
+        pose: np.ndarray,
+        t: float,
+        toward: Scene,
+        circle: float,
+        narrow: float,
+        slowest: float,
+    ) -> tuple[Plan, float, bool]:
+        """The RFNN's plan toward ``toward.target`` with the safety ``circle``; where no rollout
+        reaches it, or (in a scene where nothing moves: a slow plan among moving obstacles may
+        be waiting for one to pass) the plan takes longer than ``slowest`` [s], planned again
+        with the ``narrow`` circle and the plan that arrives first taken. Returns (plan, its
+        circle, whether that is the narrow one); raises `RFNNPlanFailed` when neither circle
+        gives a plan."""
+        moving = _moving(toward)
+        try:
+            plan = self.local.plan(pose, t, toward, R=circle)
+        except RFNNPlanFailed:
+            if narrow >= circle:
+                raise
+            plan = None
+        narrowed = False
+        if narrow < circle and (plan is None or (not moving and _duration(plan) > slowest)):
+            try:
+                other = self.local.plan(pose, t, toward, R=narrow)
+            except RFNNPlanFailed:
+                if plan is None:
+                    raise
+                other = None
+            if other is not None and (plan is None or _duration(other) < _duration(plan)):
+                plan, circle, narrowed = other, narrow, True
+            self.local.previous = plan  # the warm start of the next plan: the one taken
+        return plan, circle, narrowed
+
     def plan(self, pose: np.ndarray, t: float, scene: Scene) -> Plan:
         tic = time.perf_counter()
         pose = np.asarray(pose, dtype=float)
@@ -238,45 +273,21 @@ class RoutedPlanner:
         passage = float(np.min(scene.field.distance(ahead[:, 0], ahead[:, 1])))
         floor = max(r + margin, passage - 0.5 * SIGHT_STEP)
         circle = min(self.local.R0, max(kept - 0.5 * SIGHT_STEP, floor))
-        # where no rollout reaches the sub-goal with that circle, or the one that does wanders
-        # (takes longer than DETOUR times the route's way there at the plan's speed: in clutter
-        # the straight way to the sub-goal grazes one surface after another), the RFNN plans
-        # again with its circle narrowed to the route's tightest point but no more than twice
-        # the margin, and the plan that arrives first is taken
+        # a second try, should the first plan fail or wander (`_plan_within`)
         narrow = min(circle, floor, r + 2.0 * margin)
         target = np.asarray(scene.target, dtype=float)
         if final:
             goal = target
         way = float(s_along[np.argmin(np.hypot(*(pts - goal[None]).T))])
         bearing = math.atan2(goal[1] - pose[1], goal[0] - pose[0])
+        turn = float(wrap_angle(bearing - pose[2]))
         slowest = DETOUR * reference_time(
-            way,
-            float(wrap_angle(bearing - pose[2])),
-            self.local.speed,
-            self.local.w_max,
-            self.cfg.terminal_radius,
+            way, turn, self.local.speed, self.local.w_max, self.cfg.terminal_radius
         )
-        toward = replace(scene, target=goal)
-        try:
-            plan = self.local.plan(pose, t, toward, R=circle)
-        except RFNNPlanFailed:
-            if narrow >= circle:
-                raise
-            plan = None
-        wide = circle
-        # a slow plan among moving obstacles may be waiting for one to pass: taken as it is
-        wanders = not _moving(scene) and plan is not None and _duration(plan) > slowest
-        if narrow < circle and (plan is None or wanders):
-            try:
-                other = self.local.plan(pose, t, toward, R=narrow)
-            except RFNNPlanFailed:
-                if plan is None:
-                    raise
-                other = None
-            if other is not None and (plan is None or _duration(other) < _duration(plan)):
-                plan, circle = other, narrow
-            self.local.previous = plan  # the warm start of the next plan: the one taken
-        if not _moving(scene) and _duration(plan) > slowest:
+        plan, circle, narrowed = self._plan_within(
+            pose, t, replace(scene, target=goal), circle, narrow, slowest
+        )
+        if not _moving(scene) and _duration(plan) > slowest:  # with either circle
             raise RFNNPlanFailed(
                 f"the RFNN's plan wanders: {_duration(plan):.1f} s to a sub-goal "
                 f"{way:.2f} m along the route ({DETOUR} x {slowest / DETOUR:.1f} s at most)"
@@ -302,7 +313,7 @@ class RoutedPlanner:
                 "subgoal_y": float(goal[1]),
                 "subgoal_final": bool(final),
                 "safety_circle_m": float(circle),
-                "safety_circle_narrowed": bool(circle < wide),
+                "safety_circle_narrowed": narrowed,
                 "predicted_terminal_error_m": float(np.hypot(*(plan.states[-1, :2] - target))),
             },
         )
