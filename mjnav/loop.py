@@ -132,6 +132,7 @@ class Navigator:
     planner: Planner
     tracker: Tracker
     fallback: Planner | None = None
+    fallback_streak: int = 0  # fallback plans in a row (`make_plan`'s back-off)
 
 
 class EventLog:
@@ -162,7 +163,9 @@ def make_plan(
     """Prediction of Algorithm 1: the planner's plan, the fallback's when it fails (logged),
     None when both fail. A fallback's plan is renewed ``renew_fallback`` [s] after it starts
     (``loop.fallback_renew``; 0: never), so that the planner is asked again and the fallback
-    carries the robot only as far as it must."""
+    carries the robot only as far as it must; twice as long after each fallback plan in a row
+    (where the planner keeps failing, asking it every second made the robot switch between
+    the two planners' plans: BARN 55 with the online map, 43 times, then a collision)."""
     for planner in (nav.planner, nav.fallback):
         if planner is None:
             continue
@@ -175,10 +178,14 @@ def make_plan(
                 "plan_failure", t, planner=planner.name, error=type(exc).__name__, message=str(exc)
             )
             continue
-        if planner is nav.fallback and nav.planner is not None and renew_fallback > 0:
-            renew = t + renew_fallback
-            if plan.renew_at is None or renew < plan.renew_at:
-                plan = replace(plan, renew_at=renew)
+        if planner is nav.fallback:
+            if nav.planner is not None and renew_fallback > 0:
+                renew = t + renew_fallback * 2.0**nav.fallback_streak  # back off: no thrash
+                if plan.renew_at is None or renew < plan.renew_at:
+                    plan = replace(plan, renew_at=renew)
+            nav.fallback_streak += 1
+        else:
+            nav.fallback_streak = 0
         log.event(
             "plan",
             t,

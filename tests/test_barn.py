@@ -105,3 +105,26 @@ def test_experiment_barn_writes_its_table(tmp_path):
     assert re.search(r"\| astar-pid \| 1 \| 1\.000 \| 0\.000 \| reached 1 \|", md), md
     assert (out / "barn.png").stat().st_size > 10_000
     assert json.loads((out / "barn.json").read_text())["worlds"] == [1]
+
+
+def test_a_success_within_the_goal_radius_only_while_braking_is_timed_at_its_end(tmp_path):
+    """BARN 237 with the online map ended 0.4915 m from the target: its recorded poses stay
+    outside beta (0.5 m) and it came within it while braking: AT is the run's end, not None
+    (which ended the whole experiment in a TypeError)."""
+    import json
+
+    from mjnav.experiments.barn import success_time
+
+    (tmp_path / "config.json").write_text(
+        json.dumps({"world": {"target": {"position": [5.0, 0.0]}}, "loop": {"beta": 0.5}})
+    )
+    (tmp_path / "steps.jsonl").write_text(
+        "\n".join(
+            json.dumps({"t": 0.1 * k, "pose": [4.4 - 0.5 / (k + 1), 0.0, 0.0]}) for k in range(5)
+        )
+    )
+    run = {"success": True, "sim_time_s": 23.4}
+    assert success_time(run, tmp_path) == 23.4
+    assert success_time({"success": False, "sim_time_s": 9.0}, tmp_path) is None
+    (tmp_path / "steps.jsonl").write_text(json.dumps({"t": 0.7, "pose": [4.6, 0.0, 0.0]}))
+    assert success_time(run, tmp_path) == pytest.approx(0.7)

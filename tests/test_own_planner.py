@@ -8,6 +8,8 @@ from __future__ import annotations
 import itertools
 import json
 
+import pytest
+
 from mjnav.cli import main
 
 NO_EKF = ["--set", "planner.rfnn.p0=1e-12", "--set", "planner.rfnn.q_ekf=0"]
@@ -51,17 +53,19 @@ def _events(out) -> list[dict]:
 
 
 def test_the_fallbacks_plan_is_renewed_so_that_the_planner_is_asked_again(capsys, tmp_path):
-    """loop.fallback_renew: each A* plan is renewed 1.0 s after it starts, and the RFNN is
-    asked (and fails) before every one of them; with 0 the first A* plan carries the run."""
+    """loop.fallback_renew: the first A* plan is renewed 1.0 s after it starts, each next one
+    twice as long after (the RFNN keeps failing: 1, 2, 4, 8 s), and the RFNN is asked (and
+    fails) before every one of them; with 0 the first A* plan carries the run."""
     assert main([*BASE, "--out", str(tmp_path / "o")]) == 0
     argv = [*BASE, "--set", "loop.fallback_renew=0", "--out", str(tmp_path / "k")]
     assert main(argv) == 0
     capsys.readouterr()
     events = _events(tmp_path / "o")
     plans = [e for e in events if e["event"] == "plan"]
-    assert len(plans) >= 10 and {p["planner"] for p in plans} == {"astar"}
+    assert len(plans) >= 4 and {p["planner"] for p in plans} == {"astar"}
     renewed = [b["t"] - a["t"] for a, b in itertools.pairwise(plans) if b["reason"] == "renew"]
-    assert len(renewed) >= 5 and all(abs(dt - 1.0) < 1e-6 for dt in renewed)
+    assert len(renewed) >= 3
+    assert renewed[:3] == pytest.approx([1.0, 2.0, 4.0], abs=1e-6)
     for p in plans:  # the RFNN failed at the same time, just before
         i = events.index(p)
         assert events[i - 2]["event"] == "plan_failure" and events[i - 2]["planner"] == "rfnn"

@@ -111,7 +111,7 @@ def run_barn(
         wall = time.perf_counter() - tic
         runs = []
         for w, run, r in zip(worlds, summary["runs"], sweep.runs(), strict=True):
-            at = arrival_time(out / row / r.key) if run["success"] else None
+            at = success_time(run, out / row / r.key)
             s = score(run["success"], at if at is not None else run["sim_time_s"], optimal[str(w)])
             runs.append({"world": world_number(w), "optimal_length_m": optimal[str(w)],
                          "arrival_time_s": at, "score": s, **run})  # fmt: skip
@@ -121,6 +121,16 @@ def run_barn(
     if plot and result["rows"]:
         figure(result, out / "barn.png")
     return result
+
+
+def success_time(run: dict[str, Any], run_dir: Path) -> float | None:
+    """[s] AT of a successful run (None for a failed one): `arrival_time`, or the run's end
+    when the robot came within the goal radius only while braking after its last recorded
+    step (BARN's clock would stop there or later, so the score is not flattered)."""
+    if not run["success"]:
+        return None
+    at = arrival_time(run_dir)
+    return float(run["sim_time_s"]) if at is None else at
 
 
 def arrival_time(run_dir: Path) -> float | None:
