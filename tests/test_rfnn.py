@@ -362,18 +362,11 @@ def test_field_queries_of_the_kernel_equal_the_numpy_reference_in_clutter(seed):
     """In dense clutter a rollout's one-sided clearance row sits at its bound (d = R), where
     rounding flips it, so whole rollouts part after a few dozen steps in numba and NumPy alike:
     the queries the rollout makes are compared one by one instead, at 1500 points."""
-    from mjnav.config import ObstacleConfig, PathConfig
+    from helpers import with_crossing_circle
+
     from mjnav.planning.rfnn.kernels import geometry as K
 
-    cfg = _barn_like(seed)
-    crossing = ObstacleConfig(
-        shape="circle",
-        radius=0.3,
-        path=PathConfig(waypoints=((-5.0, 8.0), (1.0, 8.0)), speed=0.3),
-    )
-    cfg = dataclasses.replace(
-        cfg, world=dataclasses.replace(cfg.world, obstacles=(*cfg.world.obstacles, crossing))
-    )
+    cfg = with_crossing_circle(_barn_like(seed))
     world = World(cfg.world)
     assert world.n_obstacles > 150 and world.has_moving
     scene = scene_at(world, 0.0, static_field(world, 0.05))

@@ -8,13 +8,13 @@ the same bits, the sign of a zero included.
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 
 import numpy as np
 import pytest
+from helpers import with_crossing_circle
 
-from mjnav.config import ObstacleConfig, PathConfig, RFNNConfig, load_config
+from mjnav.config import RFNNConfig, load_config
 from mjnav.maps import static_field
 from mjnav.planning.rfnn.geometry import SceneGeometry
 from mjnav.planning.rfnn.kernels import geometry as K
@@ -99,15 +99,7 @@ def _scenes():
         cfg = load_config(name)
         world = World(cfg.world)
         out.append((scene_at(world, 0.0, static_field(world, 0.05)), False))
-    cfg = barn_like_field(np.random.default_rng(3))
-    crossing = ObstacleConfig(
-        shape="circle",
-        radius=0.3,
-        path=PathConfig(waypoints=((-5.0, 8.0), (1.0, 8.0)), speed=0.3),
-    )
-    cfg = dataclasses.replace(
-        cfg, world=dataclasses.replace(cfg.world, obstacles=(*cfg.world.obstacles, crossing))
-    )
+    cfg = with_crossing_circle(barn_like_field(np.random.default_rng(3)))
     world = World(cfg.world)
     out.append((scene_at(world, 0.0, static_field(world, 0.05)), True))
     out.append((scene_at(world, 0.0), True))  # every obstacle analytic
