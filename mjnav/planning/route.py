@@ -219,14 +219,14 @@ class RoutedPlanner:
         circle: float,
         narrow: float,
         slowest: float,
+        moving: bool,
     ) -> tuple[Plan, float, bool]:
         """The RFNN's plan toward ``toward.target`` with the safety ``circle``; where no rollout
-        reaches it, or (in a scene where nothing moves: a slow plan among moving obstacles may
+        reaches it, or (unless ``moving``: a slow plan among moving obstacles may
         be waiting for one to pass) the plan takes longer than ``slowest`` [s], planned again
         with the ``narrow`` circle and the plan that arrives first taken. Returns (plan, its
         circle, whether that is the narrow one); raises `RFNNPlanFailed` when neither circle
         gives a plan."""
-        moving = _moving(toward)
         try:
             plan = self.local.plan(pose, t, toward, R=circle)
         except RFNNPlanFailed:
@@ -284,10 +284,11 @@ class RoutedPlanner:
         slowest = DETOUR * reference_time(
             way, turn, self.local.speed, self.local.w_max, self.cfg.terminal_radius
         )
+        moving = _moving(scene)
         plan, circle, narrowed = self._plan_within(
-            pose, t, replace(scene, target=goal), circle, narrow, slowest
+            pose, t, replace(scene, target=goal), circle, narrow, slowest, moving
         )
-        if not _moving(scene) and _duration(plan) > slowest:  # with either circle
+        if not moving and _duration(plan) > slowest:  # with either circle
             raise RFNNPlanFailed(
                 f"the RFNN's plan wanders: {_duration(plan):.1f} s to a sub-goal "
                 f"{way:.2f} m along the route ({DETOUR} x {slowest / DETOUR:.1f} s at most)"
