@@ -17,6 +17,8 @@ from mjnav.sensing.particle_filter import (
     beam_sums,
     effective_sample_size,
     kld_count,
+    move_particles,
+    move_particles_numpy,
     ordered_row_sums,
     systematic_resample,
 )
@@ -344,3 +346,22 @@ def test_a_filtered_run_is_the_same_with_the_kld_kernel_as_with_numpy(monkeypatc
 def test_estimate_kernel_is_the_numpy_estimate(seed):
     pf = _weighted_cloud_pf(seed)
     assert np.array_equal(pf.estimate(), pf.estimate_numpy())
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_motion_kernel_moves_every_particle_as_numpy_does(seed):
+    """`move_particles` against its NumPy reference, to the bit, on seeded clouds with headings
+    near +-pi (where the wrap flips) and odometry steps from zero to a fast turn."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 3000))
+    cloud = _cloud(rng, n, [0.05, 0.5, 2.0][seed % 3])
+    cloud[: n // 4, 2] = np.pi - rng.uniform(0.0, 0.01, n // 4)  # about to wrap
+    noise = rng.standard_normal((n, 3))
+    rot, trans = [(0.0, 0.0), (0.004, 0.013), (-0.05, 0.02), (0.3, -0.01)][seed % 4]
+    s_rot, s_trans = float(rng.uniform(0, 0.05)), float(rng.uniform(0, 0.05))
+    fast, slow = cloud.copy(), cloud.copy()
+    move_particles(fast, noise, rot, trans, s_rot, s_trans)
+    move_particles_numpy(slow, noise, rot, trans, s_rot, s_trans)
+    assert np.array_equal(fast, slow)
+    assert np.array_equal(np.signbit(fast), np.signbit(slow))
+    assert not np.array_equal(fast, cloud) or (s_rot == s_trans == rot == trans == 0.0)

@@ -69,6 +69,7 @@ from typing import Any
 import numpy as np
 
 from mjnav.config import LearningConfig
+from mjnav.control.kernels import window_terms
 from mjnav.types import wrap_angle
 
 N2 = 3  # state dimension [x, y, theta]
@@ -155,6 +156,7 @@ class IterativeLearner:
         self.delta = np.zeros(self.m * self.k)  # Delta_K, position-major
         self.updates = 0
         self._filled = 0  # window positions updated so far
+        self._estimate: np.ndarray | None = None  # `estimate` of this Delta (None: not yet)
         self._poses: list[np.ndarray] = []
         self._inputs: list[np.ndarray] = []
         self._refs: list[np.ndarray] = []
@@ -219,8 +221,6 @@ class IterativeLearner:
         if self.cfg.error != "prediction":
             e, b = self.window_error()
             return e, b, projection(b, n, self.m, self.scale, self.dt)
-        from mjnav.control.kernels import window_terms
-
         mn = self.m * n
         b, g, known = np.empty((N2 * n, mn)), np.empty((mn, N2 * n)), np.empty((n, N2))
         velocity, coef = self.cfg.space == "velocity", self.scale / self.dt**2
@@ -236,12 +236,14 @@ class IterativeLearner:
         head = self.delta[: self.m * n]
         self.delta[: self.m * n] = ilc_update(head, e, g, self.cfg.lambda_f, lam)  # eq. 30
         self._filled = max(self._filled, n)
+        self._estimate = None
         self.updates += 1
         est = self.estimate
         vals = est.tolist()
         if not all(map(math.isfinite, vals)) or max(map(abs, vals)) > self.cfg.estimate_limit:
             self.delta = np.zeros_like(self.delta)
             self._filled = 0
+            self._estimate = None
             return [
                 {
                     "event": "ilc_reset",
@@ -255,10 +257,15 @@ class IterativeLearner:
     # ------------------------------------------------------------------ outputs
     @property
     def estimate(self) -> np.ndarray:
-        """The persistent disturbance: mean of Delta_{K+1} over the window (m,)."""
-        if self._filled == 0:
-            return np.zeros(self.m)
-        return self.delta.reshape(self.k, self.m)[: self._filled].mean(axis=0)
+        """The persistent disturbance: mean of Delta_{K+1} over the window (m,); computed once
+        per update of Delta (by `_iterate`, the only writer of ``delta``), a fresh copy each
+        read."""
+        if self._estimate is None:
+            if self._filled == 0:
+                self._estimate = np.zeros(self.m)
+            else:
+                self._estimate = self.delta.reshape(self.k, self.m)[: self._filled].mean(axis=0)
+        return self._estimate.copy()
 
     def model_disturbance(self) -> np.ndarray:
         """[w_v, w_omega, w_x, w_y, w_theta] for the NMPC model (the unused space is zero)."""

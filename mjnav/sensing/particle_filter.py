@@ -152,6 +152,32 @@ def _wrap1(x: float) -> float:
 
 
 @njit(cache=True)
+def move_particles(p, noise, rot, trans, s_rot, s_trans):
+    """`move_particles_numpy` particle by particle, in place: the same operations in the same
+    order (libm's cos and sin, as NumPy's on this build; `_wrap1` as NumPy's `wrap`)."""
+    for k in range(p.shape[0]):
+        r1 = rot + s_rot * noise[k, 0]
+        tr = trans + s_trans * noise[k, 1]
+        r2 = rot + s_rot * noise[k, 2]
+        heading = p[k, 2] + r1
+        p[k, 0] += tr * np.cos(heading)
+        p[k, 1] += tr * np.sin(heading)
+        p[k, 2] = _wrap1(heading + r2)
+
+
+def move_particles_numpy(p, noise, rot, trans, s_rot, s_trans) -> None:
+    """The odometry motion model's step of every particle (PR table 5.6, rot1 = rot2 = rot),
+    in place; ``noise`` (n, 3) standard normal draws. The reference of `move_particles`."""
+    r1 = rot + s_rot * noise[:, 0]
+    tr = trans + s_trans * noise[:, 1]
+    r2 = rot + s_rot * noise[:, 2]
+    heading = p[:, 2] + r1
+    p[:, 0] += tr * np.cos(heading)
+    p[:, 1] += tr * np.sin(heading)
+    p[:, 2] = wrap(heading + r2)
+
+
+@njit(cache=True)
 def _covariance(p: np.ndarray, w: np.ndarray, mu: np.ndarray) -> np.ndarray:
     """`ParticleFilter.covariance` about ``mu``: d = p - mu (heading wrapped), the sums of
     (w d_i) d_j over particles in index order, as its NumPy form takes them."""
@@ -271,6 +297,7 @@ def warm_up() -> None:
     _kld_kernel(w, p, 0.5, np.arange(2), 0.5, 0.5, np.ones(3), 1)
     _systematic_draws(w, 2, 0.5)
     _covariance(p, w, np.zeros(3))
+    move_particles(p, p, 0.0, 0.0, 0.0, 0.0)
     _estimate_sums(w, p, w, w)
     ordered_dot(w, w)
     ordered_sum(w)
@@ -417,14 +444,11 @@ class ParticleFilter:
         s_rot = np.sqrt(a1 * rot * rot + a2 * trans * trans)
         s_trans = np.sqrt(a3 * trans * trans + a4 * 2 * rot * rot)
         noise = self.rng.standard_normal((n, 3))
-        r1 = rot + s_rot * noise[:, 0]
-        tr = trans + s_trans * noise[:, 1]
-        r2 = rot + s_rot * noise[:, 2]
         p = self.particles
-        heading = p[:, 2] + r1
-        p[:, 0] += tr * np.cos(heading)
-        p[:, 1] += tr * np.sin(heading)
-        p[:, 2] = wrap(heading + r2)
+        if p.dtype == np.float64 and p.flags.c_contiguous:
+            move_particles(p, noise, float(rot), float(trans), float(s_rot), float(s_trans))
+        else:
+            move_particles_numpy(p, noise, rot, trans, s_rot, s_trans)
         self._since += (abs(ds), abs(dtheta))
 
     # ------------------------------------------------------------------ measurement
