@@ -297,3 +297,47 @@ def test_among_moving_obstacles_a_slow_plan_is_taken_as_it_is():
     plan = routed.plan(pose, 0.0, scene)
     assert len(local.calls) == 1 and plan.times[-1] == pytest.approx(60.0)
     assert plan.info["safety_circle_narrowed"] is False
+
+
+def _clutter(rng: np.random.Generator, n: int) -> tuple[Shape, ...]:
+    """``n`` seeded circles and boxes in the arena."""
+    out = []
+    for _ in range(n):
+        cx, cy = rng.uniform([0.5, -2.5], [7.0, 2.5])
+        if rng.random() < 0.6:
+            out.append(Shape("circle", cx, cy, radius=float(rng.uniform(0.1, 0.4))))
+        else:
+            hx, hy, yaw = rng.uniform([0.1, 0.1, -1.0], [0.5, 0.5, 1.0])
+            out.append(Shape("box", cx, cy, hx=float(hx), hy=float(hy), yaw=float(yaw)))
+    return tuple(out)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_subgoal_kernel_is_the_numpy_search_to_the_bit(seed):
+    """`subgoal`'s compiled candidate loop against `subgoal_reference` on A* routes through
+    seeded clutter (circles and boxes), from starts near and far from surfaces, with and
+    without the cost grid, at two floors: the same point, clearance (and its sign) and end
+    flag."""
+    from mjnav.errors import NoValidPath
+    from mjnav.planning.route import subgoal_reference
+
+    rng = np.random.default_rng(seed)
+    scene = _scene(_clutter(rng, 12), target=(7.5, float(rng.uniform(-2, 2))))
+    astar = AStarPlanner(AStarConfig(), RobotConfig(), 0.1, 5.0)
+    cases = 0
+    for _ in range(16):
+        pose = np.array([*rng.uniform([-0.8, -2.8], [5.0, 2.8]), 0.0])
+        if scene.field.distance(pose[:1], pose[1:2])[0] < 0.32:
+            continue
+        try:
+            path, cost, _ = astar.path(pose, scene)
+        except NoValidPath:
+            continue
+        for grid in (cost, None):
+            for floor, reach in ((0.30, 3.0), (0.45, 3.0), (0.30, 9.0)):
+                args = (path, scene.field, reach, floor, 0.5, grid, AStarConfig().resolution)
+                (p, c, end), (q, d, end_ref) = subgoal(*args), subgoal_reference(*args)
+                assert np.array_equal(p, q) and c == d and end == end_ref
+                assert np.signbit(c) == np.signbit(d)
+                cases += 1
+    assert cases >= 16

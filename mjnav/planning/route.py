@@ -56,6 +56,8 @@ from mjnav.maps import DistanceField
 from mjnav.measurement import measure_along
 from mjnav.planning.astar import AStarPlanner
 from mjnav.planning.rfnn.planner import RFNNPlanFailed, RFNNPlanner
+from mjnav.planning.route_kernels import scan_candidates
+from mjnav.planning.route_kernels import warm_up as _warm_up_kernels
 from mjnav.types import Plan, Scene, wrap_angle
 
 SIGHT_STEP = 0.05  # [m] spacing of the clearance samples along a line of sight
@@ -123,7 +125,50 @@ def subgoal(
     if no point passes, the farthest `in_sight` at clearance ``floor``; if none is either, the
     first point ``nearest`` [m] along. No sub-goal is nearer than ``nearest`` along the path
     except the route's end. Returns (point, the least clearance along its segment, whether it
-    is the route's end)."""
+    is the route's end).
+
+    The candidates are tried in one compiled loop (`route_kernels.scan_candidates`); a field
+    that is not a float64 `DistanceField` takes `subgoal_reference`, to which it is equal."""
+    arrays = field._kernel_arrays() if type(field) is DistanceField else None
+    if arrays is None or arrays.values.dtype != np.float64:
+        return subgoal_reference(path, field, lookahead, floor, nearest, cost, cost_res)
+    pts, s = along(path, PATH_STEP)
+    start = pts[0]
+    end = len(pts) - 1
+    inside = np.flatnonzero((s <= lookahead + 1e-9) & ((s >= nearest) | (np.arange(len(s)) == end)))
+    origin = (field.bounds[0], field.bounds[2])
+    res = field.res if cost_res is None else cost_res
+    use_cost = cost is not None
+    if use_cost:
+        grid = np.ascontiguousarray(cost, dtype=float)
+        limit = np.maximum.accumulate(cost_at(grid, origin, res, pts))
+    else:
+        grid, limit = np.zeros((1, 1)), np.zeros(len(pts))
+    best, best_c, fallback, fallback_c = scan_candidates(
+        arrays, np.ascontiguousarray(pts), np.ascontiguousarray(inside[::-1], dtype=np.int64),
+        float(start[0]), float(start[1]), use_cost, grid, float(origin[0]), float(origin[1]),
+        float(res), np.ascontiguousarray(limit, dtype=float), float(floor), SIGHT_STEP,
+    )  # fmt: skip
+    if best >= 0:
+        i, c = best, best_c
+    elif fallback >= 0:
+        i, c = fallback, fallback_c
+    else:
+        i = min(int(np.searchsorted(s, nearest)), end)
+        c = in_sight(field, start, pts[i], floor)[1]
+    return pts[i].copy(), float(c), i == end
+
+
+def subgoal_reference(
+    path: np.ndarray,
+    field: DistanceField,
+    lookahead: float,
+    floor: float,
+    nearest: float = 0.5,
+    cost: np.ndarray | None = None,
+    cost_res: float | None = None,
+) -> tuple[np.ndarray, float, bool]:
+    """`subgoal` in NumPy, candidate by candidate (the reference of its kernel)."""
     pts, s = along(path, PATH_STEP)
     start = pts[0]
     end = len(pts) - 1
@@ -201,6 +246,7 @@ class RoutedPlanner:
     ) -> None:
         self.local, self.astar = local, astar
         self.cfg, self.robot, self.max_range = cfg, robot, max_range
+        _warm_up_kernels()  # compiled (or loaded from numba's cache) before the first plan
 
     def route(self, pose: np.ndarray, scene: Scene) -> tuple[np.ndarray, np.ndarray]:
         """[m] (k, 2) the route from the pose to the target, and the A* cost grid it was
