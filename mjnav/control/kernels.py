@@ -336,3 +336,31 @@ def slack_sums(controls, col, linear):
             terms[k] = s * s + linear * s
         out[c] = pairwise_sum(terms, 0, n)
     return out[0], out[1]
+
+
+def warm_up() -> None:
+    """Load every kernel of the tracker's step (numba caches them on disk) on the argument
+    types the tracker passes, once per process, when the tracker is built rather than inside
+    a run's first steps (about 30 ms of loading that the run's clock would count)."""
+    if slack_sums.signatures:
+        return
+    from mjnav.maps.field import DistanceField
+    from mjnav.world import Shape
+
+    one = np.zeros(1)
+    wrap(0.0)
+    all_finite(one)
+    violation(one, one, one, one, one, one)
+    slack_sums(np.zeros((2, 4)), 2, 0.01)
+    horizon_reference(np.arange(2.0), np.zeros((2, 3)), np.zeros((1, 2)), 0.0, 0.1,
+                      np.zeros((2, 3)), np.zeros((1, 2)))  # fmt: skip
+    shifted_trajectories(np.zeros((2, 3)), np.zeros((1, 2)), 0.0, np.zeros((2, 3)),
+                         np.zeros((1, 2)))  # fmt: skip
+    pack_guess(np.zeros(3), np.zeros(2), np.zeros((2, 3)), np.zeros((1, 2)), 5, 4, np.zeros(14))
+    window_terms(np.zeros((2, 3)), np.zeros((1, 2)), 1, 0.1, True, 1.0, np.zeros((3, 2)),
+                 np.zeros((2, 3)), np.zeros((1, 3)))  # fmt: skip
+    field = DistanceField.from_shapes(
+        (0.0, 2.0, 0.0, 2.0), [Shape("circle", 1.0, 1.0, radius=0.2)], 0.5
+    )
+    half_planes(field._kernel_arrays(), field._shape_arrays(), one, one, np.zeros(3), 0.1,
+                np.zeros((1, 3)))  # fmt: skip

@@ -121,6 +121,7 @@ class NMPCTracker:
         self.period = control_period
         self.dt = cfg.dt if cfg.dt > 0 else control_period
         self.problem = NMPCProblem(cfg, robot, self.dt)
+        kernels.warm_up()  # loaded from numba's cache now, not in the run's first steps
         # the learner sees one transition per control period, whatever the NMPC step
         self.learner = IterativeLearner(learning, control_period) if learning.enabled else None
         self.obstacles = obstacles if cfg.obstacles > 0 else None
