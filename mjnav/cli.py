@@ -104,6 +104,12 @@ def _parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("bench", help="time every component against its baseline (M8)")
     b.add_argument("--json", action="store_true", help="print JSON instead of the table")
+    b.add_argument(
+        "--table",
+        type=Path,
+        metavar="JSON",
+        help="print the table of a saved `mjnav bench --json` output (nothing is run)",
+    )
     b.add_argument("--repeats", type=int, default=10, help="plans per planner (default 10)")
     b.add_argument("--seeds", type=int, default=5, help="loop runs per plant (default 5)")
 

@@ -78,3 +78,34 @@ def test_format_bench_prints_every_row_with_its_goal():
     assert text.count("MISSED") == 1
     assert "| LIDAR | 0.100 ms | - | mj_ray loop | 0.500 ms | - | 5.0x |  | - |" in text
     assert "load average 1.00 0.50 0.25" in text and "took 12 s" in text
+
+
+def test_bench_table_prints_a_saved_json_and_names_a_bad_file(tmp_path, capsys):
+    """`mjnav bench --table FILE`: the table of a saved ``--json`` output, nothing run; a file
+    that is not one, or is missing, is one line on stderr and exit 2."""
+    import json
+
+    from mjnav.cli import main
+
+    result = {
+        "machine": {"cpu": "X", "cores": 2, "load_average": [0.5, 0.5, 0.5], "python": "3"},
+        "repeats": {"plans": 5},
+        "seconds": 4.0,
+        "notes": ["a note"],
+        "rows": [bench_row("RFNN plan, x", "ms", 4.0, "A*", 2.0, 0.5, goal="plan_m14")],
+    }
+    saved = tmp_path / "bench.json"
+    saved.write_text(json.dumps(result))
+    assert main(["bench", "--table", str(saved)]) == 0
+    out = capsys.readouterr().out
+    assert "| RFNN plan, x | 4.000 ms | - | A* | 2.000 ms | - | 0.5x |  | <= 5 ms (M14: the" in out
+    assert "- a note" in out and "took 4 s" in out
+    bad = tmp_path / "other.json"
+    bad.write_text(json.dumps({"rows": []}))
+    assert main(["bench", "--table", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert (
+        err == f"mjnav bench: {bad}: not the output of `mjnav bench --json` (no field 'machine')\n"
+    )
+    assert main(["bench", "--table", str(tmp_path / "none.json")]) == 2
+    assert capsys.readouterr().err.endswith("none.json: No such file or directory\n")

@@ -55,6 +55,8 @@ GOALS = {
     "nmpc_m14": ("<=", 0.45, "M14: acados pace, CPU time"),  # on the CPU median
     "nmpc_m14_p99": ("<=", 2.0, "M14, CPU time"),
     "plan": ("<=", 500.0, "planner.rfnn.time_budget, eq. 17"),
+    "plan_m14": ("<=", 5.0, "M14: the three paper scenarios"),
+    "plan_routed_m14": ("<=", 10.0, "M14: a BARN world"),
     "filter": ("<=", 2.0, "a tenth of the 50 Hz control period"),
     "rtf": (">=", 1.0, "real time"),
     "rtf_50hz": (">=", 20.0, "M14: the 50 Hz loop at 20x real time"),
@@ -259,7 +261,7 @@ def run_bench(
     say("planners: RFNN, OPTI, A*")
     from mjnav.planning.opti import OptiPlanner
 
-    for name in ("paper-static", "paper-dynamic"):
+    for name in ("paper-static", "paper-dynamic", "paper-indoor"):
         cfg = load_config(name)
         rf, astar = planners(cfg, 0)
         opti = OptiPlanner(
@@ -270,35 +272,39 @@ def run_bench(
         o = plan_stats(opti, cfg, max(1, repeats // 2))
         a = plan_stats(astar, cfg, repeats)
         paper = PAPER["plan"] if name == "paper-static" else ""
-        rows.append(
-            bench_row(
-                f"RFNN plan, {name}",
-                "ms",
-                1e3 * r["time"],
-                "OPTI",
-                1e3 * o["time"],
-                o["time"] / r["time"],
-                paper,
-                goal="plan",
-                cpu=1e3 * r["cpu"],
-                base_cpu=1e3 * o["cpu"],
+        first = f"RFNN plan, {name}"
+        if o["ok"]:
+            rows.append(
+                bench_row(
+                    first,
+                    "ms",
+                    1e3 * r["time"],
+                    "OPTI",
+                    1e3 * o["time"],
+                    o["time"] / r["time"],
+                    paper,
+                    goal="plan",
+                    cpu=1e3 * r["cpu"],
+                    base_cpu=1e3 * o["cpu"],
+                )
             )
-        )
-        rows.append(
-            bench_row(
-                f"  RFNN plan, {name}",
-                "ms",
-                1e3 * r["time"],
-                "OPTI's NLP alone (its A* warm start's time taken off)",
-                1e3 * (o["time"] - a["time"]),
-                (o["time"] - a["time"]) / r["time"],
-                cpu=1e3 * r["cpu"],
-                base_cpu=1e3 * (o["cpu"] - a["cpu"]),
+            rows.append(
+                bench_row(
+                    f"  {first}",
+                    "ms",
+                    1e3 * r["time"],
+                    "OPTI's NLP alone (its A* warm start's time taken off)",
+                    1e3 * (o["time"] - a["time"]),
+                    (o["time"] - a["time"]) / r["time"],
+                    cpu=1e3 * r["cpu"],
+                    base_cpu=1e3 * (o["cpu"] - a["cpu"]),
+                )
             )
-        )
+        else:  # (paper-indoor: OPTI's NLP is infeasible from the start among the boxes)
+            notes.append(f"OPTI on {name}: no plan ({o['error']}): no OPTI row")
         rows.append(
             bench_row(
-                f"  RFNN plan, {name}",
+                f"  {first}" if o["ok"] else first,
                 "ms",
                 1e3 * r["time"],
                 "A*",
@@ -306,6 +312,7 @@ def run_bench(
                 a["time"] / r["time"],
                 cpu=1e3 * r["cpu"],
                 base_cpu=1e3 * a["cpu"],
+                goal="plan_m14",
             )
         )
 
@@ -363,7 +370,7 @@ def run_bench(
                 "A*",
                 a["ms"],
                 a["ms"] / ms,
-                goal="plan_barn",
+                goal="plan_barn" if planner is rf else "plan_routed_m14",
                 cpu=1e3 * st["cpu"],
                 base_cpu=a["cpu_ms"],
             )
@@ -605,13 +612,36 @@ def format_bench(result: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def print_table(path: Any) -> int:
+    """Print `format_bench` of the JSON that ``mjnav bench --json`` wrote to ``path`` (the
+    README's table is made so); a file that is not one says so (exit 2)."""
+    import json
+    import sys
+
+    try:
+        result = json.loads(open(path, encoding="utf-8").read())  # noqa: SIM115
+        text = format_bench(result)
+    except OSError as exc:
+        print(f"mjnav bench: {path}: {exc.strerror}", file=sys.stderr)
+        return 2
+    except (ValueError, KeyError, TypeError, IndexError) as exc:
+        what = f"no field {exc}" if isinstance(exc, KeyError) else str(exc).splitlines()[0]
+        print(f"mjnav bench: {path}: not the output of `mjnav bench --json` ({what})",
+              file=sys.stderr)  # fmt: skip
+        return 2
+    print(text, end="")
+    return 0
+
+
 def main(args: Any) -> int:
-    """``mjnav bench [--json]``."""
+    """``mjnav bench [--json]``; ``--table FILE``: the table of a saved ``--json`` output."""
     import json
     import sys
 
     from mjnav.record import to_jsonable
 
+    if getattr(args, "table", None) is not None:
+        return print_table(args.table)
     result = run_bench(
         repeats=args.repeats,
         seeds=args.seeds,
