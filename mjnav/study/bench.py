@@ -617,9 +617,10 @@ def print_table(path: Any) -> int:
     README's table is made so); a file that is not one says so (exit 2)."""
     import json
     import sys
+    from pathlib import Path
 
     try:
-        result = json.loads(open(path, encoding="utf-8").read())  # noqa: SIM115
+        result = json.loads(Path(path).read_text(encoding="utf-8"))
         text = format_bench(result)
     except OSError as exc:
         print(f"mjnav bench: {path}: {exc.strerror}", file=sys.stderr)
