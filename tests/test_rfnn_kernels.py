@@ -1,9 +1,10 @@
 """The RFNN rollout's fast kernel variants equal their references to the bit.
 
 `forward_ws` and `ekf_update_split` (no heap allocations; the EKF on G's two nonzero halves)
-against `forward` and `ekf_update`, and `first_blocking_bounded` (samples skipped where a
-Lipschitz bound keeps an obstacle beyond R) against `first_blocking`. Equality here is exact:
-the same bits, the sign of a zero included.
+against `forward` and `ekf_update`, `firing_ws` then `output_ws` (the forward pass split where
+the weights enter, the firing computed once per rollout step) against `forward`, and
+`first_blocking_bounded` (samples skipped where a Lipschitz bound keeps an obstacle beyond R)
+against `first_blocking`. Equality here is exact: the same bits, the sign of a zero included.
 """
 
 from __future__ import annotations
@@ -22,9 +23,11 @@ from mjnav.planning.rfnn.kernels.network import (
     ekf_update,
     ekf_update_split,
     ekf_work,
+    firing_ws,
     forward,
     forward_ws,
     network_arrays,
+    output_ws,
 )
 from mjnav.planning.rfnn.network import N_W, RFNN
 from mjnav.scenarios.clutter import barn_like_field
@@ -56,6 +59,32 @@ def test_forward_ws_equals_forward(consequent, firing):
         forward_ws(y, a, s3p, net, gamma, *new, ws)
         for r, n in zip(ref, new, strict=True):
             assert _same(r, n)
+
+
+@pytest.mark.parametrize(
+    "consequent, firing",
+    list(itertools.product(("sum", "sum_abs", "constant"), ("normalised", "product"))),
+)
+def test_firing_then_output_equals_forward(consequent, firing):
+    """One firing, then several weight sets through it (as the EKF updates of one step)."""
+    rfnn = RFNN(RFNNConfig(consequent=consequent, firing=firing))
+    net = network_arrays(rfnn)
+    rng = np.random.default_rng(1)
+    ws = np.empty(28)
+    for _ in range(200):
+        y = rng.normal([5.0, 0.0, 3.0, 0.0], [8.0, 2.0, 5.0, 2.0])  # saturates at times
+        s3p = rng.random(16) * rng.choice([0.0, 1.0])
+        gamma = rng.choice([0.0, 0.3, 0.9])
+        s3 = np.full(16, np.nan)
+        total = firing_ws(y, s3p, net, gamma, s3, ws)
+        for _ in range(4):
+            a = rng.normal(0.0, rng.choice([0.1, 1.0, 30.0]), N_W)
+            ref = [np.zeros(16), np.zeros(2), np.zeros(2)]
+            forward(y, a, s3p, net, gamma, *ref)
+            out, gain = np.full(2, np.nan), np.full(2, np.nan)
+            output_ws(a, s3, total, rfnn.eta, out, gain)
+            for r, n in zip(ref, (s3, out, gain), strict=True):
+                assert _same(r, n)
 
 
 @pytest.mark.parametrize("seed", range(4))

@@ -430,16 +430,7 @@ class RFNNPlanner:
             network_arrays(self.net),
             K,
         )
-        n = int(steps.max())
-        return Rollout(
-            np.ascontiguousarray(st[:, : n + 1].transpose(1, 0, 2)),
-            np.ascontiguousarray(cm[:, :n].transpose(1, 0, 2)),
-            np.ascontiguousarray(yy[:, : n + 1].transpose(1, 0, 2)),
-            np.ascontiguousarray(ww[:, : n + 1].transpose(1, 0, 2)),
-            reached,
-            collided,
-            steps,
-        )
+        return Rollout(st, cm, yy, ww, reached, collided, steps)
 
     def _rollout_numpy(self, pose, scene, target, a0, coins, K) -> Rollout:
         """The batched NumPy reference of the rollout (`fast.rollout_one` is tested on it)."""

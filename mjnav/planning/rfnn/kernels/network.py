@@ -183,9 +183,23 @@ def ekf_update(a, P, Gm, Jv, e, mask, q):
 
 @njit(cache=True)
 def forward_ws(y, a, s3_prev, net, gamma, s3, out, gain, ws):
-    """`forward` without heap allocations: ``ws`` (>= 28 floats) holds its temporaries.
-    The same operations in the same order, so the same bits (`tests/test_rfnn.py`)."""
-    centers, sigma, lo, hi, eta, rules, consequent, normalised = net
+    """`forward` without heap allocations: `firing_ws` then `output_ws`; ``ws`` (>= 28
+    floats) holds the temporaries. The same operations in the same order, so the same bits
+    (`tests/test_rfnn_kernels.py`)."""
+    total = firing_ws(y, s3_prev, net, gamma, s3, ws)
+    output_ws(a, s3, total, net.eta, out, gain)
+
+
+@njit(cache=True)
+def firing_ws(y, s3_prev, net, gamma, s3, ws):
+    """The part of `forward_ws` that does not read the weights ``a``: eqs. 6-8 into ``s3``
+    (16); returns eq. 9's factor (the sum of the saturated inputs). Within a rollout step the
+    network's input and recurrent state are fixed, so this is the same for every EKF update
+    of the step and for the step taken: computed once per step, and `output_ws` gives each
+    forward pass from it. The same operations in the same order as `forward_ws`, so
+    ``firing_ws`` then `output_ws` is `forward_ws` to the bit (`tests/test_rfnn_kernels.py`).
+    ``ws``: >= 28 floats of temporaries."""
+    centers, sigma, lo, hi, _, rules, consequent, normalised = net
     x = ws[0:4]
     mem = ws[4:12]  # mem[2 i + m]
     s2 = ws[12:28]
@@ -209,10 +223,18 @@ def forward_ws(y, a, s3_prev, net, gamma, s3, out, gain, ws):
         norm = max(s2.sum(), FIRING_FLOOR)
         for r in range(N_RULES):
             s2[r] /= norm
+    for r in range(N_RULES):
+        s3[r] = (1.0 - gamma) * s2[r] + gamma * s3_prev[r]
+    return total
+
+
+@njit(cache=True, inline="always")
+def output_ws(a, s3, total, eta, out, gain):
+    """The rest of `forward_ws`: eqs. 9-11 for the weights ``a`` from the recurrent layer
+    ``s3`` and eq. 9's factor ``total`` of `firing_ws`; fills ``out`` (2) and ``gain`` (2)."""
     s40 = 0.0
     s41 = 0.0
     for r in range(N_RULES):
-        s3[r] = (1.0 - gamma) * s2[r] + gamma * s3_prev[r]
         s40 += a[r * N_OUT] * s3[r]
         s41 += a[r * N_OUT + 1] * s3[r]
     s40 *= total

@@ -26,7 +26,7 @@ from mjnav.planning.rfnn.kernels.geometry import (
     surface,
     wrap,
 )
-from mjnav.planning.rfnn.kernels.network import ekf_update_split, ekf_work, forward_ws
+from mjnav.planning.rfnn.kernels.network import ekf_update_split, ekf_work, firing_ws, output_ws
 from mjnav.planning.rfnn.network import N_RULES, N_W
 
 
@@ -65,11 +65,19 @@ def rollout_one(
     bounds,
     params,
     net,
-    max_steps,
+    states,
+    commands,
+    ys,
+    weights,
 ):
     """One start's rollout (``G``: `SceneArrays`, ``params``: `RolloutParams`, ``net``:
-    `NetworkArrays`) at its reference ``speed`` [m/s]. Returns (states (K+1,3), commands
-    (K,2), ys (K+1,4), weights (K+1,32), n_steps, reached, collided)."""
+    `NetworkArrays`) at its reference ``speed`` [m/s], into ``states`` (K+1, 3), ``commands``
+    (K, 2), ``ys`` (K+1, 4) and ``weights`` (K+1, 32), whose rows up to the last step it
+    fills (K = max_steps). Returns (n_steps, reached, collided).
+
+    The network's firing (eqs. 6-8, `firing_ws`) depends on the step's input and recurrent
+    state only, not on the weights: it is computed once per step, and each of the step's
+    forward passes (every EKF update's and the step taken) is `output_ws` from it."""
     (dt, W, R, radius, threat_d, term_r, max_range) = (
         params.dt,
         params.w_ref,
@@ -81,11 +89,9 @@ def rollout_one(
     )
     (gamma, p0, q, v_max, w_max) = (params.gamma, params.p0, params.q, params.v_max, params.w_max)
     scale_v, scale_w, updates = params.scale_v, params.scale_w, params.updates
+    eta = net.eta
     tx, ty = target[0], target[1]
-    states = np.zeros((max_steps + 1, 3))
-    commands = np.zeros((max_steps, 2))
-    ys = np.zeros((max_steps + 1, 4))
-    weights = np.zeros((max_steps + 1, N_W))
+    max_steps = commands.shape[0]
     a = a0.copy()
     P = np.zeros((N_W, N_W))
     for i in range(N_W):
@@ -96,9 +102,9 @@ def rollout_one(
     out = np.zeros(2)
     gain = np.zeros(2)
     zero16 = np.zeros(N_RULES)
-    fws = np.empty(28)  # forward_ws's temporaries
+    fws = np.empty(28)  # firing_ws's temporaries
     work = ekf_work()  # ekf_update_split's
-    forward_ws(y, a, zero16, net, 0.0, s3, out, gain, fws)
+    firing_ws(y, zero16, net, 0.0, s3, fws)
     states[0], ys[0], weights[0] = z, y, a
     side, side_of = 0.0, -1
     tau = 0.0
@@ -171,9 +177,10 @@ def rollout_one(
         desired[2] = min(R, do + speed * dt * max(math.cos(tho), 0.0))
         tau1 = tau + dt
         c0, s0 = math.cos(th), math.sin(th)
+        total = firing_ws(yin, s3, net, gamma, s3_new, fws)  # the step's firing, eqs. 6-8
         # ---- EKF training of the weights (updates per step)
         for _ in range(params.first_updates if k == 0 else updates):
-            forward_ws(yin, a, s3, net, gamma, s3_new, out, gain, fws)
+            output_ws(a, s3_new, total, eta, out, gain)
             v0, w0 = scale_v * out[0], scale_w * out[1]
             x1 = px + dt * v0 * c0
             y1 = py + dt * v0 * s0
@@ -217,7 +224,7 @@ def rollout_one(
                 e[i] = (o[i] - desired[i]) if mask[i] else 0.0
             ekf_update_split(a, P, g0, g1, Jv, e, mask, q, work)
         # ---- take the step with the trained network
-        forward_ws(yin, a, s3, net, gamma, s3_new, out, gain, fws)
+        output_ws(a, s3_new, total, eta, out, gain)
         v = min(max(scale_v * out[0], 0.0), v_max)
         w = min(max(scale_w * out[1], -w_max), w_max)
         z[0], z[1], z[2] = px + dt * v * c0, py + dt * v * s0, wrap(th + dt * w)
@@ -232,7 +239,7 @@ def rollout_one(
             break
     if not collided and y[0] <= term_r:
         reached = True
-    return states[: k + 1], commands[:k], ys[: k + 1], weights[: k + 1], k, reached, collided
+    return k, reached, collided
 
 
 @njit(cache=True, parallel=True)
@@ -251,18 +258,21 @@ def rollout_all(
 ):
     """Every start's rollout (start ``s`` at reference speed ``speeds[s]``), the starts
     spread over the cores (``prange``); no start is cut short, so this is exactly the batched
-    NumPy reference. Arrays are padded to max_steps: (S, K+1, 3) states, (S, K, 2) commands,
-    (S, K+1, 4) ys, (S, K+1, 32) weights, then steps (S,), reached (S,), collided (S,)."""
+    NumPy reference. With n the most steps any start took: (n+1, S, 3) states, (n, S, 2)
+    commands, (n+1, S, 4) ys, (n+1, S, 32) weights in the reference's layout (a start that
+    ended earlier holds its last row, its commands 0), then steps (S,), reached (S,),
+    collided (S,). Each start fills its own buffers (no two threads share a cache line);
+    they are copied into that layout once all are done, only as far as n."""
     S = a0.shape[0]
-    states = np.zeros((S, max_steps + 1, 3))
-    commands = np.zeros((S, max_steps, 2))
-    ys = np.zeros((S, max_steps + 1, 4))
-    weights = np.zeros((S, max_steps + 1, N_W))
+    st = np.empty((S, max_steps + 1, 3))
+    cm = np.empty((S, max_steps, 2))
+    yy = np.empty((S, max_steps + 1, 4))
+    ww = np.empty((S, max_steps + 1, N_W))
     steps = np.zeros(S, dtype=np.int64)
     reached = np.zeros(S, dtype=np.bool_)
     collided = np.zeros(S, dtype=np.bool_)
     for s in prange(S):
-        st, cm, yy, ww, k, rr, cc = rollout_one(
+        k, rr, cc = rollout_one(
             pose,
             target,
             a0[s],
@@ -273,17 +283,26 @@ def rollout_all(
             bounds,
             params,
             net,
-            max_steps,
+            st[s],
+            cm[s],
+            yy[s],
+            ww[s],
         )
-        states[s, : k + 1] = st
-        commands[s, :k] = cm
-        ys[s, : k + 1] = yy
-        weights[s, : k + 1] = ww
-        for j in range(k + 1, max_steps + 1):  # hold the last row, as the reference does
-            states[s, j] = st[k]
-            ys[s, j] = yy[k]
-            weights[s, j] = ww[k]
         steps[s], reached[s], collided[s] = k, rr, cc
+    n = steps.max() if S > 0 else 0
+    states = np.empty((n + 1, S, 3))
+    commands = np.zeros((n, S, 2))
+    ys = np.empty((n + 1, S, 4))
+    weights = np.empty((n + 1, S, N_W))
+    for s in range(S):
+        k = steps[s]
+        for j in range(n + 1):
+            i = min(j, k)  # past its last step a start holds its last row, as the reference
+            states[j, s] = st[s, i]
+            ys[j, s] = yy[s, i]
+            weights[j, s] = ww[s, i]
+        for j in range(k):
+            commands[j, s] = cm[s, j]
     return states, commands, ys, weights, steps, reached, collided
 
 
