@@ -2,9 +2,10 @@
 
 `forward_ws` and `ekf_update_split` (no heap allocations; the EKF on G's two nonzero halves)
 against `forward` and `ekf_update`, `firing_ws` then `output_ws` (the forward pass split where
-the weights enter, the firing computed once per rollout step) against `forward`, and
+the weights enter, the firing computed once per rollout step) against `forward`,
 `first_blocking_bounded` (samples skipped where a Lipschitz bound keeps an obstacle beyond R)
-against `first_blocking`. Equality here is exact: the same bits, the sign of a zero included.
+against `first_blocking`, and `wrap` (no modulo where at most one period comes off) against
+`wrap_reference`. Equality here is exact: the same bits, the sign of a zero included.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import itertools
 import numpy as np
 import pytest
 from helpers import with_crossing_circle
+from numba import njit
 
 from mjnav.config import RFNNConfig, load_config
 from mjnav.maps import static_field
@@ -118,6 +120,36 @@ def test_ekf_update_split_equals_ekf_update(seed):
         assert _same(a_ref, a_new), k
         assert _same(P_ref, P_new), k
     assert np.isfinite(P_ref).all()
+
+
+@njit
+def _wrap_both(xs, fast, ref):
+    for i in range(xs.size):
+        fast[i] = K.wrap(xs[i])
+        ref[i] = K.wrap_reference(xs[i])
+
+
+def test_wrap_equals_wrap_reference():
+    """At the edges of its fast ranges (pi - a at -2 pi, 0, 2 pi, 4 pi exactly and a few ulps
+    either side), at multiples of pi/2, zeros of both signs, subnormals, inf, NaN, huge
+    angles and millions of ordinary ones."""
+    xs = [0.0, -0.0, 5e-324, -5e-324, 1e-300, np.inf, -np.inf, np.nan, 1e300, -1e300]
+    for v in [*xs[:6], *(np.pi * np.arange(-8, 9) / 2)]:
+        for direction in (np.inf, -np.inf):
+            x = v
+            for _ in range(6):
+                xs.append(x)
+                x = np.nextafter(x, direction)
+    for edge in (0.0, 2 * np.pi, -2 * np.pi, 4 * np.pi):
+        a = np.pi - edge  # pi - a == edge
+        xs += [a + d * np.spacing(a) for d in range(-5, 6)]
+    rng = np.random.default_rng(0)
+    xs = np.concatenate([xs, rng.uniform(-20.0, 20.0, 10**6), rng.uniform(-1e6, 1e6, 10**4)])
+    fast, ref = np.empty_like(xs), np.empty_like(xs)
+    _wrap_both(xs, fast, ref)
+    nan = np.isnan(ref)
+    assert np.array_equal(np.isnan(fast), nan)
+    assert _same(fast[~nan], ref[~nan])
 
 
 def _scenes():

@@ -80,8 +80,30 @@ def scene_arrays(geo) -> SceneArrays:
 
 
 @njit(cache=True, inline="always")
-def wrap(a):
+def wrap_reference(a):
+    """An angle wrapped into (-pi, pi]: ``pi - ((pi - a) % 2 pi)``, Python's float modulo
+    (numba's is CPython's: fmod, moved onto the divisor's sign, +0 for a zero)."""
     return PI - ((PI - a) % TWO_PI)
+
+
+@njit(cache=True, inline="always")
+def wrap(a):
+    """`wrap_reference` without the modulo where ``x = pi - a`` lies in [-2 pi, 4 pi) (every
+    angle the rollout wraps: a difference of two angles in (-pi, pi], or one plus a step's
+    turn). There fmod is exact and has at most one period to take off: x itself on [0, 2 pi),
+    x + 2 pi on [-2 pi, 0) (fmod returns x, which the modulo moves onto the divisor's sign by
+    that same rounded sum), x - 2 pi on [2 pi, 4 pi) (fmod's exact x - 2 pi, which the
+    subtraction gives exactly: Sterbenz). A zero comes out +0 either way. Elsewhere (and for
+    NaN) the modulo itself. The same bits (`tests/test_rfnn_kernels.py`), without numba's
+    divmod (fmod, a division, a floor) on the common path."""
+    x = PI - a
+    if 0.0 <= x < TWO_PI:
+        return PI - x
+    if -TWO_PI <= x < 0.0:
+        return PI - (x + TWO_PI)
+    if TWO_PI <= x < 2.0 * TWO_PI:
+        return PI - (x - TWO_PI)
+    return PI - (x % TWO_PI)
 
 
 @njit(cache=True, inline="always")
