@@ -452,6 +452,25 @@ def test_numpy_reference_on_a_scene_without_obstacles():
     assert max(_gap(nb, ref, s).max() for s in range(2)) < 1e-8
 
 
+def test_scene_labels_are_remembered_per_field_and_static_set():
+    """The labels mapped onto the scene's indices are computed once per field and set of
+    static obstacles, and are what the mapping gives for each."""
+    from mjnav.planning.rfnn.geometry import scene_labels
+
+    cfg = load_config("paper-indoor")
+    world = World(cfg.world)
+    field = static_field(world, 0.05)
+    n = len(field.shapes)  # the field's labels name its shapes 0 .. n - 1
+    assert n >= 2
+    for static in (range(n), range(1, n + 1), range(1, n + 1), range(n, 0, -1)):
+        index = np.append(np.asarray(static), -1)
+        labels = scene_labels(field, index)
+        assert np.array_equal(labels, index[field.labels])
+        assert scene_labels(field, index) is labels  # remembered
+    other = static_field(world, 0.1)
+    assert scene_labels(other, index).shape == other.labels.shape
+
+
 # --------------------------------------------------------------------------- 6-7. plans
 
 

@@ -17,11 +17,31 @@ the other obstacles (moving, detected) stay analytic. A query about one given ob
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
 
 from mjnav.types import Scene
+
+# field -> (the scene indices of its static obstacles, as bytes; the labels mapped onto them):
+# a run plans many times on the same static field, and mapping every node's label (tens of
+# thousands) took a third of a plan's Python time. The field is immutable and compared by
+# identity (`DistanceField` is frozen, eq=False); the entry goes with it.
+_SCENE_LABELS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def scene_labels(field, static_index: np.ndarray) -> np.ndarray:
+    """``static_index[field.labels]``: each node's nearest static obstacle as a scene index
+    (the last entry of ``static_index``, -1, for a node without one); the same array again
+    for the same field and static obstacles. Never written to by its users."""
+    key = static_index.tobytes()
+    hit = _SCENE_LABELS.get(field)
+    if hit is not None and hit[0] == key:
+        return hit[1]
+    labels = static_index[field.labels]
+    _SCENE_LABELS[field] = (key, labels)
+    return labels
 
 
 @dataclass(frozen=True)
@@ -61,7 +81,7 @@ class SceneGeometry:
             self.static = np.asarray(scene.static, dtype=bool).reshape(self.n)
             self.dyn = np.flatnonzero(~self.static)
             static_index = np.append(np.flatnonzero(self.static), -1)  # label -1: none
-            self.labels = static_index[self.field.labels]
+            self.labels = scene_labels(self.field, static_index)
 
     def centers(self, tau: float) -> np.ndarray:
         return self.c + min(max(tau, 0.0), self.horizon) * self.v

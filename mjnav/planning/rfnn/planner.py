@@ -526,11 +526,15 @@ class RFNNPlanner:
             raise RFNNPlanFailed(f"no RFNN rollout of {S} reached the target clear: {why}")
         lengths = np.full(S, np.inf)
         ends = np.zeros(S, dtype=int)
+        # every step's length for every start at once (elementwise, the values np.diff and
+        # np.hypot give one start at a time); each start's summed as a fresh contiguous
+        # array of its own steps, as `np.sum` sums that start's alone
+        d = ro.states[1:, :, :2] - ro.states[:-1, :, :2]
+        step_lengths = np.hypot(d[..., 0], d[..., 1])  # (K, S)
         for s in np.flatnonzero(ok):
             n = int(ro.steps[s])
             ends[s] = n
-            seg = np.diff(ro.states[: n + 1, s, :2], axis=0)
-            lengths[s] = float(np.hypot(seg[:, 0], seg[:, 1]).sum())  # eq. 5
+            lengths[s] = float(np.ascontiguousarray(step_lengths[:n, s]).sum())  # eq. 5
         # eq. 5: the shortest; plans within `length_tolerance` of it are equal, and the one
         # that arrives first of those is taken (starts differ in their reference speed)
         tied = np.flatnonzero(lengths <= lengths.min() * (1.0 + cfg.length_tolerance))
