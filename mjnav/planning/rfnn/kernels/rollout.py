@@ -20,7 +20,6 @@ from numba import njit, prange
 from mjnav.planning.rfnn.kernels.geometry import (
     clearance,
     first_blocking_bounded,
-    measure,
     measure_into,
     near_surface,
     surface,
@@ -53,6 +52,39 @@ class RolloutParams(NamedTuple):
     threat_input: bool  # the network's d_o, theta_o: the threatening obstacle's (else nearest)
 
 
+@njit(cache=True, inline="always")
+def _copy(dst, src):
+    """``dst[:] = src`` (1-D) as a loop: a slice assignment needs numba's reference counting,
+    which `rollout_steps` goes without."""
+    for i in range(src.shape[0]):
+        dst[i] = src[i]
+
+
+class RolloutWork(NamedTuple):
+    """One rollout's scratch arrays, allocated by `rollout_one` for `rollout_steps`."""
+
+    a: np.ndarray  # (32,) the weights, trained as the rollout goes
+    P: np.ndarray  # (32, 32) their EKF covariance
+    z: np.ndarray  # (3,) the state
+    y: np.ndarray  # (4,) eq. 53's y at z
+    s3: np.ndarray  # (16,) the recurrent layer
+    s3_new: np.ndarray  # (16,) the step's
+    zero16: np.ndarray  # (16,) zeros (the first firing's recurrent input)
+    out: np.ndarray  # (2,) the network's output
+    gain: np.ndarray  # (2,) and d out / d s4
+    fws: np.ndarray  # (28,) `firing_ws`'s temporaries
+    desired: np.ndarray  # (3,) o_d
+    g0: np.ndarray  # (16,) G's nonzero halves (`ekf_update_split`)
+    g1: np.ndarray  # (16,)
+    e: np.ndarray  # (3,) o - o_d
+    Jv: np.ndarray  # (3, 2) d o / d v
+    o: np.ndarray  # (3,) the observation
+    mask: np.ndarray  # (3,) bool: the rows that enter the update
+    yin: np.ndarray  # (4,) the network's input
+    fb_d: np.ndarray  # (len(G.dyn),) `first_blocking_bounded`'s bounds
+    fb_k: np.ndarray  # (len(G.dyn),) int64
+
+
 @njit(cache=True)
 def rollout_one(
     pose,
@@ -75,6 +107,81 @@ def rollout_one(
     (K, 2), ``ys`` (K+1, 4) and ``weights`` (K+1, 32), whose rows up to the last step it
     fills (K = max_steps). Returns (n_steps, reached, collided).
 
+    It allocates the rollout's scratch (`RolloutWork`, `EKFWork`) and leaves the steps to
+    `rollout_steps`."""
+    m = G.dyn.shape[0]
+    ws = RolloutWork(
+        np.empty(N_W),
+        np.empty((N_W, N_W)),
+        np.empty(3),
+        np.empty(4),
+        np.zeros(N_RULES),
+        np.zeros(N_RULES),
+        np.zeros(N_RULES),
+        np.zeros(2),
+        np.zeros(2),
+        np.empty(28),
+        np.zeros(3),
+        np.zeros(N_RULES),
+        np.zeros(N_RULES),
+        np.zeros(3),
+        np.zeros((3, 2)),
+        np.zeros(3),
+        np.zeros(3, dtype=np.bool_),
+        np.zeros(4),
+        np.zeros(m),
+        np.zeros(m, dtype=np.int64),
+    )
+    return rollout_steps(
+        pose,
+        target,
+        a0,
+        coins,
+        explore,
+        speed,
+        G,
+        bounds,
+        params,
+        net,
+        states,
+        commands,
+        ys,
+        weights,
+        ws,
+        ekf_work(),
+    )
+
+
+@njit(cache=True, _nrt=False)
+def rollout_steps(
+    pose,
+    target,
+    a0,
+    coins,
+    explore,
+    speed,
+    G,
+    bounds,
+    params,
+    net,
+    states,
+    commands,
+    ys,
+    weights,
+    ws,
+    work,
+):
+    """The steps of `rollout_one`, in its scratch ``ws`` (`RolloutWork`) and ``work``
+    (`EKFWork`).
+
+    Compiled without numba's reference counting (``_nrt=False``): it allocates nothing, and
+    every array it touches is its caller's, so no count is needed. With it, each query that
+    takes the scene (`near_surface`, `clearance`, `first_blocking_bounded`, all inlined)
+    counted a reference to each of the scene's arrays on entry and released it on exit,
+    atomically, wherever a loop or a call lay between the two: several times the query's own
+    arithmetic (about 65 ns of `near_surface`'s 85 on paper-static). The arithmetic is the
+    same, so are the results.
+
     The network's firing (eqs. 6-8, `firing_ws`) depends on the step's input and recurrent
     state only, not on the weights: it is computed once per step, and each of the step's
     forward passes (every EKF update's and the step taken) is `output_ws` from it."""
@@ -92,36 +199,23 @@ def rollout_one(
     eta = net.eta
     tx, ty = target[0], target[1]
     max_steps = commands.shape[0]
-    a = a0.copy()
-    P = np.zeros((N_W, N_W))
+    a, P, z, y, s3, s3_new, zero16, out, gain, fws = ws[:10]
+    desired, g0, g1, e, Jv, o, mask, yin, fb_d, fb_k = ws[10:]
+    _copy(a, a0)
     for i in range(N_W):
-        P[i, i] = p0
-    z = pose.copy()
-    y = measure(z, tx, ty, 0.0, max_range, G)
-    s3 = np.zeros(N_RULES)
-    out = np.zeros(2)
-    gain = np.zeros(2)
-    zero16 = np.zeros(N_RULES)
-    fws = np.empty(28)  # firing_ws's temporaries
-    work = ekf_work()  # ekf_update_split's
+        for j in range(N_W):
+            P[i, j] = p0 if i == j else 0.0
+    _copy(z, pose)
+    measure_into(z, tx, ty, 0.0, max_range, G, y)
     firing_ws(y, zero16, net, 0.0, s3, fws)
-    states[0], ys[0], weights[0] = z, y, a
+    _copy(states[0], z)
+    _copy(ys[0], y)
+    _copy(weights[0], a)
     side, side_of = 0.0, -1
     tau = 0.0
     k = 0
     reached, collided = False, False
-    desired = np.zeros(3)
-    s3_new = np.zeros(N_RULES)
-    g0 = np.zeros(N_RULES)  # G's nonzero halves (ekf_update_split)
-    g1 = np.zeros(N_RULES)
-    e = np.zeros(3)
-    Jv = np.zeros((3, 2))
-    o = np.zeros(3)
-    mask = np.zeros(3, dtype=np.bool_)
-    yin = np.zeros(4)
     reach = threat_d + radius + R
-    fb_d = np.zeros(G.dyn.shape[0])  # first_blocking_bounded's bounds
-    fb_k = np.zeros(G.dyn.shape[0], dtype=np.int64)
     while k < max_steps:
         if y[0] <= term_r:
             reached = True
@@ -165,7 +259,7 @@ def rollout_one(
             t_star = side * math.asin(min(max(R / max(da, 1e-9), 0.0), 1.0))
         err = wrap(tha - t_star) if avoid >= 0 else thg
         # the network's input: eq. 53's y, its d_o, theta_o the threatening obstacle's
-        yin[:] = y
+        _copy(yin, y)
         if params.threat_input and avoid >= 0:
             yin[2] = min(max(da, 0.0), max_range)
             yin[3] = tha
@@ -228,12 +322,14 @@ def rollout_one(
         v = min(max(scale_v * out[0], 0.0), v_max)
         w = min(max(scale_w * out[1], -w_max), w_max)
         z[0], z[1], z[2] = px + dt * v * c0, py + dt * v * s0, wrap(th + dt * w)
-        s3[:] = s3_new
+        _copy(s3, s3_new)
         tau = tau1
         commands[k, 0], commands[k, 1] = v, w
         k += 1
         measure_into(z, tx, ty, tau, max_range, G, y)
-        states[k], ys[k], weights[k] = z, y, a
+        _copy(states[k], z)
+        _copy(ys[k], y)
+        _copy(weights[k], a)
         if clearance(z[0], z[1], tau, bounds, G) < radius:
             collided = True
             break
