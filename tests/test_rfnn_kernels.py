@@ -4,12 +4,16 @@
 against `forward` and `ekf_update`, `firing_ws` then `output_ws` (the forward pass split where
 the weights enter, the firing computed once per rollout step) against `forward`,
 `first_blocking_bounded` (samples skipped where a Lipschitz bound keeps an obstacle beyond R)
-against `first_blocking`, and `wrap` (no modulo where at most one period comes off) against
-`wrap_reference`. Equality here is exact: the same bits, the sign of a zero included.
+against `first_blocking`, `wrap` (no modulo where at most one period comes off) against
+`wrap_reference`, and `rollout_steps` (compiled without reference counting) against the same
+function compiled with it, whole rollouts. Equality here is exact: the same bits, the sign of a
+zero included.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import itertools
 
 import numpy as np
@@ -17,7 +21,7 @@ import pytest
 from helpers import with_crossing_circle
 from numba import njit
 
-from mjnav.config import RFNNConfig, load_config
+from mjnav.config import RFNNConfig, RobotConfig, load_config
 from mjnav.maps import static_field
 from mjnav.planning.rfnn.geometry import SceneGeometry
 from mjnav.planning.rfnn.kernels import geometry as K
@@ -152,6 +156,7 @@ def test_wrap_equals_wrap_reference():
     assert _same(fast[~nan], ref[~nan])
 
 
+@functools.cache
 def _scenes():
     """SceneArrays over the cases first_blocking meets: the field with moving circles, boxes
     and moving robots, dense clutter with a swept crossing circle, and no field at all."""
@@ -190,3 +195,60 @@ def test_first_blocking_bounded_equals_first_blocking(which):
         assert ref == new, (px, py, gx, gy, reach, R, tau, exclude)
         hits += ref >= 0
     assert 300 < hits < 2700  # both answers were given often
+
+
+@pytest.fixture(scope="module")
+def counted_rollout_steps():
+    """`rollout_steps` compiled as plain njit: with numba's reference counting."""
+    from mjnav.planning.rfnn.kernels import rollout as RK
+
+    return njit(RK.rollout_steps.py_func)
+
+
+@pytest.mark.parametrize("which", range(4))
+def test_rollout_steps_without_reference_counting_equals_it_with(
+    which, counted_rollout_steps, monkeypatch
+):
+    """Every start of rollouts from several poses (the arguments the planner passes to
+    `rollout_all`, captured): states, commands, ys, weights and the outcome to the bit."""
+    from mjnav.planning.rfnn import RFNNPlanner
+    from mjnav.planning.rfnn.kernels import rollout as RK
+
+    scene, sweep = _scenes()[which]
+    calls = []
+    real = RK.rollout_all
+
+    def spy(*args):
+        calls.append(args)
+        return real(*args)
+
+    monkeypatch.setattr(RK, "rollout_all", spy)
+    planner = RFNNPlanner(
+        RFNNConfig(sweep=sweep, time_budget=60.0), RobotConfig(), 0.2, 10.0,
+        np.random.default_rng(which),
+    )  # fmt: skip
+    geo = SceneGeometry(scene, 3.0, 1.0, sweep)
+    rng = np.random.default_rng(which)
+    b = scene.bounds
+    poses = 0
+    while poses < 3:
+        pose = np.array([rng.uniform(b[0], b[1]), rng.uniform(b[2], b[3]), rng.uniform(-3, 3)])
+        if geo.clearance(pose[None, :2])[0] > 0.5:
+            planner.rollout(pose, dataclasses.replace(scene, t=0.0))
+            poses += 1
+    assert len(calls) >= 3  # (and the warm-up rollout of the first planner made)
+    for pose, target, a0, coins, n_explore, speeds, G, bounds, params, net, n in calls:
+        for s in range(a0.shape[0]):
+            runs = []
+            for steps in (RK.rollout_steps, counted_rollout_steps):
+                out = (np.full((n + 1, 3), np.nan), np.full((n, 2), np.nan),
+                       np.full((n + 1, 4), np.nan), np.full((n + 1, N_W), np.nan))  # fmt: skip
+                res = steps(pose, target, a0[s], np.ascontiguousarray(coins[:, s]),
+                            s >= n_explore, speeds[s], G, bounds, params, net, *out,
+                            RK.rollout_work(len(G.dyn)), ekf_work())  # fmt: skip
+                runs.append((res, out))
+            (res, out), (res_ref, out_ref) = runs
+            assert res == res_ref
+            for x, y in zip(out, out_ref, strict=True):
+                nan = np.isnan(y)
+                assert np.array_equal(np.isnan(x), nan) and _same(x[~nan], y[~nan])

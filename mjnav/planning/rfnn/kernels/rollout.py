@@ -86,31 +86,9 @@ class RolloutWork(NamedTuple):
 
 
 @njit(cache=True)
-def rollout_one(
-    pose,
-    target,
-    a0,
-    coins,
-    explore,
-    speed,
-    G,
-    bounds,
-    params,
-    net,
-    states,
-    commands,
-    ys,
-    weights,
-):
-    """One start's rollout (``G``: `SceneArrays`, ``params``: `RolloutParams`, ``net``:
-    `NetworkArrays`) at its reference ``speed`` [m/s], into ``states`` (K+1, 3), ``commands``
-    (K, 2), ``ys`` (K+1, 4) and ``weights`` (K+1, 32), whose rows up to the last step it
-    fills (K = max_steps). Returns (n_steps, reached, collided).
-
-    It allocates the rollout's scratch (`RolloutWork`, `EKFWork`) and leaves the steps to
-    `rollout_steps`."""
-    m = G.dyn.shape[0]
-    ws = RolloutWork(
+def rollout_work(m):
+    """A `RolloutWork` for a scene of ``m`` obstacles queried one by one (``len(G.dyn)``)."""
+    return RolloutWork(
         np.empty(N_W),
         np.empty((N_W, N_W)),
         np.empty(3),
@@ -132,6 +110,32 @@ def rollout_one(
         np.zeros(m),
         np.zeros(m, dtype=np.int64),
     )
+
+
+@njit(cache=True)
+def rollout_one(
+    pose,
+    target,
+    a0,
+    coins,
+    explore,
+    speed,
+    G,
+    bounds,
+    params,
+    net,
+    states,
+    commands,
+    ys,
+    weights,
+):
+    """One start's rollout (``G``: `SceneArrays`, ``params``: `RolloutParams`, ``net``:
+    `NetworkArrays`) at its reference ``speed`` [m/s], into ``states`` (K+1, 3), ``commands``
+    (K, 2), ``ys`` (K+1, 4) and ``weights`` (K+1, 32), whose rows up to the last step it
+    fills (K = max_steps). Returns (n_steps, reached, collided).
+
+    It allocates the rollout's scratch (`rollout_work`, `ekf_work`) and leaves the steps to
+    `rollout_steps`."""
     return rollout_steps(
         pose,
         target,
@@ -147,7 +151,7 @@ def rollout_one(
         commands,
         ys,
         weights,
-        ws,
+        rollout_work(G.dyn.shape[0]),
         ekf_work(),
     )
 
