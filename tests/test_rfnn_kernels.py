@@ -1,20 +1,27 @@
 """The RFNN rollout's fast kernel variants equal their references to the bit.
 
 `forward_ws` and `ekf_update_split` (no heap allocations; the EKF on G's two nonzero halves)
-against `forward` and `ekf_update`, and `first_blocking_bounded` (samples skipped where a
-Lipschitz bound keeps an obstacle beyond R) against `first_blocking`. Equality here is exact:
-the same bits, the sign of a zero included.
+against `forward` and `ekf_update`, `firing_ws` then `output_ws` (the forward pass split where
+the weights enter, the firing computed once per rollout step) against `forward`,
+`first_blocking_bounded` (samples skipped where a Lipschitz bound keeps an obstacle beyond R)
+against `first_blocking`, `wrap` (no modulo where at most one period comes off) against
+`wrap_reference`, and `rollout_steps` (compiled without reference counting) against the same
+function compiled with it, whole rollouts. Equality here is exact: the same bits, the sign of a
+zero included.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import itertools
 
 import numpy as np
 import pytest
 from helpers import with_crossing_circle
+from numba import njit
 
-from mjnav.config import RFNNConfig, load_config
+from mjnav.config import RFNNConfig, RobotConfig, load_config
 from mjnav.maps import static_field
 from mjnav.planning.rfnn.geometry import SceneGeometry
 from mjnav.planning.rfnn.kernels import geometry as K
@@ -22,9 +29,11 @@ from mjnav.planning.rfnn.kernels.network import (
     ekf_update,
     ekf_update_split,
     ekf_work,
+    firing_ws,
     forward,
     forward_ws,
     network_arrays,
+    output_ws,
 )
 from mjnav.planning.rfnn.network import N_W, RFNN
 from mjnav.scenarios.clutter import barn_like_field
@@ -56,6 +65,32 @@ def test_forward_ws_equals_forward(consequent, firing):
         forward_ws(y, a, s3p, net, gamma, *new, ws)
         for r, n in zip(ref, new, strict=True):
             assert _same(r, n)
+
+
+@pytest.mark.parametrize(
+    "consequent, firing",
+    list(itertools.product(("sum", "sum_abs", "constant"), ("normalised", "product"))),
+)
+def test_firing_then_output_equals_forward(consequent, firing):
+    """One firing, then several weight sets through it (as the EKF updates of one step)."""
+    rfnn = RFNN(RFNNConfig(consequent=consequent, firing=firing))
+    net = network_arrays(rfnn)
+    rng = np.random.default_rng(1)
+    ws = np.empty(28)
+    for _ in range(200):
+        y = rng.normal([5.0, 0.0, 3.0, 0.0], [8.0, 2.0, 5.0, 2.0])  # saturates at times
+        s3p = rng.random(16) * rng.choice([0.0, 1.0])
+        gamma = rng.choice([0.0, 0.3, 0.9])
+        s3 = np.full(16, np.nan)
+        total = firing_ws(y, s3p, net, gamma, s3, ws)
+        for _ in range(4):
+            a = rng.normal(0.0, rng.choice([0.1, 1.0, 30.0]), N_W)
+            ref = [np.zeros(16), np.zeros(2), np.zeros(2)]
+            forward(y, a, s3p, net, gamma, *ref)
+            out, gain = np.full(2, np.nan), np.full(2, np.nan)
+            output_ws(a, s3, total, rfnn.eta, out, gain)
+            for r, n in zip(ref, (s3, out, gain), strict=True):
+                assert _same(r, n)
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -91,6 +126,37 @@ def test_ekf_update_split_equals_ekf_update(seed):
     assert np.isfinite(P_ref).all()
 
 
+@njit
+def _wrap_both(xs, fast, ref):
+    for i in range(xs.size):
+        fast[i] = K.wrap(xs[i])
+        ref[i] = K.wrap_reference(xs[i])
+
+
+def test_wrap_equals_wrap_reference():
+    """At the edges of its fast ranges (pi - a at -2 pi, 0, 2 pi, 4 pi exactly and a few ulps
+    either side), at multiples of pi/2, zeros of both signs, subnormals, inf, NaN, huge
+    angles and millions of ordinary ones."""
+    xs = [0.0, -0.0, 5e-324, -5e-324, 1e-300, np.inf, -np.inf, np.nan, 1e300, -1e300]
+    for v in [*xs[:6], *(np.pi * np.arange(-8, 9) / 2)]:
+        for direction in (np.inf, -np.inf):
+            x = v
+            for _ in range(6):
+                xs.append(x)
+                x = np.nextafter(x, direction)
+    for edge in (0.0, 2 * np.pi, -2 * np.pi, 4 * np.pi):
+        a = np.pi - edge  # pi - a == edge
+        xs += [a + d * np.spacing(a) for d in range(-5, 6)]
+    rng = np.random.default_rng(0)
+    xs = np.concatenate([xs, rng.uniform(-20.0, 20.0, 10**6), rng.uniform(-1e6, 1e6, 10**4)])
+    fast, ref = np.empty_like(xs), np.empty_like(xs)
+    _wrap_both(xs, fast, ref)
+    nan = np.isnan(ref)
+    assert np.array_equal(np.isnan(fast), nan)
+    assert _same(fast[~nan], ref[~nan])
+
+
+@functools.cache
 def _scenes():
     """SceneArrays over the cases first_blocking meets: the field with moving circles, boxes
     and moving robots, dense clutter with a swept crossing circle, and no field at all."""
@@ -129,3 +195,60 @@ def test_first_blocking_bounded_equals_first_blocking(which):
         assert ref == new, (px, py, gx, gy, reach, R, tau, exclude)
         hits += ref >= 0
     assert 300 < hits < 2700  # both answers were given often
+
+
+@pytest.fixture(scope="module")
+def counted_rollout_steps():
+    """`rollout_steps` compiled as plain njit: with numba's reference counting."""
+    from mjnav.planning.rfnn.kernels import rollout as RK
+
+    return njit(RK.rollout_steps.py_func)
+
+
+@pytest.mark.parametrize("which", range(4))
+def test_rollout_steps_without_reference_counting_equals_it_with(
+    which, counted_rollout_steps, monkeypatch
+):
+    """Every start of rollouts from several poses (the arguments the planner passes to
+    `rollout_all`, captured): states, commands, ys, weights and the outcome to the bit."""
+    from mjnav.planning.rfnn import RFNNPlanner
+    from mjnav.planning.rfnn.kernels import rollout as RK
+
+    scene, sweep = _scenes()[which]
+    calls = []
+    real = RK.rollout_all
+
+    def spy(*args):
+        calls.append(args)
+        return real(*args)
+
+    monkeypatch.setattr(RK, "rollout_all", spy)
+    planner = RFNNPlanner(
+        RFNNConfig(sweep=sweep, time_budget=60.0), RobotConfig(), 0.2, 10.0,
+        np.random.default_rng(which),
+    )  # fmt: skip
+    geo = SceneGeometry(scene, 3.0, 1.0, sweep)
+    rng = np.random.default_rng(which)
+    b = scene.bounds
+    poses = 0
+    while poses < 3:
+        pose = np.array([rng.uniform(b[0], b[1]), rng.uniform(b[2], b[3]), rng.uniform(-3, 3)])
+        if geo.clearance(pose[None, :2])[0] > 0.5:
+            planner.rollout(pose, dataclasses.replace(scene, t=0.0))
+            poses += 1
+    assert len(calls) >= 3  # (and the warm-up rollout of the first planner made)
+    for pose, target, a0, coins, n_explore, speeds, G, bounds, params, net, n in calls:
+        for s in range(a0.shape[0]):
+            runs = []
+            for steps in (RK.rollout_steps, counted_rollout_steps):
+                out = (np.full((n + 1, 3), np.nan), np.full((n, 2), np.nan),
+                       np.full((n + 1, 4), np.nan), np.full((n + 1, N_W), np.nan))  # fmt: skip
+                res = steps(pose, target, a0[s], np.ascontiguousarray(coins[:, s]),
+                            s >= n_explore, speeds[s], G, bounds, params, net, *out,
+                            RK.rollout_work(len(G.dyn)), ekf_work())  # fmt: skip
+                runs.append((res, out))
+            (res, out), (res_ref, out_ref) = runs
+            assert res == res_ref
+            for x, y in zip(out, out_ref, strict=True):
+                nan = np.isnan(y)
+                assert np.array_equal(np.isnan(x), nan) and _same(x[~nan], y[~nan])

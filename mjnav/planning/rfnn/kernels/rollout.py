@@ -20,13 +20,12 @@ from numba import njit, prange
 from mjnav.planning.rfnn.kernels.geometry import (
     clearance,
     first_blocking_bounded,
-    measure,
     measure_into,
     near_surface,
     surface,
     wrap,
 )
-from mjnav.planning.rfnn.kernels.network import ekf_update_split, ekf_work, forward_ws
+from mjnav.planning.rfnn.kernels.network import ekf_update_split, ekf_work, firing_ws, output_ws
 from mjnav.planning.rfnn.network import N_RULES, N_W
 
 
@@ -53,6 +52,66 @@ class RolloutParams(NamedTuple):
     threat_input: bool  # the network's d_o, theta_o: the threatening obstacle's (else nearest)
 
 
+@njit(cache=True, inline="always")
+def _copy(dst, src):
+    """``dst[:] = src`` (1-D) as a loop: a slice assignment needs numba's reference counting,
+    which `rollout_steps` goes without."""
+    for i in range(src.shape[0]):
+        dst[i] = src[i]
+
+
+class RolloutWork(NamedTuple):
+    """One rollout's scratch arrays, allocated by `rollout_one` for `rollout_steps`."""
+
+    a: np.ndarray  # (32,) the weights, trained as the rollout goes
+    P: np.ndarray  # (32, 32) their EKF covariance
+    z: np.ndarray  # (3,) the state
+    y: np.ndarray  # (4,) eq. 53's y at z
+    s3: np.ndarray  # (16,) the recurrent layer
+    s3_new: np.ndarray  # (16,) the step's
+    zero16: np.ndarray  # (16,) zeros (the first firing's recurrent input)
+    out: np.ndarray  # (2,) the network's output
+    gain: np.ndarray  # (2,) and d out / d s4
+    fws: np.ndarray  # (28,) `firing_ws`'s temporaries
+    desired: np.ndarray  # (3,) o_d
+    g0: np.ndarray  # (16,) G's nonzero halves (`ekf_update_split`)
+    g1: np.ndarray  # (16,)
+    e: np.ndarray  # (3,) o - o_d
+    Jv: np.ndarray  # (3, 2) d o / d v
+    o: np.ndarray  # (3,) the observation
+    mask: np.ndarray  # (3,) bool: the rows that enter the update
+    yin: np.ndarray  # (4,) the network's input
+    fb_d: np.ndarray  # (len(G.dyn),) `first_blocking_bounded`'s bounds
+    fb_k: np.ndarray  # (len(G.dyn),) int64
+
+
+@njit(cache=True)
+def rollout_work(m):
+    """A `RolloutWork` for a scene of ``m`` obstacles queried one by one (``len(G.dyn)``)."""
+    return RolloutWork(
+        np.empty(N_W),
+        np.empty((N_W, N_W)),
+        np.empty(3),
+        np.empty(4),
+        np.zeros(N_RULES),
+        np.zeros(N_RULES),
+        np.zeros(N_RULES),
+        np.zeros(2),
+        np.zeros(2),
+        np.empty(28),
+        np.zeros(3),
+        np.zeros(N_RULES),
+        np.zeros(N_RULES),
+        np.zeros(3),
+        np.zeros((3, 2)),
+        np.zeros(3),
+        np.zeros(3, dtype=np.bool_),
+        np.zeros(4),
+        np.zeros(m),
+        np.zeros(m, dtype=np.int64),
+    )
+
+
 @njit(cache=True)
 def rollout_one(
     pose,
@@ -65,11 +124,71 @@ def rollout_one(
     bounds,
     params,
     net,
-    max_steps,
+    states,
+    commands,
+    ys,
+    weights,
 ):
     """One start's rollout (``G``: `SceneArrays`, ``params``: `RolloutParams`, ``net``:
-    `NetworkArrays`) at its reference ``speed`` [m/s]. Returns (states (K+1,3), commands
-    (K,2), ys (K+1,4), weights (K+1,32), n_steps, reached, collided)."""
+    `NetworkArrays`) at its reference ``speed`` [m/s], into ``states`` (K+1, 3), ``commands``
+    (K, 2), ``ys`` (K+1, 4) and ``weights`` (K+1, 32), whose rows up to the last step it
+    fills (K = max_steps). Returns (n_steps, reached, collided).
+
+    It allocates the rollout's scratch (`rollout_work`, `ekf_work`) and leaves the steps to
+    `rollout_steps`."""
+    return rollout_steps(
+        pose,
+        target,
+        a0,
+        coins,
+        explore,
+        speed,
+        G,
+        bounds,
+        params,
+        net,
+        states,
+        commands,
+        ys,
+        weights,
+        rollout_work(G.dyn.shape[0]),
+        ekf_work(),
+    )
+
+
+@njit(cache=True, _nrt=False)
+def rollout_steps(
+    pose,
+    target,
+    a0,
+    coins,
+    explore,
+    speed,
+    G,
+    bounds,
+    params,
+    net,
+    states,
+    commands,
+    ys,
+    weights,
+    ws,
+    work,
+):
+    """The steps of `rollout_one`, in its scratch ``ws`` (`RolloutWork`) and ``work``
+    (`EKFWork`).
+
+    Compiled without numba's reference counting (``_nrt=False``): it allocates nothing, and
+    every array it touches is its caller's, so no count is needed. With it, each query that
+    takes the scene (`near_surface`, `clearance`, `first_blocking_bounded`, all inlined)
+    counted a reference to each of the scene's arrays on entry and released it on exit,
+    atomically, wherever a loop or a call lay between the two: several times the query's own
+    arithmetic (about 65 ns of `near_surface`'s 85 on paper-static). The arithmetic is the
+    same, so are the results.
+
+    The network's firing (eqs. 6-8, `firing_ws`) depends on the step's input and recurrent
+    state only, not on the weights: it is computed once per step, and each of the step's
+    forward passes (every EKF update's and the step taken) is `output_ws` from it."""
     (dt, W, R, radius, threat_d, term_r, max_range) = (
         params.dt,
         params.w_ref,
@@ -81,41 +200,26 @@ def rollout_one(
     )
     (gamma, p0, q, v_max, w_max) = (params.gamma, params.p0, params.q, params.v_max, params.w_max)
     scale_v, scale_w, updates = params.scale_v, params.scale_w, params.updates
+    eta = net.eta
     tx, ty = target[0], target[1]
-    states = np.zeros((max_steps + 1, 3))
-    commands = np.zeros((max_steps, 2))
-    ys = np.zeros((max_steps + 1, 4))
-    weights = np.zeros((max_steps + 1, N_W))
-    a = a0.copy()
-    P = np.zeros((N_W, N_W))
+    max_steps = commands.shape[0]
+    a, P, z, y, s3, s3_new, zero16, out, gain, fws = ws[:10]
+    desired, g0, g1, e, Jv, o, mask, yin, fb_d, fb_k = ws[10:]
+    _copy(a, a0)
     for i in range(N_W):
-        P[i, i] = p0
-    z = pose.copy()
-    y = measure(z, tx, ty, 0.0, max_range, G)
-    s3 = np.zeros(N_RULES)
-    out = np.zeros(2)
-    gain = np.zeros(2)
-    zero16 = np.zeros(N_RULES)
-    fws = np.empty(28)  # forward_ws's temporaries
-    work = ekf_work()  # ekf_update_split's
-    forward_ws(y, a, zero16, net, 0.0, s3, out, gain, fws)
-    states[0], ys[0], weights[0] = z, y, a
+        for j in range(N_W):
+            P[i, j] = p0 if i == j else 0.0
+    _copy(z, pose)
+    measure_into(z, tx, ty, 0.0, max_range, G, y)
+    firing_ws(y, zero16, net, 0.0, s3, fws)
+    _copy(states[0], z)
+    _copy(ys[0], y)
+    _copy(weights[0], a)
     side, side_of = 0.0, -1
     tau = 0.0
     k = 0
     reached, collided = False, False
-    desired = np.zeros(3)
-    s3_new = np.zeros(N_RULES)
-    g0 = np.zeros(N_RULES)  # G's nonzero halves (ekf_update_split)
-    g1 = np.zeros(N_RULES)
-    e = np.zeros(3)
-    Jv = np.zeros((3, 2))
-    o = np.zeros(3)
-    mask = np.zeros(3, dtype=np.bool_)
-    yin = np.zeros(4)
     reach = threat_d + radius + R
-    fb_d = np.zeros(G.dyn.shape[0])  # first_blocking_bounded's bounds
-    fb_k = np.zeros(G.dyn.shape[0], dtype=np.int64)
     while k < max_steps:
         if y[0] <= term_r:
             reached = True
@@ -159,7 +263,7 @@ def rollout_one(
             t_star = side * math.asin(min(max(R / max(da, 1e-9), 0.0), 1.0))
         err = wrap(tha - t_star) if avoid >= 0 else thg
         # the network's input: eq. 53's y, its d_o, theta_o the threatening obstacle's
-        yin[:] = y
+        _copy(yin, y)
         if params.threat_input and avoid >= 0:
             yin[2] = min(max(da, 0.0), max_range)
             yin[3] = tha
@@ -171,9 +275,10 @@ def rollout_one(
         desired[2] = min(R, do + speed * dt * max(math.cos(tho), 0.0))
         tau1 = tau + dt
         c0, s0 = math.cos(th), math.sin(th)
+        total = firing_ws(yin, s3, net, gamma, s3_new, fws)  # the step's firing, eqs. 6-8
         # ---- EKF training of the weights (updates per step)
         for _ in range(params.first_updates if k == 0 else updates):
-            forward_ws(yin, a, s3, net, gamma, s3_new, out, gain, fws)
+            output_ws(a, s3_new, total, eta, out, gain)
             v0, w0 = scale_v * out[0], scale_w * out[1]
             x1 = px + dt * v0 * c0
             y1 = py + dt * v0 * s0
@@ -217,22 +322,24 @@ def rollout_one(
                 e[i] = (o[i] - desired[i]) if mask[i] else 0.0
             ekf_update_split(a, P, g0, g1, Jv, e, mask, q, work)
         # ---- take the step with the trained network
-        forward_ws(yin, a, s3, net, gamma, s3_new, out, gain, fws)
+        output_ws(a, s3_new, total, eta, out, gain)
         v = min(max(scale_v * out[0], 0.0), v_max)
         w = min(max(scale_w * out[1], -w_max), w_max)
         z[0], z[1], z[2] = px + dt * v * c0, py + dt * v * s0, wrap(th + dt * w)
-        s3[:] = s3_new
+        _copy(s3, s3_new)
         tau = tau1
         commands[k, 0], commands[k, 1] = v, w
         k += 1
         measure_into(z, tx, ty, tau, max_range, G, y)
-        states[k], ys[k], weights[k] = z, y, a
+        _copy(states[k], z)
+        _copy(ys[k], y)
+        _copy(weights[k], a)
         if clearance(z[0], z[1], tau, bounds, G) < radius:
             collided = True
             break
     if not collided and y[0] <= term_r:
         reached = True
-    return states[: k + 1], commands[:k], ys[: k + 1], weights[: k + 1], k, reached, collided
+    return k, reached, collided
 
 
 @njit(cache=True, parallel=True)
@@ -251,18 +358,21 @@ def rollout_all(
 ):
     """Every start's rollout (start ``s`` at reference speed ``speeds[s]``), the starts
     spread over the cores (``prange``); no start is cut short, so this is exactly the batched
-    NumPy reference. Arrays are padded to max_steps: (S, K+1, 3) states, (S, K, 2) commands,
-    (S, K+1, 4) ys, (S, K+1, 32) weights, then steps (S,), reached (S,), collided (S,)."""
+    NumPy reference. With n the most steps any start took: (n+1, S, 3) states, (n, S, 2)
+    commands, (n+1, S, 4) ys, (n+1, S, 32) weights in the reference's layout (a start that
+    ended earlier holds its last row, its commands 0), then steps (S,), reached (S,),
+    collided (S,). Each start fills its own buffers (no two threads share a cache line);
+    they are copied into that layout once all are done, only as far as n."""
     S = a0.shape[0]
-    states = np.zeros((S, max_steps + 1, 3))
-    commands = np.zeros((S, max_steps, 2))
-    ys = np.zeros((S, max_steps + 1, 4))
-    weights = np.zeros((S, max_steps + 1, N_W))
+    st = np.empty((S, max_steps + 1, 3))
+    cm = np.empty((S, max_steps, 2))
+    yy = np.empty((S, max_steps + 1, 4))
+    ww = np.empty((S, max_steps + 1, N_W))
     steps = np.zeros(S, dtype=np.int64)
     reached = np.zeros(S, dtype=np.bool_)
     collided = np.zeros(S, dtype=np.bool_)
     for s in prange(S):
-        st, cm, yy, ww, k, rr, cc = rollout_one(
+        k, rr, cc = rollout_one(
             pose,
             target,
             a0[s],
@@ -273,17 +383,26 @@ def rollout_all(
             bounds,
             params,
             net,
-            max_steps,
+            st[s],
+            cm[s],
+            yy[s],
+            ww[s],
         )
-        states[s, : k + 1] = st
-        commands[s, :k] = cm
-        ys[s, : k + 1] = yy
-        weights[s, : k + 1] = ww
-        for j in range(k + 1, max_steps + 1):  # hold the last row, as the reference does
-            states[s, j] = st[k]
-            ys[s, j] = yy[k]
-            weights[s, j] = ww[k]
         steps[s], reached[s], collided[s] = k, rr, cc
+    n = steps.max() if S > 0 else 0
+    states = np.empty((n + 1, S, 3))
+    commands = np.zeros((n, S, 2))
+    ys = np.empty((n + 1, S, 4))
+    weights = np.empty((n + 1, S, N_W))
+    for s in range(S):
+        k = steps[s]
+        for j in range(n + 1):
+            i = min(j, k)  # past its last step a start holds its last row, as the reference
+            states[j, s] = st[s, i]
+            ys[j, s] = yy[s, i]
+            weights[j, s] = ww[s, i]
+        for j in range(k):
+            commands[j, s] = cm[s, j]
     return states, commands, ys, weights, steps, reached, collided
 
 
