@@ -252,3 +252,12 @@ def test_rollout_steps_without_reference_counting_equals_it_with(
             for x, y in zip(out, out_ref, strict=True):
                 nan = np.isnan(y)
                 assert np.array_equal(np.isnan(x), nan) and _same(x[~nan], y[~nan])
+
+
+def test_the_rollout_steps_compile_without_reference_counting_on_this_numba():
+    """The installed numba takes the private option (else `rollout_steps` compiles with the
+    counting: the same results, slower; `_without_refcounts` says which)."""
+    from mjnav.planning.rfnn.kernels import rollout as RK
+
+    assert RK._without_refcounts() == {"_nrt": False}
+    assert RK.rollout_steps.targetoptions.get("_nrt") is False

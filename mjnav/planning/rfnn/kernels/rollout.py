@@ -29,6 +29,17 @@ from mjnav.planning.rfnn.kernels.network import ekf_update_split, ekf_work, firi
 from mjnav.planning.rfnn.network import N_RULES, N_W
 
 
+def _without_refcounts() -> dict:
+    """``{"_nrt": False}`` where this numba takes that (private) option, which compiles a
+    function without its reference counting (0.60-0.68 do: `numba.core.cpu`); else
+    nothing, and `rollout_steps` compiles as any kernel: the same results, slower."""
+    try:
+        from numba.core.cpu import CPUTargetOptions
+    except ImportError:
+        return {}
+    return {"_nrt": False} if hasattr(CPUTargetOptions, "_nrt") else {}
+
+
 class RolloutParams(NamedTuple):
     """The planner's scalars for one plan (units as in `mjnav.config.RFNNConfig`)."""
 
@@ -156,7 +167,7 @@ def rollout_one(
     )
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, **_without_refcounts())
 def rollout_steps(
     pose,
     target,
