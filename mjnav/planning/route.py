@@ -107,6 +107,27 @@ def cost_at(cost: np.ndarray, origin: tuple[float, float], res: float, pts: np.n
     return cost[i, j]
 
 
+def _candidates(path: np.ndarray, field: DistanceField, lookahead: float, nearest: float,
+                cost: np.ndarray | None, cost_res: float | None):  # fmt: skip
+    """What both forms of `subgoal` search: the route's points every `PATH_STEP` and their path
+    length, the indices within reach (farthest first), the cost grid's origin and cell, and the
+    limit of the cost rule at each point (None without a cost grid)."""
+    pts, s = along(path, PATH_STEP)
+    end = len(pts) - 1
+    inside = np.flatnonzero((s <= lookahead + 1e-9) & ((s >= nearest) | (np.arange(len(s)) == end)))
+    origin = (field.bounds[0], field.bounds[2])
+    res = field.res if cost_res is None else cost_res
+    limit = None if cost is None else np.maximum.accumulate(cost_at(cost, origin, res, pts))
+    return pts, s, inside[::-1], origin, res, limit
+
+
+def _nearest_pick(field: DistanceField, pts: np.ndarray, s: np.ndarray, nearest: float,
+                  floor: float) -> tuple[int, float]:  # fmt: skip
+    """When no candidate passes: the first point ``nearest`` along, and its line's clearance."""
+    i = min(int(np.searchsorted(s, nearest)), len(pts) - 1)
+    return i, in_sight(field, pts[0], pts[i], floor)[1]
+
+
 def subgoal(
     path: np.ndarray,
     field: DistanceField,
@@ -132,31 +153,25 @@ def subgoal(
     arrays = field._kernel_arrays() if type(field) is DistanceField else None
     if arrays is None or arrays.values.dtype != np.float64:
         return subgoal_reference(path, field, lookahead, floor, nearest, cost, cost_res)
-    pts, s = along(path, PATH_STEP)
-    start = pts[0]
-    end = len(pts) - 1
-    inside = np.flatnonzero((s <= lookahead + 1e-9) & ((s >= nearest) | (np.arange(len(s)) == end)))
-    origin = (field.bounds[0], field.bounds[2])
-    res = field.res if cost_res is None else cost_res
     use_cost = cost is not None
-    if use_cost:
-        grid = np.ascontiguousarray(cost, dtype=float)
-        limit = np.maximum.accumulate(cost_at(grid, origin, res, pts))
-    else:
-        grid, limit = np.zeros((1, 1)), np.zeros(len(pts))
+    grid = np.ascontiguousarray(cost, dtype=float) if use_cost else np.zeros((1, 1))
+    pts, s, order, origin, res, limit = _candidates(
+        path, field, lookahead, nearest, grid if use_cost else None, cost_res
+    )
     best, best_c, fallback, fallback_c = scan_candidates(
-        arrays, np.ascontiguousarray(pts), np.ascontiguousarray(inside[::-1], dtype=np.int64),
-        float(start[0]), float(start[1]), use_cost, grid, float(origin[0]), float(origin[1]),
-        float(res), np.ascontiguousarray(limit, dtype=float), float(floor), SIGHT_STEP,
+        arrays, np.ascontiguousarray(pts), np.ascontiguousarray(order, dtype=np.int64),
+        float(pts[0, 0]), float(pts[0, 1]), use_cost, grid, float(origin[0]),
+        float(origin[1]), float(res),
+        np.ascontiguousarray(limit if use_cost else np.zeros(len(pts)), dtype=float),
+        float(floor), SIGHT_STEP,
     )  # fmt: skip
     if best >= 0:
         i, c = best, best_c
     elif fallback >= 0:
         i, c = fallback, fallback_c
     else:
-        i = min(int(np.searchsorted(s, nearest)), end)
-        c = in_sight(field, start, pts[i], floor)[1]
-    return pts[i].copy(), float(c), i == end
+        i, c = _nearest_pick(field, pts, s, nearest, floor)
+    return pts[i].copy(), float(c), i == len(pts) - 1
 
 
 def subgoal_reference(
@@ -169,18 +184,12 @@ def subgoal_reference(
     cost_res: float | None = None,
 ) -> tuple[np.ndarray, float, bool]:
     """`subgoal` in NumPy, candidate by candidate (the reference of its kernel)."""
-    pts, s = along(path, PATH_STEP)
+    pts, s, order, origin, res, limit = _candidates(path, field, lookahead, nearest, cost,
+                                                    cost_res)  # fmt: skip
     start = pts[0]
-    end = len(pts) - 1
-    inside = np.flatnonzero((s <= lookahead + 1e-9) & ((s >= nearest) | (np.arange(len(s)) == end)))
-    origin = (field.bounds[0], field.bounds[2])
-    res = field.res if cost_res is None else cost_res
-    limit = None
-    if cost is not None:
-        limit = np.maximum.accumulate(cost_at(cost, origin, res, pts))
     best: tuple[int, float] | None = None
     fallback: tuple[int, float] | None = None
-    for i in inside[::-1]:  # farthest first
+    for i in order:  # farthest first
         if i == 0:
             break
         if limit is not None:
@@ -196,12 +205,8 @@ def subgoal_reference(
                 fallback = (int(i), c)
                 if limit is None:
                     break
-    pick = best or fallback
-    if pick is None:
-        i = min(int(np.searchsorted(s, nearest)), end)
-        pick = (i, in_sight(field, start, pts[i], floor)[1])
-    i, c = pick
-    return pts[i].copy(), c, i == end
+    i, c = best or fallback or _nearest_pick(field, pts, s, nearest, floor)
+    return pts[i].copy(), c, i == len(pts) - 1
 
 
 def _moving(scene: Scene) -> bool:
