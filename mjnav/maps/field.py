@@ -323,6 +323,16 @@ def _flat_points(x, y) -> tuple[np.ndarray, np.ndarray, tuple[int, ...]]:
     return px, py, shape
 
 
+def warm_up_distance(field: DistanceField) -> None:
+    """Load `DistanceField.distance`'s kernel (numba caches it on disk) on both kinds of
+    points `_flat_points` hands it: copies (writeable; from strided input, such as a column of
+    an (n, 2) array) and broadcast views (read-only; from contiguous input). numba compiles
+    each kind apart, and the first call of each would otherwise load it inside a timed run."""
+    pts = np.zeros((2, 2))
+    field.distance(pts[:, 0], pts[:, 1])
+    field.distance(pts[0], pts[1])
+
+
 def grid_nodes(bounds, res: float) -> tuple[np.ndarray, np.ndarray]:
     """[m] the field's node coordinates: x (columns) and y (rows), the centres of ``res`` cells."""
     xmin, xmax, ymin, ymax = bounds

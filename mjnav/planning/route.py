@@ -108,11 +108,12 @@ def cost_at(cost: np.ndarray, origin: tuple[float, float], res: float, pts: np.n
 
 
 def _candidates(path: np.ndarray, field: DistanceField, lookahead: float, nearest: float,
-                cost: np.ndarray | None, cost_res: float | None):  # fmt: skip
+                cost: np.ndarray | None, cost_res: float | None, sampled=None):  # fmt: skip
     """What both forms of `subgoal` search: the route's points every `PATH_STEP` and their path
-    length, the indices within reach (farthest first), the cost grid's origin and cell, and the
-    limit of the cost rule at each point (None without a cost grid)."""
-    pts, s = along(path, PATH_STEP)
+    length (``sampled``, when the caller has them: `along(path, PATH_STEP)`), the indices within
+    reach (farthest first), the cost grid's origin and cell, and the limit of the cost rule at
+    each point (None without a cost grid)."""
+    pts, s = along(path, PATH_STEP) if sampled is None else sampled
     end = len(pts) - 1
     inside = np.flatnonzero((s <= lookahead + 1e-9) & ((s >= nearest) | (np.arange(len(s)) == end)))
     origin = (field.bounds[0], field.bounds[2])
@@ -136,6 +137,7 @@ def subgoal(
     nearest: float = 0.5,
     cost: np.ndarray | None = None,
     cost_res: float | None = None,
+    sampled: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, float, bool]:
     """The sub-goal on a route ``path`` (k, 2) that starts at the robot: the farthest point
     within ``lookahead`` of path length whose straight segment from the robot enters no grid
@@ -146,17 +148,17 @@ def subgoal(
     if no point passes, the farthest `in_sight` at clearance ``floor``; if none is either, the
     first point ``nearest`` [m] along. No sub-goal is nearer than ``nearest`` along the path
     except the route's end. Returns (point, the least clearance along its segment, whether it
-    is the route's end).
+    is the route's end). ``sampled``: `along(path, PATH_STEP)`, when the caller has it.
 
     The candidates are tried in one compiled loop (`route_kernels.scan_candidates`); a field
     that is not a float64 `DistanceField` takes `subgoal_reference`, to which it is equal."""
     arrays = field._kernel_arrays() if type(field) is DistanceField else None
     if arrays is None or arrays.values.dtype != np.float64:
-        return subgoal_reference(path, field, lookahead, floor, nearest, cost, cost_res)
+        return subgoal_reference(path, field, lookahead, floor, nearest, cost, cost_res, sampled)
     use_cost = cost is not None
     grid = np.ascontiguousarray(cost, dtype=float) if use_cost else np.zeros((1, 1))
     pts, s, order, origin, res, limit = _candidates(
-        path, field, lookahead, nearest, grid if use_cost else None, cost_res
+        path, field, lookahead, nearest, grid if use_cost else None, cost_res, sampled
     )
     best, best_c, fallback, fallback_c = scan_candidates(
         arrays, np.ascontiguousarray(pts), np.ascontiguousarray(order, dtype=np.int64),
@@ -182,10 +184,11 @@ def subgoal_reference(
     nearest: float = 0.5,
     cost: np.ndarray | None = None,
     cost_res: float | None = None,
+    sampled: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, float, bool]:
     """`subgoal` in NumPy, candidate by candidate (the reference of its kernel)."""
     pts, s, order, origin, res, limit = _candidates(path, field, lookahead, nearest, cost,
-                                                    cost_res)  # fmt: skip
+                                                    cost_res, sampled)  # fmt: skip
     start = pts[0]
     best: tuple[int, float] | None = None
     fallback: tuple[int, float] | None = None
@@ -303,6 +306,7 @@ class RoutedPlanner:
         path, cost = self.route(pose, scene)
         route_s = time.perf_counter() - tic
         r, margin = self.robot.radius, self.robot.safety_margin
+        pts, s_along = sampled = along(path, PATH_STEP)  # (the sub-goal's candidates, too)
         goal, kept, final = subgoal(
             path,
             scene.field,
@@ -311,6 +315,7 @@ class RoutedPlanner:
             nearest=min(self.cfg.lookahead, 2.5 * self.cfg.terminal_radius),
             cost=cost,
             cost_res=self.astar.cfg.resolution,
+            sampled=sampled,
         )
         # the circle: what the line keeps (sampled every SIGHT_STEP of a 1-Lipschitz field: at
         # most half a step lower between), but not below what the route's tightest point ahead
@@ -319,7 +324,6 @@ class RoutedPlanner:
         # less than the route keeps, and a circle sized on the line alone would draw each
         # renewed plan closer (paper-static, MuJoCo + LIDAR, d1, seed 19: 0.35 m, a plan 0.046 m
         # from the surface, then a collision)
-        pts, s_along = along(path, PATH_STEP)
         ahead = pts[(s_along <= self.cfg.lookahead + 1e-9) & (s_along >= min(0.5, s_along[-1]))]
         passage = float(np.min(scene.field.distance(ahead[:, 0], ahead[:, 1])))
         floor = max(r + margin, passage - 0.5 * SIGHT_STEP)

@@ -94,7 +94,7 @@ def scan_candidates(F, pts, order, sx, sy, use_cost, cost, ox, oy, res, limit, f
 def warm_up() -> None:
     """Load the kernels (numba caches them on disk) on the argument types `subgoal` passes,
     and the field's clearance lookup that the route layer's circle uses."""
-    from mjnav.maps.field import DistanceField
+    from mjnav.maps.field import DistanceField, warm_up_distance
 
     if scan_candidates.signatures:
         return
@@ -102,6 +102,4 @@ def warm_up() -> None:
     z = np.zeros((2, 2))
     scan_candidates(field._kernel_arrays(), z, np.zeros(1, np.int64), 0.0, 0.0, True, z, 0.0,
                     0.0, 0.5, np.zeros(2), 0.1, 0.05)  # fmt: skip
-    pts = np.zeros((2, 2))
-    field.distance(pts[:, 0], pts[:, 1])  # columns: copied (writeable), as `plan` passes them
-    field.distance(pts[0], pts[1])  # contiguous: broadcast views (read-only)
+    warm_up_distance(field)
