@@ -166,3 +166,28 @@ def test_building_the_sqp_writes_nothing_into_the_working_directory(recorded, tm
     assert [p.name for p in tmp_path.iterdir()] == (["cache"] if HAVE_CC else [])
     if HAVE_CC:
         assert len(list((tmp_path / "cache" / "casadi").glob("*.so"))) == 1
+
+
+def test_the_qp_is_compiled_for_the_problems_stage_sizes(recorded):
+    """The QP solver takes its stage sizes as tuple types (`riccati.stage_sizes`), so numba
+    compiles it with them as constants: the solve that ran was typed with a 5-tuple and a
+    4-tuple among its QP structure."""
+    from numba import types
+
+    from mjnav.control.nmpc.sqp_loop import solve
+
+    cfg, ref, got = recorded
+    sqp = _sqp(cfg, ref)
+    p, guess, _ = got[0]
+    assert sqp.solve(p, guess).ok
+    inner = sqp._variants[-1].sqp
+    sx, su = inner._structure[-2:]
+    assert (len(sx), len(su)) == (inner.x_cols.shape[1], inner.u_cols.shape[1]) == (5, 4)
+    if inner._entry is None:  # no C compiler: the Python loop calls qp_step itself
+        from mjnav.control.nmpc.riccati import qp_step as solve
+    sizes = set()
+    for sig in solve.signatures:
+        for arg in sig:
+            inside = arg.types if isinstance(arg, types.BaseTuple) else (arg,)
+            sizes |= {len(a) for a in inside if isinstance(a, types.UniTuple)}
+    assert {5, 4} <= sizes, sizes

@@ -37,6 +37,11 @@ DROP = 10.0  # a row this far from binding at the start is left out (the SQP's K
 FAST = {"nsz", "arcp", "contract", "reassoc"}
 
 
+def stage_sizes(nx: int, nu: int) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """The (sx, su) of `qp_step` for nx states and nu controls per stage."""
+    return (0,) * nx, (0,) * nu
+
+
 @njit(cache=True, fastmath=FAST, error_model="numpy")
 def _chol(a, n, low):
     """Cholesky of a[:n, :n] into low; False if a pivot is not positive."""
@@ -58,14 +63,14 @@ def _chol(a, n, low):
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
-def _factor(Qm, Sm, Rm, A, B, a_nz, b_nz, P, L, K):
+def _factor(Qm, Sm, Rm, A, B, a_nz, b_nz, P, L, K, sx, su):
     """The Riccati factorisation of the LQ with stage Hessians Qm, Sm, Rm: cost-to-go Hessians
     P (N+1), the Cholesky factors L of the reduced input Hessians and the gains K (N). A and B
     are read at their structural nonzeros a_nz, b_nz (rows of (i, j)) only: the unicycle's
-    A has 5 of 25, B 5 of 20."""
+    A has 5 of 25, B 5 of 20. ``sx``, ``su``: the stage sizes as tuple types (`qp_step`)."""
     n = A.shape[0]
-    nx = A.shape[1]
-    nu = B.shape[2]
+    nx = len(sx)
+    nu = len(su)
     PA = np.empty((nx, nx))
     PB = np.empty((nx, nu))
     Rb = np.empty((nu, nu))
@@ -158,13 +163,13 @@ def _shift_diagonal(Q0, Qm, R0, Rm, hz_x, hz_u, x, u, more):
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
-def _solve(P, L, K, A, B, a_nz, b_nz, qv, rv, ce, pv, kk, dx, du, pi):
+def _solve(P, L, K, A, B, a_nz, b_nz, qv, rv, ce, pv, kk, dx, du, pi, sx, su):
     """The LQ's step for gradients qv, rv and dynamics residuals ce with the factorisation
     (P, L, K), from dx_0 = 0; pi[k] (N) the costates of dx_{k+1} = ..., as the multipliers of
     x_{k+1} - F = 0, i.e. -(P dx + p)."""
     n = A.shape[0]
-    nx = A.shape[1]
-    nu = B.shape[2]
+    nx = len(sx)
+    nu = len(su)
     pc = np.empty(nx)
     rr = np.empty(nu)
     for i in range(nx):
@@ -226,7 +231,7 @@ def _solve(P, L, K, A, B, a_nz, b_nz, qv, rv, ce, pv, kk, dx, du, pi):
 @njit(cache=True, fastmath=FAST, error_model="numpy")
 def qp_step(Hxx, Hux, Huu, qx, qu, A, B, c, C, D, gv, w, lbx, ubx, lbg, ubg,
             x_cols, u_cols, init_rows, con_rows, gap_rows, kind, idx, sgn, nrows, fixed,
-            a_nz, b_nz, w_new, lam_g, lam_u, t_io, lam_io, warm, max_iter, tol,
+            a_nz, b_nz, sx, su, w_new, lam_g, lam_u, t_io, lam_io, warm, max_iter, tol,
             reg):  # fmt: skip
     """One SQP step: the QP at w (blocks from the CasADi buffer), its solution written to
     w_new = w + d (the fixed controls exactly at their bound), the NLP rows' multipliers to
@@ -234,11 +239,16 @@ def qp_step(Hxx, Hux, Huu, qx, qu, A, B, c, C, D, gv, w, lbx, ubx, lbg, ubg,
     upper minus lower; t_io, lam_io the QP's slacks and multipliers by row (in: the warm
     start, out: this QP's). The fixed row structure: stage k's rows j < nrows[k] are kind 0
     (constraint row idx of C_k, D_k) or 1 (control idx's bound), sgn +1 for the upper bound,
-    -1 for the lower. Returns (status, QP iterations, diagonal shift used): status 0
-    converged, 1 iteration limit, 2 no positive definite factorisation."""
+    -1 for the lower. ``sx``, ``su`` tuples of nx and nu items (`stage_sizes`): a tuple's
+    length is part of its type, so numba compiles the solver for each stage size with the
+    sizes as constants (unrolled loops, fixed-size workspaces). Returns (status, QP
+    iterations, diagonal shift used): status 0 converged, 1 iteration limit, 2 no positive
+    definite factorisation."""
     n = A.shape[0]
-    nx = A.shape[1]
-    nu = B.shape[2]
+    nx = len(sx)
+    nu = len(su)
+    if nx != A.shape[1] or nu != B.shape[2]:
+        raise ValueError("qp_step: stage_sizes do not match the blocks' shapes")
     m = kind.shape[1]
     Q0 = np.empty((n + 1, nx, nx))
     S0 = np.zeros((n + 1, nu, nx))
@@ -424,7 +434,7 @@ def qp_step(Hxx, Hux, Huu, qx, qu, A, B, c, C, D, gv, w, lbx, ubx, lbg, ubg,
                     for b_ in range(cx[k, j]):
                         b = ix[k, j, b_]
                         Sm[k, a, b] += ga * gx[k, j, b]
-        factored = _factor(Qm, Sm, Rm, A, B, a_nz, b_nz, P, L, K)
+        factored = _factor(Qm, Sm, Rm, A, B, a_nz, b_nz, P, L, K, sx, su)
         while not factored:
             # not positive definite on the dynamics' null space: shift every stage's Hessian
             # (for the rest of this QP) and factor again, up to a limit
@@ -433,7 +443,7 @@ def qp_step(Hxx, Hux, Huu, qx, qu, A, B, c, C, D, gv, w, lbx, ubx, lbg, ubg,
                 break
             shift += more
             _shift_diagonal(Q0, Qm, R0, Rm, hz_x, hz_u, x, u, more)
-            factored = _factor(Qm, Sm, Rm, A, B, a_nz, b_nz, P, L, K)
+            factored = _factor(Qm, Sm, Rm, A, B, a_nz, b_nz, P, L, K, sx, su)
         if not factored:
             status = 2
             break
@@ -459,7 +469,7 @@ def qp_step(Hxx, Hux, Huu, qx, qu, A, B, c, C, D, gv, w, lbx, ubx, lbg, ubg,
                     for a in range(cu[k, j]):
                         i = iu[k, j, a]
                         rv[k, i] += coef * gu[k, j, i]
-            _solve(P, L, K, A, B, a_nz, b_nz, qv, rv, ce, pv, kk, dx, du, pi_n)
+            _solve(P, L, K, A, B, a_nz, b_nz, qv, rv, ce, pv, kk, dx, du, pi_n, sx, su)
             alpha = 1.0
             for k in range(n + 1):
                 for j in range(na[k]):

@@ -287,6 +287,8 @@ class SQP:
     def _rows(self, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray, ubg: np.ndarray) -> None:
         """The QP's one-sided rows per stage (fixed while the bounds are): kind 0 a constraint
         row (its index in C_k), kind 1 a control bound; sign +1 upper, -1 lower."""
+        from mjnav.control.nmpc.riccati import stage_sizes
+
         n, nu = self.n, self.nu
         rows: list[list[tuple[int, int, int]]] = []
         fixed = np.zeros((n, nu), dtype=bool)
@@ -320,7 +322,8 @@ class SQP:
         self._bounds = tuple(np.array(a, dtype=float) for a in (lbx, ubx, lbg, ubg))
         self._structure = (self.x_cols, self.u_cols, self.init_rows, self.con_rows,
                            self.gap_rows, kind, idx, sgn, nrows, fixed,
-                           self.a_nz, self.b_nz)  # fmt: skip
+                           self.a_nz, self.b_nz,
+                           *stage_sizes(self.x_cols.shape[1], self.u_cols.shape[1]))  # fmt: skip
         self._fixed = fixed
         self._t_qp = np.zeros((n + 1, m))
         self._lam_qp = np.zeros((n + 1, m))

@@ -81,7 +81,7 @@ def solve(x0, p, warm_start, ev, w, p_buf, lam, blocks, lbx, ubx, lbg, ubg, stru
      max_backtrack, tol_pr, tol_du, tol_co) = opts  # fmt: skip
     Hxx, Hux, Huu, qx, qu, A, B, c, C, D, gv, f, gradL, gradf = blocks
     (x_cols, u_cols, init_rows, con_rows, gap_rows, kind, idx, sgn, nrows, fixed, a_nz,
-     b_nz) = structure  # fmt: skip
+     b_nz, sx, su) = structure  # fmt: skip
     fn, arg, res, iw, wk = ev
     kkt_args = (gradL, gv, w, lbx, ubx, lbg, ubg, lam, lam_u, u_cols, x_cols, fixed, free_g)
     w[:] = x0
@@ -112,8 +112,8 @@ def solve(x0, p, warm_start, ev, w, p_buf, lam, blocks, lbx, ubx, lbg, ubg, stru
         qp_warm = warm if it > 1 else warm0
         qst, qit, sh = qp_step(Hxx, Hux, Huu, qx, qu, A, B, c, C, D, gv, w, lbx, ubx, lbg, ubg,
                                x_cols, u_cols, init_rows, con_rows, gap_rows, kind, idx, sgn,
-                               nrows, fixed, a_nz, b_nz, w_new, lam_new, lam_u, t_qp, lam_qp,
-                               qp_warm, qp_max_iter, qp_tol, reg)  # fmt: skip
+                               nrows, fixed, a_nz, b_nz, sx, su, w_new, lam_new, lam_u, t_qp,
+                               lam_qp, qp_warm, qp_max_iter, qp_tol, reg)  # fmt: skip
         qp_iters += qit
         shift = _larger(shift, sh)
         if qst != 0:
