@@ -22,7 +22,11 @@ Per interior-point iteration the Riccati factorisation is done once and used for
 predictor and the corrector (two back-substitutions); the rows' nonzeros are listed once per
 QP (a keep-out row touches x, y and a slack, a wheel row v and omega) and the rows kept are
 compacted per stage; A and B are read at their structural nonzeros in the factorisation; every
-workspace is allocated once per QP, not per iteration.
+workspace is allocated once per QP, not per iteration. The stage sizes nx and nu come in as
+the lengths of two tuples (`stage_sizes`): a tuple's length is part of its numba type, so the
+solver is compiled for each (nx, nu) with the sizes as constants, and LLVM can unroll the stage
+loops and sizes the stage workspaces at compile time (the NMPC's nx = 5, nu = 4: its SQP
+solves about 1.3x faster than with the sizes read from the arrays' shapes).
 """
 
 from __future__ import annotations

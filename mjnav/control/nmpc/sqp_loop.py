@@ -20,6 +20,11 @@ Why one call: the Python loop spends about 100 us a solve in the interpreter and
 a QP in numba's dispatch (type checks, unboxing 37 arguments, the result tuple); here that is
 paid once a solve. Without a C compiler (or ``codegen = false``) there is no entry point and
 the SQP runs its Python loop around CasADi's virtual machine instead (same results).
+
+numba's disk cache of `solve` is keyed by this file alone, and the QP kernels of
+`mjnav.control.nmpc.riccati` are compiled into it: after changing riccati.py, clear the cache
+(``find mjnav -name "*.nb[ic]" -delete``), or the cached `solve` keeps running the old QP while
+the Python loop runs the new one (the tests that compare the two loops then fail).
 """
 
 from __future__ import annotations
