@@ -4,6 +4,7 @@ interpreted QP data, and the closed loop."""
 
 from __future__ import annotations
 
+import inspect
 import os
 import shutil
 from dataclasses import replace
@@ -184,10 +185,16 @@ def test_the_qp_is_compiled_for_the_problems_stage_sizes(recorded):
     sx, su = inner._structure[-2:]
     assert (len(sx), len(su)) == (inner.x_cols.shape[1], inner.u_cols.shape[1]) == (5, 4)
     if inner._entry is None:  # no C compiler: the Python loop calls qp_step itself
-        from mjnav.control.nmpc.riccati import qp_step as solve
-    sizes = set()
-    for sig in solve.signatures:
-        for arg in sig:
-            inside = arg.types if isinstance(arg, types.BaseTuple) else (arg,)
-            sizes |= {len(a) for a in inside if isinstance(a, types.UniTuple)}
-    assert {5, 4} <= sizes, sizes
+        from mjnav.control.nmpc.riccati import qp_step
+
+        names = list(inspect.signature(qp_step.py_func).parameters)
+        ran = [(sig[names.index("sx")], sig[names.index("su")]) for sig in qp_step.signatures]
+    else:  # the sizes arrive in the QP structure, its last two items
+        names = list(inspect.signature(solve.py_func).parameters)
+        ran = [tuple(sig[names.index("structure")].types[-2:]) for sig in solve.signatures]
+    sizes = [
+        tuple(len(t) for t in pair)
+        for pair in ran
+        if all(isinstance(t, types.UniTuple) for t in pair)
+    ]
+    assert (5, 4) in sizes, sizes
