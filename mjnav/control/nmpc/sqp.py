@@ -323,7 +323,7 @@ class SQP:
         self._structure = (self.x_cols, self.u_cols, self.init_rows, self.con_rows,
                            self.gap_rows, kind, idx, sgn, nrows, fixed,
                            self.a_nz, self.b_nz,
-                           *stage_sizes(self.x_cols.shape[1], self.u_cols.shape[1]))  # fmt: skip
+                           *stage_sizes(self.nx, self.nu))  # fmt: skip
         self._fixed = fixed
         self._t_qp = np.zeros((n + 1, m))
         self._lam_qp = np.zeros((n + 1, m))
