@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from mjnav.types import Scene, wrap_angle
-from mjnav.world import Shape
+from mjnav.world import Shape, ShapeArrays
 
 
 def measure(
@@ -13,13 +13,49 @@ def measure(
     target: np.ndarray,
     obstacles: tuple[Shape, ...] | list[Shape],
     max_range: float,
+    leading: ShapeArrays | None = None,
 ) -> np.ndarray:
     """``y = [d_g, theta_g, d_o, theta_o]`` from a pose [x, y, theta] and a scene.
 
     ``d_o`` is the distance from the robot centre to the obstacle *surface* (method notes);
     bearings are relative to the heading, wrapped to (-pi, pi]. With no obstacle within
-    ``max_range``, ``d_o = max_range`` and ``theta_o = 0``.
+    ``max_range``, ``d_o = max_range`` and ``theta_o = 0``. ``leading``: the first
+    ``leading.n`` of ``obstacles`` as arrays (a map's static shapes), their distances in one
+    pass; the same answer as `measure_reference`, which takes every shape in turn.
     """
+    x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
+    dg = float(np.hypot(target[0] - x, target[1] - y))
+    thg = wrap_angle(np.arctan2(target[1] - y, target[0] - x) - th) if dg > 0 else 0.0
+    do, hit = max_range, None
+    start = 0
+    if leading is not None and leading.n:
+        start = leading.n
+        d = leading.distances(x, y)
+        # the shape the loop below would end on: a nearest one within range (the first), or,
+        # once the robot is inside one (d_o clamps to 0, and every later d < 0 is "nearer"),
+        # the last it is inside
+        inside = np.flatnonzero(d < 0.0)
+        k = int(inside[-1]) if inside.size else int(np.argmin(d))
+        if d[k] < do:
+            do, hit = max(float(d[k]), 0.0), leading.shapes[k]
+    for sh in obstacles[start:]:
+        d = float(sh.signed_distance(x, y))
+        if d < do:
+            do, hit = max(d, 0.0), sh
+    tho = 0.0
+    if hit is not None:
+        p = hit.closest_point(x, y)
+        tho = wrap_angle(np.arctan2(p[1] - y, p[0] - x) - th)
+    return np.array([dg, thg, do, tho])
+
+
+def measure_reference(
+    pose: np.ndarray,
+    target: np.ndarray,
+    obstacles: tuple[Shape, ...] | list[Shape],
+    max_range: float,
+) -> np.ndarray:
+    """`measure`, every shape in turn (the reference of its arrays)."""
     x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
     dg = float(np.hypot(target[0] - x, target[1] - y))
     thg = wrap_angle(np.arctan2(target[1] - y, target[0] - x) - th) if dg > 0 else 0.0

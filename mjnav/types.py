@@ -7,8 +7,10 @@ body frame [m/s, rad/s]; measurements are ``y = [d_g, theta_g, d_o, theta_o]`` (
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from dataclasses import KW_ONLY, dataclass, field
 from enum import StrEnum
+from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -170,10 +172,25 @@ class Plan:
     def length_m(self) -> float:
         return float(np.linalg.norm(np.diff(self.states[:, :2], axis=0), axis=1).sum())
 
+    @cached_property
+    def _rows(self) -> tuple[list[float], list[list[float]], list[list[float]]] | None:
+        """times, states and measurements as Python floats (the loop reads the plan at one
+        time twice a control step; the same arithmetic as on the float64 arrays, without
+        NumPy's cost per call), None unless all three are float64 arrays (NumPy's path)."""
+        arrays = (self.times, self.states, self.measurements)
+        if not all(isinstance(a, np.ndarray) and a.dtype == np.float64 for a in arrays):
+            return None
+        return self.times.tolist(), self.states.tolist(), self.measurements.tolist()
+
     def _index(self, t: float) -> tuple[int, float]:
-        times = self.times
+        rows = self._rows
+        times = self.times if rows is None else rows[0]
         tt = clip_float(float(t), float(times[0]), float(times[-1]))
-        i = min(max(int(np.searchsorted(times, tt, side="right")) - 1, 0), len(times) - 2)
+        if rows is None:
+            k = int(np.searchsorted(times, tt, side="right"))
+        else:
+            k = bisect_right(times, tt)  # (NumPy's searchsorted "right", a NaN last too)
+        i = min(max(k - 1, 0), len(times) - 2)
         span = times[i + 1] - times[i]
         return i, 0.0 if span <= 0 else (tt - times[i]) / span
 
@@ -182,7 +199,9 @@ class Plan:
         if len(self.times) == 1:
             return self.states[0].copy()
         i, a = self._index(t)
-        z0, z1 = self.states[i], self.states[i + 1]
+        rows = self._rows
+        states = self.states if rows is None else rows[1]
+        z0, z1 = states[i], states[i + 1]
         th = z0[2] + a * wrap_angle(z1[2] - z0[2])
         return np.array([z0[0] + a * (z1[0] - z0[0]), z0[1] + a * (z1[1] - z0[1]), wrap_angle(th)])
 
@@ -227,8 +246,13 @@ class Plan:
         if len(self.times) == 1:
             return self.measurements[0].copy()
         i, a = self._index(t)
-        m0, m1 = self.measurements[i], self.measurements[i + 1]
-        out = m0 + a * (m1 - m0)
+        rows = self._rows
+        if rows is None:
+            m0, m1 = self.measurements[i], self.measurements[i + 1]
+            out = m0 + a * (m1 - m0)
+        else:  # the same per element
+            m0, m1 = rows[2][i], rows[2][i + 1]
+            out = np.array([p + a * (q - p) for p, q in zip(m0, m1, strict=True)])
         out[1] = wrap_angle(m0[1] + a * wrap_angle(m1[1] - m0[1]))
         out[3] = wrap_angle(m0[3] + a * wrap_angle(m1[3] - m0[3]))
         return out

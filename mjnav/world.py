@@ -112,6 +112,38 @@ class Shape:
         return np.array([self.cx + c * lx - s * ly, self.cy + s * lx + c * ly])
 
 
+class ShapeArrays:
+    """Shapes as arrays: the signed distances from one point to all of them in one pass
+    (`distances`), each as `Shape.signed_distance` computes it (the same operations, element
+    by element: NumPy's hypot, libm's cos and sin)."""
+
+    def __init__(self, shapes: list[Shape] | tuple[Shape, ...]) -> None:
+        self.shapes = tuple(shapes)
+        self.n = len(self.shapes)
+        col = [np.array([getattr(sh, k) for sh in self.shapes], dtype=float)
+               for k in ("cx", "cy", "radius", "hx", "hy", "yaw")]  # fmt: skip
+        self.cx, self.cy, self.radius, self.hx, self.hy, yaw = col
+        self.circle = np.array([sh.kind == "circle" for sh in self.shapes], dtype=bool)
+        self.all_circles = bool(self.circle.all())
+        self.box = ~self.circle
+        self.cos, self.sin = np.cos(yaw[self.box]), np.sin(yaw[self.box])
+
+    def distances(self, px: float, py: float) -> np.ndarray:
+        """[m] (n,) `Shape.signed_distance` of the point (px, py) to each shape, in order."""
+        dx, dy = px - self.cx, py - self.cy
+        if self.all_circles:
+            return np.hypot(dx, dy) - self.radius
+        d = np.empty(self.n)
+        c, b = self.circle, self.box
+        d[c] = np.hypot(dx[c], dy[c]) - self.radius[c]
+        bx, by, co, si = dx[b], dy[b], self.cos, self.sin
+        lx, ly = co * bx + si * by, -si * bx + co * by
+        qx, qy = np.abs(lx) - self.hx[b], np.abs(ly) - self.hy[b]
+        outside = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0))
+        d[b] = outside + np.minimum(np.maximum(qx, qy), 0.0)
+        return d
+
+
 def _shape(ob: ObstacleConfig, center: np.ndarray) -> Shape:
     if ob.shape == "circle":
         return Shape("circle", float(center[0]), float(center[1]), radius=ob.radius)
@@ -134,6 +166,8 @@ class World:
         self._all_static = [
             _shape(ob, np.asarray(ob.center)) if ob.path is None else None for ob in cfg.obstacles
         ]
+        # every obstacle at once, when none moves (`clearance` at every step of a run)
+        self._arrays = None if self._moving_index else ShapeArrays(self._all_static)
 
     @property
     def moving_indices(self) -> list[int]:
@@ -194,6 +228,13 @@ class World:
         """
         px, py = float(p[0]), float(p[1])
         best, idx = self.wall_distance(px, py), -1
+        if self._arrays is not None:  # the loop's answer: the first nearest, if nearer
+            if self._arrays.n:
+                d = self._arrays.distances(px, py)
+                i = int(np.argmin(d))
+                if d[i] < best:
+                    best, idx = float(d[i]), i
+            return best, idx
         for i, sh in enumerate(self._shapes_at(t)):
             d = float(sh.signed_distance(px, py))
             if d < best:

@@ -57,14 +57,16 @@ def test_horizon_reference_is_states_at_and_commands_at():
         if trial % 10 == 0:
             t = float(plan.times[rng.integers(len(plan.times))])  # on a knot
         dt = float(rng.choice([DT, rng.uniform(0.01, 0.3)]))
-        tracker = SimpleNamespace(cfg=SimpleNamespace(horizon=n), dt=dt)
+        tracker = SimpleNamespace(cfg=SimpleNamespace(horizon=n), dt=dt, _ref_plan=None)
         z, v = NMPCTracker._reference(tracker, t, plan)
         z0, v0 = NMPCTracker._reference_numpy(tracker, t, plan)
         np.testing.assert_array_equal(z, z0)
         np.testing.assert_array_equal(v, v0)
     one = Plan(np.array([1.0]), np.array([[1.0, 2.0, 3.0]]), np.zeros((0, 2)), np.zeros((1, 4)),
                "test", 0.0)  # fmt: skip
-    tracker = SimpleNamespace(cfg=SimpleNamespace(horizon=n), dt=DT, _reference_numpy=None)
+    tracker = SimpleNamespace(
+        cfg=SimpleNamespace(horizon=n), dt=DT, _reference_numpy=None, _ref_plan=None
+    )
     tracker._reference_numpy = lambda t, plan: NMPCTracker._reference_numpy(tracker, t, plan)
     z, v = NMPCTracker._reference(tracker, 0.5, one)
     assert z.shape == (n + 1, 3) and np.all(z == [1.0, 2.0, 3.0]) and np.all(v == 0.0)
@@ -151,13 +153,7 @@ def test_window_terms_are_window_error_and_projection(space, units):
         nxt = pose + rng.normal(scale=[0.05, 0.05, 0.4])
         nxt[2] = wrap_angle(nxt[2]) if step % 3 else nxt[2]  # wrapped and unwrapped headings
         for ln in (learner, twin):
-            if not ln._poses:
-                ln._poses.append(pose.copy())
-            ln._poses.append(nxt.copy())
-            ln._inputs.append(u.copy())
-            ln._refs.append(nxt.copy())
-            if len(ln._inputs) > ln.k:
-                del ln._poses[0], ln._inputs[0], ln._refs[0]
+            ln._push(pose, u, nxt, nxt)
         e, b, g = learner.window_terms()
         e0, b0 = twin.window_error()
         g0 = projection(b0, len(twin._inputs), twin.m, twin.scale, DT)

@@ -255,3 +255,26 @@ def test_learning_restores_d1_tracking_under_d2():
         response = e2[2 * k] - e1[2 * k]
         assert np.all(np.abs(response - 0.1) <= 0.2 * 0.1)
         np.testing.assert_allclose(response, on[0][1][2 * k] - d1[0][1][2 * k], atol=1e-3)
+
+
+def test_the_window_holds_the_last_k_transitions_oldest_first():
+    """The moving window against a list of every transition: after each `observe`, the last
+    k poses, inputs and references in order; an interrupt empties it, keeping Delta."""
+    learner = IterativeLearner(LearningConfig(), 0.1)
+    rng = np.random.default_rng(41)
+    poses, inputs, refs = [rng.normal(size=3)], [], []
+    for step in range(3 * learner.k + 5):
+        if step == learner.k + 3:  # a gap: the window starts again from the next pose
+            learner.interrupt()
+            assert len(learner._poses) == len(learner._inputs) == len(learner._refs) == 0
+            poses, inputs, refs = [poses[-1]], [], []
+        pose, u, z = rng.normal(size=3), rng.normal(size=2), rng.normal(size=3)
+        learner.observe(poses[-1], u, pose, z)
+        poses.append(pose)
+        inputs.append(u)
+        refs.append(z)
+        n = min(len(inputs), learner.k)
+        np.testing.assert_array_equal(learner._poses, poses[-(n + 1) :])
+        np.testing.assert_array_equal(learner._inputs, inputs[-n:])
+        np.testing.assert_array_equal(learner._refs, refs[-n:])
+    assert learner._n == learner.k and learner.updates == 3 * learner.k + 5

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from mjnav.measurement import measure, measure_along
+from mjnav.measurement import measure, measure_along, measure_reference
 from mjnav.types import Scene, wrap_angle
-from mjnav.world import Shape
+from mjnav.world import Shape, ShapeArrays
 
 PI = math.pi
 
@@ -217,3 +217,46 @@ def test_measure_along_with_a_field_is_the_analytic_measurement_within_half_a_ce
     dth = np.abs((fast[seen, 3] - slow[seen, 3] + PI) % (2 * PI) - PI)
     assert np.percentile(dth, 90) < np.radians(3)
     assert np.all(fast[~seen, 2:] == slow[~seen, 2:])  # beyond the range: max_range and 0
+
+
+def _random_shapes(rng: np.random.Generator, k: int) -> list[Shape]:
+    shapes = []
+    for _ in range(k):
+        cx, cy = rng.uniform(-3, 3, 2)
+        if rng.random() < 0.6:
+            r = float(rng.uniform(0.05, 1.5))
+            shapes.append(Shape("circle", float(cx), float(cy), radius=r))
+        else:
+            hx, hy = rng.uniform(0.05, 1.0, 2)
+            shapes.append(Shape("box", float(cx), float(cy), hx=float(hx), hy=float(hy),
+                                yaw=float(rng.uniform(-3, 3))))  # fmt: skip
+    return shapes
+
+
+def test_measure_with_leading_arrays_is_the_shape_by_shape_reference():
+    """The map's shapes as arrays give eq. 53 to the bit: the nearest within range (the first
+    of a tie), and inside overlapping obstacles the one the shape-by-shape loop ends on."""
+    rng = np.random.default_rng(11)
+    inside = ties = 0
+    for _ in range(1500):
+        shapes = _random_shapes(rng, int(rng.integers(0, 10)))
+        if shapes and rng.random() < 0.2:
+            shapes.append(shapes[0])  # a tie
+            ties += 1
+        lead = ShapeArrays(shapes[: int(rng.integers(0, len(shapes) + 1))])
+        for _ in range(4):
+            pose = np.array([*rng.uniform(-3, 3, 2), rng.uniform(-4, 4)])
+            target, max_range = rng.uniform(-5, 5, 2), float(rng.uniform(0.3, 6.0))
+            y = measure(pose, target, shapes, max_range, lead)
+            np.testing.assert_array_equal(y, measure_reference(pose, target, shapes, max_range))
+            inside += any(s.signed_distance(*map(float, pose[:2])) < 0 for s in shapes)
+    assert inside > 300 and ties > 100  # both rules were exercised
+
+
+def test_shape_arrays_distances_are_signed_distance():
+    rng = np.random.default_rng(12)
+    for _ in range(300):
+        shapes = _random_shapes(rng, int(rng.integers(1, 12)))
+        px, py = map(float, rng.uniform(-4, 4, 2))
+        want = [float(s.signed_distance(px, py)) for s in shapes]
+        np.testing.assert_array_equal(ShapeArrays(shapes).distances(px, py), want)

@@ -245,3 +245,25 @@ def test_plan_index_and_interpolation_are_the_numpy_forms(seed):
         ref = np.array([z0[0] + ra * (z1[0] - z0[0]), z0[1] + ra * (z1[1] - z0[1]),
                         wrap_angle(th)])  # fmt: skip
         assert np.array_equal(plan.state_at(t), ref)
+
+
+def test_plan_read_in_python_floats_is_numpys_interpolation():
+    """`state_at`, `measurement_at` and `command_at` of a float64 plan (Python floats and
+    bisect) against the same plan read through NumPy (its float rows hidden), to the bit:
+    repeated times, the ends, outside the plan, NaN."""
+    rng = np.random.default_rng(31)
+    for trial in range(400):
+        n = int(rng.integers(2, 40))
+        t0, dt = rng.uniform(0, 20), float(rng.choice([0.1, 0.02, 0.05]))
+        times = t0 + dt * np.arange(n)
+        if trial % 7 == 0:
+            times[n // 2] = times[n // 2 - 1]  # a step of zero length
+        args = (times, rng.normal(size=(n, 3)) * 3, rng.normal(size=(n - 1, 2)),
+                rng.normal(size=(n, 4)) * 3, "test", 0.0)  # fmt: skip
+        fast, slow = Plan(*args), Plan(*args)
+        object.__setattr__(slow, "_rows", None)  # NumPy's path
+        assert fast._rows is not None
+        for t in [*rng.uniform(t0 - 1, t0 + dt * n + 1, size=8), t0, times[-1], math.nan]:
+            for name in ("state_at", "measurement_at", "command_at"):
+                a, b = getattr(fast, name)(t), getattr(slow, name)(t)
+                np.testing.assert_array_equal(a, b)

@@ -390,3 +390,37 @@ def test_clearance_and_a_circles_distance_at_one_point_are_the_array_forms(scena
             if d < best:
                 best, idx = d, i
         assert world.clearance(np.array([px, py]), t) == (best, idx)
+
+
+def test_clearance_of_a_still_world_is_the_shape_by_shape_loop():
+    """A world without moving obstacles takes its shapes as arrays: the same distance and
+    index as the loop over them (walls first, the first nearest shape when nearer)."""
+    rng = np.random.default_rng(21)
+    obstacles = []
+    for _ in range(12):
+        c = tuple(map(float, rng.uniform(1.0, 9.0, 2)))
+        if rng.random() < 0.5:
+            r = float(rng.uniform(0.1, 1))
+            obstacles.append(ObstacleConfig(shape="circle", radius=r, center=c))
+        else:
+            size = tuple(map(float, rng.uniform(0.2, 2.0, 2)))
+            obstacles.append(ObstacleConfig(shape="box", size=size, yaw=float(rng.uniform(-3, 3)),
+                                            center=c))  # fmt: skip
+    obstacles.append(obstacles[0])  # a tie: the first keeps it
+    target = TargetConfig(position=(9.0, 7.0))
+    w = World(WorldConfig(bounds=(0.0, 10.0, 0.0, 8.0), start=(0.5, 0.5, 0.0), target=target,
+                          obstacles=tuple(obstacles)))  # fmt: skip
+    assert w._arrays is not None
+    shapes = w.obstacles_at(0.0)
+    hit_shape = inside = 0
+    for p in rng.uniform(-0.5, 10.5, size=(3000, 2)):
+        px, py = float(p[0]), float(p[1])
+        best, idx = w.wall_distance(px, py), -1
+        for i, sh in enumerate(shapes):
+            d = float(sh.signed_distance(px, py))
+            if d < best:
+                best, idx = d, i
+        assert w.clearance(p, 0.0) == (best, idx)
+        hit_shape += idx >= 0
+        inside += best < 0 and idx >= 0
+    assert hit_shape > 1000 and inside > 100

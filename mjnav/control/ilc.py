@@ -157,16 +157,31 @@ class IterativeLearner:
         self.updates = 0
         self._filled = 0  # window positions updated so far
         self._estimate: np.ndarray | None = None  # `estimate` of this Delta (None: not yet)
-        self._poses: list[np.ndarray] = []
-        self._inputs: list[np.ndarray] = []
-        self._refs: list[np.ndarray] = []
+        # the window, oldest first: n transitions, n + 1 poses (rows [:n + 1], [:n], [:n])
+        self._n = 0
+        self._pose_buf = np.zeros((self.k + 1, N2))
+        self._input_buf = np.zeros((self.k, 2))
+        self._ref_buf = np.zeros((self.k, N2))
+
+    @property
+    def _poses(self) -> np.ndarray:
+        """The window's poses (n + 1, 3), oldest first (none before the first transition)."""
+        return self._pose_buf[: self._n + 1] if self._n else self._pose_buf[:0]
+
+    @property
+    def _inputs(self) -> np.ndarray:
+        """The window's applied commands (n, 2), oldest first."""
+        return self._input_buf[: self._n]
+
+    @property
+    def _refs(self) -> np.ndarray:
+        """The window's references at the new poses (n, 3), oldest first."""
+        return self._ref_buf[: self._n]
 
     # ------------------------------------------------------------------ data
     def interrupt(self) -> None:
         """The window must be contiguous: drop it (a brake or a gap in time); keep Delta."""
-        self._poses.clear()
-        self._inputs.clear()
-        self._refs.clear()
+        self._n = 0
 
     def observe(
         self,
@@ -179,16 +194,25 @@ class IterativeLearner:
         (reference ``z_now`` at the new pose) and run one iteration of eq. 30 on the window
         (from the first transition with ``grow``, else once it holds k). Returns the events
         to log."""
-        if not self._poses:
-            self._poses.append(np.asarray(pose_prev, dtype=float).copy())
-        self._poses.append(np.asarray(pose, dtype=float).copy())
-        self._inputs.append(np.asarray(u_applied, dtype=float).copy())
-        self._refs.append(np.asarray(z_now, dtype=float).copy())
-        if len(self._inputs) > self.k:
-            del self._poses[0], self._inputs[0], self._refs[0]
-        if len(self._inputs) < self.k and not self.cfg.grow:
+        self._push(pose_prev, u_applied, pose, z_now)
+        if self._n < self.k and not self.cfg.grow:
             return []
         return self._iterate()
+
+    def _push(
+        self, pose_prev: np.ndarray, u_applied: np.ndarray, pose: np.ndarray, z_now: np.ndarray
+    ) -> None:
+        """The transition into the window (the oldest leaves a full one)."""
+        n, poses, inputs, refs = self._n, self._pose_buf, self._input_buf, self._ref_buf
+        if n == 0:
+            poses[0] = pose_prev
+        if n == self.k:
+            poses[:-1] = poses[1:]
+            inputs[:-1] = inputs[1:]
+            refs[:-1] = refs[1:]
+            n -= 1
+        poses[n + 1], inputs[n], refs[n] = pose, u_applied, z_now
+        self._n = n + 1
 
     def window_error(self) -> tuple[np.ndarray, np.ndarray]:
         """(e_K (3n,), B (3n x m n)) of the current window of n <= k transitions (eq. 31)."""
@@ -217,21 +241,20 @@ class IterativeLearner:
         """(e_K, B, G) of the current window: `window_error` and `projection`, the elementwise
         part compiled (`mjnav.control.kernels.window_terms`, "prediction" error; the same
         arithmetic, the tests hold it to them), the product with Delta_K NumPy's."""
-        n = len(self._inputs)
+        n = self._n
         if self.cfg.error != "prediction":
             e, b = self.window_error()
             return e, b, projection(b, n, self.m, self.scale, self.dt)
         mn = self.m * n
         b, g, known = np.empty((N2 * n, mn)), np.empty((mn, N2 * n)), np.empty((n, N2))
         velocity, coef = self.cfg.space == "velocity", self.scale / self.dt**2
-        poses, inputs = np.array(self._poses), np.array(self._inputs)
-        window_terms(poses, inputs, n, self.dt, velocity, coef, b, g, known)
+        window_terms(self._poses, self._inputs, n, self.dt, velocity, coef, b, g, known)
         e = known - (b @ self.delta[:mn]).reshape(-1, N2)
         return e.ravel(), b, g
 
     def _iterate(self) -> list[dict[str, Any]]:
         e, _, g = self.window_terms()
-        n = len(self._inputs)
+        n = self._n
         lam = self.lam if n == self.k else self.lam[: N2 * n, : N2 * n]  # leading positions
         head = self.delta[: self.m * n]
         self.delta[: self.m * n] = ilc_update(head, e, g, self.cfg.lambda_f, lam)  # eq. 30
@@ -264,7 +287,10 @@ class IterativeLearner:
             if self._filled == 0:
                 self._estimate = np.zeros(self.m)
             else:
-                self._estimate = self.delta.reshape(self.k, self.m)[: self._filled].mean(axis=0)
+                # NumPy's mean over the window's positions: its sum (add.reduce, row by row)
+                # over their count, without `mean`'s Python wrapper
+                rows = self.delta.reshape(self.k, self.m)[: self._filled]
+                self._estimate = np.add.reduce(rows, axis=0) / self._filled
         return self._estimate.copy()
 
     def model_disturbance(self) -> np.ndarray:

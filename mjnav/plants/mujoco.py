@@ -28,6 +28,7 @@ comparison, wheel set-points and encoder speeds [rad/s], torques [N m] and the g
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -384,7 +385,7 @@ class MujocoPlant(Plant):
         d = self.data
         x, y = d.xpos[self._base, :2].tolist()  # (Python floats: the same arithmetic)
         qw, qx, qy, qz = d.xquat[self._base].tolist()
-        th = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+        th = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))  # (NumPy's: libm)
         return np.array([x, y, th])
 
     def _state(

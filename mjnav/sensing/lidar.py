@@ -176,12 +176,16 @@ class Beacon:
         self.base = model.body(base).id
 
     def measure(self) -> tuple[float, float]:
+        # in Python floats (libm's atan2, as NumPy's on this build; NumPy's hypot, which is
+        # not Python's): the same arithmetic as NumPy's elementwise form
         d = self.data
-        rel = d.xpos[self.target, :2] - d.xpos[self.base, :2]
-        xmat = d.xmat[self.base].reshape(3, 3)
-        heading = np.arctan2(xmat[1, 0], xmat[0, 0])
-        rng_m = float(np.hypot(*rel)) + self.noise[0] * float(self.rng.standard_normal())
-        bearing = float(np.arctan2(rel[1], rel[0]) - heading)
+        xt, yt = d.xpos[self.target, :2].tolist()
+        xb, yb = d.xpos[self.base, :2].tolist()
+        rx, ry = xt - xb, yt - yb
+        xmat = d.xmat[self.base]
+        heading = math.atan2(float(xmat[3]), float(xmat[0]))  # (row-major 3 x 3: [1, 0], [0, 0])
+        rng_m = float(np.hypot(rx, ry)) + self.noise[0] * float(self.rng.standard_normal())
+        bearing = math.atan2(ry, rx) - heading
         bearing += self.noise[1] * float(self.rng.standard_normal())
         # (Python's float % is NumPy's float remainder: the same wrap)
         return max(rng_m, 0.0), math.pi - (math.pi - bearing) % (2 * math.pi)
@@ -190,5 +194,6 @@ class Beacon:
         """The target where the reading puts it seen from ``pose`` (the estimate), and the
         reading (range [m], bearing [rad])."""
         dg, thg = self.measure()
-        heading = float(pose[2]) + thg
-        return np.asarray(pose[:2]) + dg * np.array([np.cos(heading), np.sin(heading)]), dg, thg
+        x, y, th = (float(v) for v in pose[:3])
+        heading = th + thg
+        return np.array([x + dg * math.cos(heading), y + dg * math.sin(heading)]), dg, thg

@@ -33,7 +33,7 @@ from mjnav.sensing.occupancy import build_occupancy
 from mjnav.sensing.particle_filter import ParticleFilter
 from mjnav.sensing.remote import MapGoal
 from mjnav.types import Perception, PlantState, Scene
-from mjnav.world import Shape, World
+from mjnav.world import Shape, ShapeArrays, World
 
 if TYPE_CHECKING:
     from mjnav.maps.field import DistanceField
@@ -69,6 +69,12 @@ def rounded_ranges(ranges: np.ndarray, valid: np.ndarray, digits: int = 4) -> li
     return [v if m else None for v, m in zip(out, ok.tolist(), strict=True)]
 
 
+def _spread(cov: np.ndarray) -> float:
+    """[m] sqrt of the trace of the position block of a pose covariance (as NumPy's
+    ``sqrt(max(trace(cov[:2, :2]), 0))``: the trace of two is their sum)."""
+    return math.sqrt(max(float(cov[0, 0]) + float(cov[1, 1]), 0.0))
+
+
 class LidarSensing:
     """Particle-filter localisation and scan obstacles; see the module docstring."""
 
@@ -100,6 +106,7 @@ class LidarSensing:
         self.r, self.b = sensors.wheel_radius, sensors.half_track
         # the map (an online map knows none of it in advance)
         self.static: tuple[Shape, ...] = () if online else tuple(world.static_obstacles())
+        self._static_arrays = ShapeArrays(self.static)  # (eq. 53's nearest, every step)
         self.bounds = world.bounds
         self.grid = build_occupancy(self.bounds, self.static, loc.resolution)
         self.pf = ParticleFilter(
@@ -163,7 +170,7 @@ class LidarSensing:
         if self.field is not None:  # the map's obstacles are the field's, the detected not
             static = np.arange(len(obstacles)) < len(self.static)
         scene = Scene(t, target, obstacles, self.bounds, vel, self.field, static)
-        y = measure(pose, target, obstacles, self.max_range)
+        y = measure(pose, target, obstacles, self.max_range, self._static_arrays)
         y[0], y[1] = dg, thg  # the beacon's own reading (measure gives the same up to round-off)
         h = self.pf.health
         self._check_scans(t)
@@ -179,7 +186,7 @@ class LidarSensing:
             injected=h.injected,
             beams=h.beams,
             obstacles=len(self.detected),
-            spread_m=float(np.sqrt(max(np.trace(self.pf.covariance(pose)[:2, :2]), 0.0))),
+            spread_m=_spread(self.pf.covariance(pose)),
         )
         return Perception(pose, y, scene, info)
 

@@ -126,14 +126,14 @@ def beam_sums(particles, ranges, angles, ox, oy, x0, y0, inv_res, rows, cols, pr
 
 
 @njit(cache=True)
-def _estimate_sums(w, p, sin_th, cos_th):
+def _estimate_sums(w, p):
     """``ordered_dot(w, .)`` of x, y, sin(theta), cos(theta): four sums in index order."""
     sx = sy = ss = sc = 0.0
     for i in range(w.shape[0]):
         sx += w[i] * p[i, 0]
         sy += w[i] * p[i, 1]
-        ss += w[i] * sin_th[i]
-        sc += w[i] * cos_th[i]
+        ss += w[i] * np.sin(p[i, 2])
+        sc += w[i] * np.cos(p[i, 2])
     return sx, sy, ss, sc
 
 
@@ -298,7 +298,7 @@ def warm_up() -> None:
     _systematic_draws(w, 2, 0.5)
     _covariance(p, w, np.zeros(3))
     move_particles(p, p, 0.0, 0.0, 0.0, 0.0)
-    _estimate_sums(w, p, w, w)
+    _estimate_sums(w, p)
     ordered_dot(w, w)
     ordered_sum(w)
     _WARM[0] = True
@@ -435,14 +435,16 @@ class ParticleFilter:
 
     def predict(self, ds: float, dtheta: float) -> None:
         """Move every particle by the odometry arc ``ds`` [m], ``dtheta`` [rad] with noise."""
-        if not (np.isfinite(ds) and np.isfinite(dtheta)):
+        ds, dtheta = float(ds), float(dtheta)
+        if not (math.isfinite(ds) and math.isfinite(dtheta)):
             return
         a1, a2, a3, a4 = self.alpha
         n = len(self.particles)
         rot = dtheta / 2  # rot1 = rot2: the arc's chord leaves at half the turn (PR 5.4)
         trans = ds
-        s_rot = np.sqrt(a1 * rot * rot + a2 * trans * trans)
-        s_trans = np.sqrt(a3 * trans * trans + a4 * 2 * rot * rot)
+        # (Python floats: NumPy's arithmetic; sqrt is correctly rounded in both)
+        s_rot = math.sqrt(a1 * rot * rot + a2 * trans * trans)
+        s_trans = math.sqrt(a3 * trans * trans + a4 * 2 * rot * rot)
         noise = self.rng.standard_normal((n, 3))
         p = self.particles
         if p.dtype == np.float64 and p.flags.c_contiguous:
@@ -616,14 +618,12 @@ class ParticleFilter:
     def estimate(self) -> np.ndarray:
         """[m, m, rad] weighted mean pose (heading: circular mean)."""
         w, p = self.weights, self.particles
-        # the four `ordered_dot`s in one kernel (`_estimate_sums`: each its own sum in order)
+        # the four `ordered_dot`s in one kernel (`_estimate_sums`: each its own sum in order,
+        # the headings' sines and cosines libm's, as NumPy's on this build)
         sx, sy, ss, sc = _estimate_sums(
-            np.ascontiguousarray(w, dtype=float),
-            np.ascontiguousarray(p, dtype=float),
-            np.sin(p[:, 2]),
-            np.cos(p[:, 2]),
+            np.ascontiguousarray(w, dtype=float), np.ascontiguousarray(p, dtype=float)
         )
-        return np.array([sx, sy, np.arctan2(ss, sc)])
+        return np.array([sx, sy, math.atan2(ss, sc)])
 
     def estimate_numpy(self) -> np.ndarray:
         """`estimate` with one `ordered_dot` per sum (the reference)."""

@@ -138,16 +138,22 @@ class NMPCTracker:
         self.strict = strict()  # errors that are not the solver's raise (tests)
         self._moving: tuple[Sequence[Shape], np.ndarray | None] = ((), None)
         self._floor_shift = 0.0  # [m] how far the surfaces were moved back (see _planes)
+        self._ref_plan: Plan | None = None  # the plan whose arrays `_reference` holds
+        self._ref_arrays: tuple = ()
 
     def reset(self, plan: Plan) -> None:
         self._failures = 0
+        self._ref_plan = None
 
     # ------------------------------------------------------------------ helpers
     def _reference(self, t: float, plan: Plan) -> tuple[np.ndarray, np.ndarray]:
         """The plan's states (N+1, 3) and commands (N, 2) at the NMPC steps from ``t``:
         compiled (`mjnav.control.kernels.horizon_reference`), equal to `_reference_numpy`."""
         n = self.cfg.horizon
-        times, states, commands = _f64(plan.times), _f64(plan.states), _f64(plan.commands)
+        if self._ref_plan is not plan:  # (a plan's arrays are read at every step it lasts)
+            self._ref_plan = plan
+            self._ref_arrays = (_f64(plan.times), _f64(plan.states), _f64(plan.commands))
+        times, states, commands = self._ref_arrays
         m = times.size
         if m < 2 or states.shape != (m, 3) or commands.shape != (m - 1, 2):
             return self._reference_numpy(t, plan)  # a plan of one state, or malformed: it says why
@@ -189,8 +195,8 @@ class NMPCTracker:
         if self.cfg.warm_start and self._guess is not None:
             states, inputs = self._shifted(self._guess, self._last_t, t)
             # the measured heading is wrapped; keep the guess on the same branch
-            turn = pose[2] - states[0, 2]
-            states[:, 2] += turn - kernels.wrap(turn)  # wrap_angle's arithmetic
+            turn = float(pose[2] - states[0, 2])
+            states[:, 2] += turn - wrap_angle(turn)
             fresh = t - self._last_t < self.cfg.horizon * self.dt - 1e-9
             near = np.hypot(states[0, 0] - pose[0], states[0, 1] - pose[1])
             warm = fresh and float(near) <= GUESS_NEAR
