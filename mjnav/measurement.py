@@ -34,8 +34,9 @@ def measure(
         # the shape the loop below would end on: a nearest one within range (the first), or,
         # once the robot is inside one (d_o clamps to 0, and every later d < 0 is "nearer"),
         # the last it is inside
-        inside = np.flatnonzero(d < 0.0)
-        k = int(inside[-1]) if inside.size else int(np.argmin(d))
+        k = int(d.argmin())
+        if d[k] < 0.0:
+            k = int(np.flatnonzero(d < 0.0)[-1])
         if d[k] < do:
             do, hit = max(float(d[k]), 0.0), leading.shapes[k]
     for sh in obstacles[start:]:

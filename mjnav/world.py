@@ -231,7 +231,7 @@ class World:
         if self._arrays is not None:  # the loop's answer: the first nearest, if nearer
             if self._arrays.n:
                 d = self._arrays.distances(px, py)
-                i = int(np.argmin(d))
+                i = int(d.argmin())
                 if d[i] < best:
                     best, idx = float(d[i]), i
             return best, idx

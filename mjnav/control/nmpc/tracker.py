@@ -291,12 +291,14 @@ class NMPCTracker:
             "in_tube": bool(sol.cost <= self.problem.tube_level) if sol.ok else None,
             "estimate": dist[:2].tolist() if self._space() == "velocity" else dist[2:].tolist(),
             # [m] the most of robot.safety_margin the solution gives up at a stage
-            "margin_slack": float(sol.slack.max()) if sol.ok and sol.slack is not None else None,
+            "margin_slack": float(np.maximum.reduce(sol.slack))
+            if sol.ok and sol.slack is not None
+            else None,
             # [m] the solution's predicted positions over the horizon (x, y), for viewers
             "horizon": sol.states[:, :2].copy() if sol.ok else None,
             # [m] the most of the moving obstacles' soft keep-out it gives up at a stage
             "obstacle_slack": (
-                float(sol.obstacle_slack.max())
+                float(np.maximum.reduce(sol.obstacle_slack))
                 if sol.ok and sol.obstacle_slack is not None
                 else None
             ),
