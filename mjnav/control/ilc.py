@@ -162,6 +162,7 @@ class IterativeLearner:
         self._pose_buf = np.zeros((self.k + 1, N2))
         self._input_buf = np.zeros((self.k, 2))
         self._ref_buf = np.zeros((self.k, N2))
+        self._terms: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}  # window_terms'
 
     @property
     def _poses(self) -> np.ndarray:
@@ -246,7 +247,11 @@ class IterativeLearner:
             e, b = self.window_error()
             return e, b, projection(b, n, self.m, self.scale, self.dt)
         mn = self.m * n
-        b, g, known = np.empty((N2 * n, mn)), np.empty((mn, N2 * n)), np.empty((n, N2))
+        bufs = self._terms.get(n)
+        if bufs is None:  # (the kernel writes every entry; one set per window length)
+            bufs = self._terms[n] = (np.empty((N2 * n, mn)), np.empty((mn, N2 * n)),
+                                     np.empty((n, N2)))  # fmt: skip
+        b, g, known = bufs
         velocity, coef = self.cfg.space == "velocity", self.scale / self.dt**2
         window_terms(self._poses, self._inputs, n, self.dt, velocity, coef, b, g, known)
         e = known - (b @ self.delta[:mn]).reshape(-1, N2)

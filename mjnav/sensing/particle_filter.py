@@ -398,7 +398,7 @@ class ParticleFilter:
         self.weights = np.full(cfg.particles_max, 1.0 / cfg.particles_max)
         self.w_slow = 0.0
         self.w_fast = 0.0
-        self._since = np.zeros(2)  # travel, turn since the last weight update
+        self._since_d = self._since_a = 0.0  # [m, rad] travel, turn since the last weight update
         self._first = True
         self.health = Health(float(len(self.weights)), len(self.weights), 0.0, 0.0, 0.0, False,
                              False, 0, 0)  # fmt: skip
@@ -451,7 +451,8 @@ class ParticleFilter:
             move_particles(p, noise, float(rot), float(trans), float(s_rot), float(s_trans))
         else:
             move_particles_numpy(p, noise, rot, trans, s_rot, s_trans)
-        self._since += (abs(ds), abs(dtheta))
+        self._since_d += abs(ds)
+        self._since_a += abs(dtheta)
 
     # ------------------------------------------------------------------ measurement
 
@@ -511,13 +512,13 @@ class ParticleFilter:
             if not self.lost:
                 self.w_slow += rate * (w_avg - self.w_slow)
             self.w_fast += cfg.alpha_fast * (w_avg - self.w_fast)
-        moved = self._first or self._since[0] >= UPDATE_MIN_D or self._since[1] >= UPDATE_MIN_A
+        moved = self._first or self._since_d >= UPDATE_MIN_D or self._since_a >= UPDATE_MIN_A
         resampled, injected = False, 0
         if moved:
             logw = logw + np.log(np.maximum(self.weights, 1e-300))
             w = np.exp(logw - logw.max())
             self.weights = w / ordered_sum(w)
-            self._since[:] = 0.0
+            self._since_d = self._since_a = 0.0
             self._first = False
             if self.ess < cfg.resample_ess * len(self.weights):
                 injected = self.resample()

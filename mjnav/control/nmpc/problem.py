@@ -360,6 +360,8 @@ class NMPCProblem:
         planes = ca.SX.sym("planes", PLANE_ROW, n)  # stage k: nx, ny, c with nx x + ny y >= c
         params = [x_init, u_prev, ca.vec(z), ca.vec(v), dist, ca.vec(obs), ca.vec(planes)]
         self._p_sizes = [p.numel() for p in params]
+        self._p_cuts = [0, *np.cumsum(self._p_sizes).tolist()]  # where each part starts, ends
+        self._p_total = self._p_cuts[-1]
         p = ca.vertcat(*params)
 
         def step(x: Any, u: Any) -> Any:  # eq. 52 + the estimate (eq. 26)
@@ -519,7 +521,12 @@ class NMPCProblem:
         `within_reach` leaves out); ``planes`` (N, 3) rows (nx, ny, c) of stages 1..N: the
         footprint keeps ``nx x + ny y - c`` [m] at least the margin (None: no static surface
         near)."""
-        obs = np.zeros((max(self.n_obs, 1), OBS_ROW))
+        # the parts written in place into one vector (x0, u_prev, z, v, dist, obstacles,
+        # planes: the order and sizes of `_p_sizes`), the obstacle rows' block a view of it
+        out = np.empty(self._p_total)
+        cut = self._p_cuts
+        obs = out[cut[5] : cut[6]].reshape(max(self.n_obs, 1), OBS_ROW)
+        obs[:] = 0.0
         obs[:, 0], obs[:, 1] = x0[0] + FAR, x0[1]
         obstacles = np.asarray(obstacles, dtype=float)
         width = obstacles.shape[1] if obstacles.ndim == 2 and obstacles.size else 3
@@ -530,17 +537,18 @@ class NMPCProblem:
         obs[: len(obstacles), :width] = obstacles
         if planes is None:  # a plane far behind the robot: always satisfied
             planes = np.tile([1.0, 0.0, x0[0] - FAR], (self.n, 1))
-        parts = [
+        parts = (
             np.asarray(x0, float)[:3],
             np.asarray(u_prev, float),
             np.asarray(z, float).ravel(),  # (N+1, 3) row-major = casadi vec of (3, N+1)
             np.asarray(v, float).ravel(),
             np.asarray(dist, float),
-            obs.ravel(),
-            np.asarray(planes, float).reshape(self.n, PLANE_ROW).ravel(),
-        ]
-        out = np.concatenate(parts)
-        assert out.size == sum(self._p_sizes)  # internal consistency, not user input
+        )
+        for k, part in enumerate(parts):
+            # internal consistency, not user input
+            assert part.size == self._p_sizes[k], (k, part.size, self._p_sizes[k])
+            out[cut[k] : cut[k + 1]] = part
+        out[cut[6] : cut[7]] = np.asarray(planes, float).reshape(self.n, PLANE_ROW).ravel()
         return out
 
     def within_reach(self, x0: np.ndarray, dist: np.ndarray, rows: np.ndarray) -> np.ndarray:
