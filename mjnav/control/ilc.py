@@ -241,7 +241,8 @@ class IterativeLearner:
     def window_terms(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(e_K, B, G) of the current window: `window_error` and `projection`, the elementwise
         part compiled (`mjnav.control.kernels.window_terms`, "prediction" error; the same
-        arithmetic, the tests hold it to them), the product with Delta_K NumPy's."""
+        arithmetic, the tests hold it to them), the product with Delta_K NumPy's. B and G
+        are the learner's buffers for this window length: valid until the next call."""
         n = self._n
         if self.cfg.error != "prediction":
             e, b = self.window_error()
