@@ -39,7 +39,9 @@ class OccupancyGrid:
         i = np.floor((np.asarray(y) - self.origin[1]) / self.resolution).astype(np.intp)
         rows, cols = self.occupied.shape
         inside = (i >= 0) & (i < rows) & (j >= 0) & (j < cols)
-        return np.clip(i, 0, rows - 1), np.clip(j, 0, cols - 1), inside
+        # (clip of integers as minimum and maximum: the same cells, without clip's wrapper)
+        return (np.minimum(np.maximum(i, 0), rows - 1), np.minimum(np.maximum(j, 0), cols - 1),
+                inside)  # fmt: skip
 
     @cached_property
     def distance_max(self) -> float:
