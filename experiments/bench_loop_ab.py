@@ -15,9 +15,9 @@ into a temporary directory:
 - ``10hz``: the same at the default 0.1 s period;
 - ``ctl``: ``paper-static --plant kinematic``, the tracker's ``control_time_ms_p50``;
 - ``step``: the 50 Hz run's loop in one process, four episodes, each with its run record: the
-  best episode's wall time per control step [ms]. The run's own figure without a process's
-  start in it (its first episode runs in a fresh interpreter, its allocator and caches cold):
-  the one that resolves a change of a few percent.
+  best episode's wall time per control step [ms]. The best of four leaves out the bursts of a
+  shared machine that a single run takes in: the figure that resolves a change of a few
+  percent.
 
 A first run of each command per checkout is not counted (numba's caches). It prints each run,
 then per command the median and range of each version and the ratio of the medians (new over

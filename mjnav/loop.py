@@ -78,9 +78,10 @@ def blocked_ahead(
     )
     if fast:  # the positions and the field there in one kernel (the same numbers)
         f = scene.field
+        times, states, _ = plan.contiguous
         x, y, d, fast = field_along_plan(
-            np.ascontiguousarray(plan.times, dtype=float),
-            np.ascontiguousarray(plan.states, dtype=float),
+            times,
+            states,
             ts,
             np.ascontiguousarray(f.values, dtype=float),
             float(f.x0),

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from mjnav.types import Scene, wrap_angle
-from mjnav.world import Shape, ShapeArrays
+from mjnav.world import Shape, ShapeDistances
 
 
 def measure(
@@ -13,7 +13,7 @@ def measure(
     target: np.ndarray,
     obstacles: tuple[Shape, ...] | list[Shape],
     max_range: float,
-    leading: ShapeArrays | None = None,
+    leading: ShapeDistances | None = None,
 ) -> np.ndarray:
     """``y = [d_g, theta_g, d_o, theta_o]`` from a pose [x, y, theta] and a scene.
 

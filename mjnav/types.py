@@ -173,6 +173,13 @@ class Plan:
         return float(np.linalg.norm(np.diff(self.states[:, :2], axis=0), axis=1).sum())
 
     @cached_property
+    def contiguous(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(times, states, commands) as C-contiguous float64 arrays (the arrays themselves when
+        they are), made once per plan: what the compiled kernels read at every control step."""
+        return tuple(np.ascontiguousarray(a, dtype=np.float64)
+                     for a in (self.times, self.states, self.commands))  # fmt: skip
+
+    @cached_property
     def _rows(self) -> tuple[list[float], list[list[float]], list[list[float]]] | None:
         """times, states and measurements as Python floats (the loop reads the plan at one
         time twice a control step; the same arithmetic as on the float64 arrays, without

@@ -112,10 +112,12 @@ class Shape:
         return np.array([self.cx + c * lx - s * ly, self.cy + s * lx + c * ly])
 
 
-class ShapeArrays:
+class ShapeDistances:
     """Shapes as arrays: the signed distances from one point to all of them in one pass
     (`distances`), each as `Shape.signed_distance` computes it (the same operations, element
-    by element: NumPy's hypot, libm's cos and sin)."""
+    by element: NumPy's hypot, libm's cos and sin). Its own columns (contiguous centres, the
+    circles' and the boxes' masks made once), not the numba kernels' `mjnav.maps.field.
+    ShapeArrays`: read from those, a call costs 1.5-3 us more, twice a control step."""
 
     def __init__(self, shapes: list[Shape] | tuple[Shape, ...]) -> None:
         self.shapes = tuple(shapes)
@@ -167,7 +169,7 @@ class World:
             _shape(ob, np.asarray(ob.center)) if ob.path is None else None for ob in cfg.obstacles
         ]
         # every obstacle at once, when none moves (`clearance` at every step of a run)
-        self._arrays = None if self._moving_index else ShapeArrays(self._all_static)
+        self._arrays = None if self._moving_index else ShapeDistances(self._all_static)
 
     @property
     def moving_indices(self) -> list[int]:

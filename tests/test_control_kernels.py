@@ -57,16 +57,14 @@ def test_horizon_reference_is_states_at_and_commands_at():
         if trial % 10 == 0:
             t = float(plan.times[rng.integers(len(plan.times))])  # on a knot
         dt = float(rng.choice([DT, rng.uniform(0.01, 0.3)]))
-        tracker = SimpleNamespace(cfg=SimpleNamespace(horizon=n), dt=dt, _ref_plan=None)
+        tracker = SimpleNamespace(cfg=SimpleNamespace(horizon=n), dt=dt)
         z, v = NMPCTracker._reference(tracker, t, plan)
         z0, v0 = NMPCTracker._reference_numpy(tracker, t, plan)
         np.testing.assert_array_equal(z, z0)
         np.testing.assert_array_equal(v, v0)
     one = Plan(np.array([1.0]), np.array([[1.0, 2.0, 3.0]]), np.zeros((0, 2)), np.zeros((1, 4)),
                "test", 0.0)  # fmt: skip
-    tracker = SimpleNamespace(
-        cfg=SimpleNamespace(horizon=n), dt=DT, _reference_numpy=None, _ref_plan=None
-    )
+    tracker = SimpleNamespace(cfg=SimpleNamespace(horizon=n), dt=DT, _reference_numpy=None)
     tracker._reference_numpy = lambda t, plan: NMPCTracker._reference_numpy(tracker, t, plan)
     z, v = NMPCTracker._reference(tracker, 0.5, one)
     assert z.shape == (n + 1, 3) and np.all(z == [1.0, 2.0, 3.0]) and np.all(v == 0.0)

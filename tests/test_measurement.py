@@ -9,7 +9,7 @@ import pytest
 
 from mjnav.measurement import measure, measure_along, measure_reference
 from mjnav.types import Scene, wrap_angle
-from mjnav.world import Shape, ShapeArrays
+from mjnav.world import Shape, ShapeDistances
 
 PI = math.pi
 
@@ -243,7 +243,7 @@ def test_measure_with_leading_arrays_is_the_shape_by_shape_reference():
         if shapes and rng.random() < 0.2:
             shapes.append(shapes[0])  # a tie
             ties += 1
-        lead = ShapeArrays(shapes[: int(rng.integers(0, len(shapes) + 1))])
+        lead = ShapeDistances(shapes[: int(rng.integers(0, len(shapes) + 1))])
         for _ in range(4):
             pose = np.array([*rng.uniform(-3, 3, 2), rng.uniform(-4, 4)])
             target, max_range = rng.uniform(-5, 5, 2), float(rng.uniform(0.3, 6.0))
@@ -253,10 +253,10 @@ def test_measure_with_leading_arrays_is_the_shape_by_shape_reference():
     assert inside > 300 and ties > 100  # both rules were exercised
 
 
-def test_shape_arrays_distances_are_signed_distance():
+def test_shape_distances_are_signed_distance():
     rng = np.random.default_rng(12)
     for _ in range(300):
         shapes = _random_shapes(rng, int(rng.integers(1, 12)))
         px, py = map(float, rng.uniform(-4, 4, 2))
         want = [float(s.signed_distance(px, py)) for s in shapes]
-        np.testing.assert_array_equal(ShapeArrays(shapes).distances(px, py), want)
+        np.testing.assert_array_equal(ShapeDistances(shapes).distances(px, py), want)

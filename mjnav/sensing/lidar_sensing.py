@@ -33,7 +33,7 @@ from mjnav.sensing.occupancy import build_occupancy
 from mjnav.sensing.particle_filter import ParticleFilter
 from mjnav.sensing.remote import MapGoal
 from mjnav.types import Perception, PlantState, Scene
-from mjnav.world import Shape, ShapeArrays, World
+from mjnav.world import Shape, ShapeDistances, World
 
 if TYPE_CHECKING:
     from mjnav.maps.field import DistanceField
@@ -106,7 +106,7 @@ class LidarSensing:
         self.r, self.b = sensors.wheel_radius, sensors.half_track
         # the map (an online map knows none of it in advance)
         self.static: tuple[Shape, ...] = () if online else tuple(world.static_obstacles())
-        self._static_arrays = ShapeArrays(self.static)  # (eq. 53's nearest, every step)
+        self._static_arrays = ShapeDistances(self.static)  # (eq. 53's nearest, every step)
         self.bounds = world.bounds
         self.grid = build_occupancy(self.bounds, self.static, loc.resolution)
         self.pf = ParticleFilter(

@@ -448,7 +448,7 @@ class ParticleFilter:
         noise = self.rng.standard_normal((n, 3))
         p = self.particles
         if p.dtype == np.float64 and p.flags.c_contiguous:
-            move_particles(p, noise, float(rot), float(trans), float(s_rot), float(s_trans))
+            move_particles(p, noise, rot, trans, s_rot, s_trans)  # (Python floats, as typed)
         else:
             move_particles_numpy(p, noise, rot, trans, s_rot, s_trans)
         self._since_d += abs(ds)

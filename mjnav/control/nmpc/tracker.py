@@ -138,22 +138,16 @@ class NMPCTracker:
         self.strict = strict()  # errors that are not the solver's raise (tests)
         self._moving: tuple[Sequence[Shape], np.ndarray | None] = ((), None)
         self._floor_shift = 0.0  # [m] how far the surfaces were moved back (see _planes)
-        self._ref_plan: Plan | None = None  # the plan whose arrays `_reference` holds
-        self._ref_arrays: tuple = ()
 
     def reset(self, plan: Plan) -> None:
         self._failures = 0
-        self._ref_plan = None
 
     # ------------------------------------------------------------------ helpers
     def _reference(self, t: float, plan: Plan) -> tuple[np.ndarray, np.ndarray]:
         """The plan's states (N+1, 3) and commands (N, 2) at the NMPC steps from ``t``:
         compiled (`mjnav.control.kernels.horizon_reference`), equal to `_reference_numpy`."""
         n = self.cfg.horizon
-        if self._ref_plan is not plan:  # (a plan's arrays are read at every step it lasts)
-            self._ref_plan = plan
-            self._ref_arrays = (_f64(plan.times), _f64(plan.states), _f64(plan.commands))
-        times, states, commands = self._ref_arrays
+        times, states, commands = plan.contiguous
         m = times.size
         if m < 2 or states.shape != (m, 3) or commands.shape != (m - 1, 2):
             return self._reference_numpy(t, plan)  # a plan of one state, or malformed: it says why
