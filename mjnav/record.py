@@ -84,6 +84,45 @@ def _fast_default(x: Any) -> Any:
 
 
 _FAST_OPTIONS = orjson.OPT_PASSTHROUGH_DATACLASS | orjson.OPT_PASSTHROUGH_DATETIME if orjson else 0
+# orjson writing NumPy's float64, integer and bool arrays and scalars itself (no `default`
+# call per array): the json path's values wherever they are finite
+_NUMPY_OPTIONS = _FAST_OPTIONS | orjson.OPT_SERIALIZE_NUMPY if orjson else 0
+_WIDE = frozenset(
+    np.dtype(t)
+    for t in (np.float64, np.bool_, np.int8, np.int16, np.int32, np.int64,
+              np.uint8, np.uint16, np.uint32, np.uint64)
+)  # fmt: skip
+_PLAIN = frozenset({float, int, str, bool, type(None)})
+
+
+def _numpy_nulls(x: dict | list | tuple) -> int:
+    """How many nulls the json path writes for ``x`` (a record's dict, or a list or tuple in
+    it) as Python's None, when orjson's own NumPy writer gives every NumPy value in it the
+    json path's value; -1 when one has a dtype it writes otherwise: a float32 or float16 at
+    its own precision (not as the float64 it is), a datetime as text, ... Only the dtypes of
+    `_WIDE` pass. A non-finite value (NumPy's: null there, NaN in json; Python's: null in
+    both) is not counted: a text with more nulls than this goes the per-value path."""
+    nulls = 0
+    for v in x.values() if type(x) is dict else x:
+        t = type(v)
+        if t is float or t is int or t is bool or t is str:  # (most of a record)
+            continue
+        if v is None:
+            nulls += 1
+        elif t is np.ndarray:
+            if v.dtype not in _WIDE:
+                return -1
+        elif t is list or t is tuple or t is dict:
+            if t is not dict and _PLAIN.issuperset(map(type, v)):
+                nulls += v.count(None)  # (Python's scalars alone: compared at C speed)
+                continue
+            inner = _numpy_nulls(v)
+            if inner < 0:
+                return -1
+            nulls += inner
+        elif isinstance(v, np.generic | np.ndarray) and v.dtype not in _WIDE:
+            return -1  # (a NumPy scalar, or an array of a subclass)
+    return nulls
 
 
 def dumps_line(rec: Any) -> str:
@@ -92,8 +131,23 @@ def dumps_line(rec: Any) -> str:
     as `to_jsonable` makes them; it refuses what it cannot write as json would (keys that
     are not plain str, floats other than Python's and NumPy's, ints past 64 bits, dataclasses
     ...) and such a record, one with a non-finite NumPy value, or one with text outside ASCII
-    (json escapes it) is written by the json path instead."""
+    (json escapes it) is written by the json path instead.
+
+    A record whose NumPy values all have `_WIDE` dtypes is first written by orjson's own
+    NumPy writer, and kept when its text has no null but the record's Nones
+    (`_numpy_nulls`): one more (a non-finite float, perhaps a NumPy NaN, which json writes
+    as NaN; or "null" in a text) sends the record on to the per-value path below.
+    """
     if orjson is not None:
+        nulls = _numpy_nulls(rec) if type(rec) is dict else -1
+        if nulls >= 0:
+            try:
+                out = orjson.dumps(rec, default=_fast_default, option=_NUMPY_OPTIONS)
+            except (orjson.JSONEncodeError, _NotFast):
+                pass
+            else:
+                if out.count(b"null") == nulls and out.isascii():
+                    return out.decode("ascii")
         try:
             out = orjson.dumps(rec, default=_fast_default, option=_FAST_OPTIONS)
         except (orjson.JSONEncodeError, _NotFast):

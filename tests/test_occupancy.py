@@ -49,3 +49,40 @@ def test_free_cells_keep_their_clearance_and_paper_indoor_builds_fast():
     static = np.min([sh.signed_distance(free[:, 0], free[:, 1]) for sh in world.static_obstacles()])
     assert clear.min() >= 0.25 - 0.036 and static >= 0.25 - 0.036
     assert len(free) > 1000
+
+
+@pytest.mark.filterwarnings("ignore:invalid value encountered in cast")  # (NaN poses: NumPy's)
+def test_returns_at_is_scan_points_and_distance_at_to_the_bit():
+    """The compiled pass gives the world points of ``Scan.points`` and the field of
+    ``distance_at`` there, bit for bit: random poses and scans, beams off the grid, and
+    ranges that are not finite (not ``ok``), or a pose that is not (no cell: off the grid)."""
+    from mjnav.sensing.lidar import Scan
+
+    grid = build_occupancy((0.0, 6.0, 0.0, 4.0), [Shape("circle", 3.0, 2.0, radius=0.5)], 0.05)
+    rng = np.random.default_rng(3)
+    angles = -np.pi + 2 * np.pi * np.arange(180) / 180
+    checked = 0
+    for trial in range(400):
+        pose = np.array([rng.uniform(-1, 7), rng.uniform(-1, 5), rng.uniform(-4, 4)])
+        if trial % 50 == 0:
+            pose[trial % 3] = np.nan
+        ranges = rng.uniform(0.0, 9.0, angles.size)
+        ranges[rng.random(angles.size) < 0.05] = np.inf
+        ranges[rng.random(angles.size) < 0.05] = np.nan
+        valid = rng.random(angles.size) < 0.8
+        ok = valid & np.isfinite(ranges)
+        offset = (float(rng.uniform(-0.2, 0.2)), float(rng.uniform(-0.1, 0.1)))
+        ref_pts = Scan(0.0, angles, ranges, ok, 9.0, offset).points(pose)
+        ref_d = grid.distance_at(ref_pts[:, 0], ref_pts[:, 1])
+        pts, d = grid.returns_at(pose, angles, ranges, ok, offset)
+        assert pts.shape == ref_pts.shape and d.shape == ref_d.shape
+        assert np.array_equal(pts, ref_pts, equal_nan=True)
+        assert np.array_equal(d, ref_d)
+        checked += int(ok.sum())
+        # the NumPy path (not arrays, other dtypes) gives the same
+        p2, d2 = grid.returns_at(pose, angles.tolist(), ranges, ok, offset)
+        assert np.array_equal(p2, pts, equal_nan=True) and np.array_equal(d2, d)
+    assert checked > 50_000
+    off = grid.returns_at(np.array([50.0, 0.0, 0.0]), angles, np.ones(180), np.ones(180, bool),
+                          (0.0, 0.0))[1]  # fmt: skip
+    assert np.all(off == grid.distance_max)

@@ -134,6 +134,11 @@ def _same(a, b):
         {1: "int key", "obj": np.array([None, 1.5], dtype=object)},
         {"text": "ümlaut", "big": 2**70, "c": np.complex128(1 + 2j).real},
         {"empty": np.zeros((0, 3)), "scalar0d": np.array(2.0), "grid": np.eye(2)[:, ::-1]},
+        # orjson's own NumPy writer: None beside a NumPy NaN, "null" as text, a subclass
+        {"none": None, "ranges": [1.5, None], "a": np.array([np.nan, 1.0]), "b": np.eye(2)},
+        {"s": "null", "inf": np.array([[np.inf]]), "n": np.float64(np.nan), "x": [None]},
+        {"masked": np.ma.masked_array(np.array([0.1, 2.0], dtype=np.float32)), "t": (None,)},
+        {"f16": [np.float16(0.1)], "deep": {"f32": (np.float32(0.3),)}, "none": None},
     ],
 )
 def test_record_line_parses_to_the_values_of_the_json_path(rec):

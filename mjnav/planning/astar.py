@@ -12,6 +12,7 @@ import heapq
 import math
 import time
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
@@ -103,6 +104,8 @@ class AStarPlanner:
         self.dt = dt
         self.max_range = max_range
         grid_kernels.warm_up()  # compiled (or loaded from numba's cache) before the first plan
+        # the grid of a scene with nothing but its distance field, for the next such scene
+        self._static_grid: tuple[Any, tuple, tuple] | None = None
 
     def grid(
         self, scene: Scene, start: np.ndarray | None = None
@@ -114,14 +117,24 @@ class AStarPlanner:
         obstacle's shape lowers it where it could matter (within the soft margin). Where a
         moving obstacle is heading is blocked too, except near ``start``, where it is only
         expensive, so that a robot in an obstacle's way can still get out of it.
+
+        A scene whose only obstacles are its distance field's (a field is immutable) gives
+        the grids of the last such scene with the same field and bounds, read-only: the same
+        arrays, made once.
         """
         xmin, xmax, ymin, ymax = scene.bounds
         res = self.cfg.resolution
+        field = scene.field
+        shapes = scene.dynamic() if field is not None else scene.obstacles
+        swept = self._swept(scene)
+        static = field is not None and not shapes and not swept
+        last = self._static_grid
+        if static and last is not None and last[0] is field and last[1] == tuple(scene.bounds):
+            return last[2]
         xs = np.arange(xmin + res / 2, xmax, res)
         ys = np.arange(ymin + res / 2, ymax, res)
         margin = self.robot.radius + self.cfg.clearance
         reach = max(margin, self.robot.radius + self.robot.safety_margin + res * np.sqrt(0.5))
-        field = scene.field
         if field is not None and field.res == res and field.shape == (len(ys), len(xs)):
             clearance = field.clearance_grid()
         elif field is not None:
@@ -129,10 +142,8 @@ class AStarPlanner:
             clearance = field.distance(gx, gy)
         else:
             clearance = clearance_grid(xs, ys, scene.bounds, ())
-        shapes = scene.dynamic() if field is not None else scene.obstacles
         lower(clearance, xs, ys, shapes, reach)
         cost = np.ones_like(clearance)
-        swept = self._swept(scene)
         if swept:
             in_way = np.full(clearance.shape, np.inf)
             lower(in_way, xs, ys, swept, margin)
@@ -150,7 +161,12 @@ class AStarPlanner:
             inflation=self.cfg.clearance,
             base=cost,
         )
-        return xs, ys, clearance, cost
+        out = (xs, ys, clearance, cost)
+        if static:
+            for a in out:
+                a.setflags(write=False)
+            self._static_grid = (field, tuple(scene.bounds), out)
+        return out
 
     def _swept(self, scene: Scene) -> list[Shape]:
         """Copies of each moving obstacle along its velocity over ``sweep_moving`` seconds

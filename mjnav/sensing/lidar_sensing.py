@@ -326,12 +326,11 @@ class LidarSensing:
 
     def _detect(self, scan: Scan, pose: np.ndarray, t: float) -> None:
         ok = scan.valid & np.isfinite(scan.ranges)
-        clean = Scan(scan.t, scan.angles, scan.ranges, ok, scan.max_range, scan.offset)
-        pts = clean.points(pose)
+        # the returns as world points and the map's field there (`Scan.points`, `distance_at`)
+        pts, dist = self.grid.returns_at(pose, scan.angles, scan.ranges, ok, scan.offset)
         c, s = np.cos(pose[2]), np.sin(pose[2])
         sensor = pose[:2] + np.array([c * scan.offset[0] - s * scan.offset[1],
                                       s * scan.offset[0] + c * scan.offset[1]])  # fmt: skip
-        dist = self.grid.distance_at(pts[:, 0], pts[:, 1]) if len(pts) else np.zeros(0)
         loc = self.loc
         self.detected = detect_circles(
             pts,

@@ -8,10 +8,12 @@ Moving obstacles are not in the map: the LIDAR sees them as points the map does 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+from numba import njit
 from scipy.ndimage import distance_transform_edt
 
 from mjnav.world import Shape, clearance_grid
@@ -53,6 +55,39 @@ class OccupancyGrid:
         i, j, inside = self.cell(x, y)
         return np.where(inside, self.distance[i, j], self.distance_max)
 
+    def returns_at(
+        self,
+        pose: np.ndarray,
+        angles: np.ndarray,
+        ranges: np.ndarray,
+        ok: np.ndarray,
+        offset: tuple[float, float],
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """A scan's returns as world points (n, 2), seen from ``pose`` (the beams where
+        ``ok``, from the sensor at ``offset`` in the base frame), and the field there (n,):
+        ``Scan.points`` and `distance_at` of them in one compiled pass
+        (`_returns_kernel`), the same numbers; other dtypes take those two."""
+        x, y, th = (float(p) for p in pose)
+        c, s = np.cos(th), np.sin(th)
+        f64 = np.float64
+        if not (
+            type(angles) is type(ranges) is type(ok) is np.ndarray
+            and angles.dtype == ranges.dtype == self.distance.dtype == f64
+            and ok.dtype == np.bool_
+            and angles.ndim == ranges.ndim == ok.ndim == 1
+            and angles.size == ranges.size == ok.size
+        ):
+            a, r = np.asarray(angles)[ok], np.asarray(ranges)[ok]
+            bx, by = offset[0] + r * np.cos(a), offset[1] + r * np.sin(a)
+            pts = np.column_stack([x + c * bx - s * by, y + s * bx + c * by])
+            return pts, self.distance_at(pts[:, 0], pts[:, 1])
+        return _returns_kernel(
+            np.ascontiguousarray(angles), np.ascontiguousarray(ranges), np.ascontiguousarray(ok),
+            x, y, float(c), float(s), float(offset[0]), float(offset[1]),
+            np.ascontiguousarray(self.distance), float(self.origin[0]), float(self.origin[1]),
+            float(self.resolution), self.distance_max,
+        )  # fmt: skip
+
     def centers(self) -> tuple[np.ndarray, np.ndarray]:
         rows, cols = self.occupied.shape
         xs = self.origin[0] + (np.arange(cols) + 0.5) * self.resolution
@@ -66,6 +101,49 @@ class OccupancyGrid:
         xmin, xmax, ymin, ymax = self.bounds
         ok = (self.distance >= clearance) & (gx > xmin) & (gx < xmax) & (gy > ymin) & (gy < ymax)
         return np.column_stack([gx[ok], gy[ok]])
+
+
+@njit(cache=True)
+def _returns_kernel(angles, ranges, ok, x, y, c, s, ox, oy, distance, x0, y0, res, d_max):
+    """`OccupancyGrid.returns_at` in one pass: each operation the one NumPy's elementwise
+    form makes (``Scan.points``, then `OccupancyGrid.cell`'s floor, test and clip); a cell's
+    floor is tested as a float, so a point that is not finite (no cell: NumPy's cast of it
+    is no index either) reads ``d_max``, as off the grid."""
+    n = 0
+    for i in range(ranges.size):
+        if ok[i]:
+            n += 1
+    pts = np.empty((n, 2))
+    dist = np.empty(n)
+    rows, cols = distance.shape
+    k = 0
+    for i in range(ranges.size):
+        if not ok[i]:
+            continue
+        r, a = ranges[i], angles[i]
+        bx = ox + r * math.cos(a)
+        by = oy + r * math.sin(a)
+        px = x + c * bx - s * by
+        py = y + s * bx + c * by
+        pts[k, 0] = px
+        pts[k, 1] = py
+        fj = np.floor((px - x0) / res)
+        fi = np.floor((py - y0) / res)
+        if fi >= 0.0 and fi < rows and fj >= 0.0 and fj < cols:
+            dist[k] = distance[int(fi), int(fj)]
+        else:
+            dist[k] = d_max
+        k += 1
+    return pts, dist
+
+
+def warm_up() -> None:
+    """Load `_returns_kernel` from numba's disk cache, on the types `returns_at` passes,
+    before a run's first scan rather than inside it."""
+    if not _returns_kernel.signatures:
+        one = np.ones(1)
+        _returns_kernel(one, one, np.ones(1, dtype=bool), 0.0, 0.0, 1.0, 0.0, 0.0, 0.0,
+                        np.ones((1, 1)), 0.0, 0.0, 1.0, 1.0)  # fmt: skip
 
 
 def build_occupancy(
@@ -95,4 +173,5 @@ def build_occupancy(
     dist_px = distance_transform_edt(~occupied) if occupied.any() else np.full(occupied.shape, 1e9)
     distance = np.maximum(dist_px * resolution - resolution / 2, 0.0)
     distance[occupied] = 0.0
+    warm_up()
     return OccupancyGrid(occupied, distance, (x0, y0), resolution, tuple(bounds))
