@@ -14,6 +14,7 @@ def measure(
     obstacles: tuple[Shape, ...] | list[Shape],
     max_range: float,
     leading: ShapeDistances | None = None,
+    goal: tuple[float, float] | None = None,
 ) -> np.ndarray:
     """``y = [d_g, theta_g, d_o, theta_o]`` from a pose [x, y, theta] and a scene.
 
@@ -21,11 +22,15 @@ def measure(
     bearings are relative to the heading, wrapped to (-pi, pi]. With no obstacle within
     ``max_range``, ``d_o = max_range`` and ``theta_o = 0``. ``leading``: the first
     ``leading.n`` of ``obstacles`` as arrays (a map's static shapes), their distances in one
-    pass; the same answer as `measure_reference`, which takes every shape in turn.
+    pass; the same answer as `measure_reference`, which takes every shape in turn. ``goal``:
+    (d_g, theta_g) as read (a beacon's), in place of those of the geometry.
     """
     x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
-    dg = float(np.hypot(target[0] - x, target[1] - y))
-    thg = wrap_angle(np.arctan2(target[1] - y, target[0] - x) - th) if dg > 0 else 0.0
+    if goal is not None:
+        dg, thg = goal
+    else:
+        dg = float(np.hypot(target[0] - x, target[1] - y))
+        thg = wrap_angle(np.arctan2(target[1] - y, target[0] - x) - th) if dg > 0 else 0.0
     do, hit = max_range, None
     start = 0
     if leading is not None and leading.n:

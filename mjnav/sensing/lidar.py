@@ -194,6 +194,6 @@ class Beacon:
         """The target where the reading puts it seen from ``pose`` (the estimate), and the
         reading (range [m], bearing [rad])."""
         dg, thg = self.measure()
-        x, y, th = (float(v) for v in pose[:3])
+        x, y, th = np.asarray(pose, dtype=float)[:3].tolist()
         heading = th + thg
         return np.array([x + dg * math.cos(heading), y + dg * math.sin(heading)]), dg, thg

@@ -125,6 +125,7 @@ class LidarSensing:
         self.online = online
         self._odo = self.start.copy()  # the dead-reckoned pose (online map)
         self._map_logged = -np.inf  # [s] when the online map last went into the record
+        self._parts: tuple | None = None  # `_scene_parts`: the detected it was made of, it
 
     # ------------------------------------------------------------------ the verb
 
@@ -162,16 +163,10 @@ class LidarSensing:
         # the estimate (the filter unchanged since `est` was taken: the same value)
         pose = est.copy() if fresh and not stamped else self.pf.estimate()
         target, dg, thg = self.beacon.locate(pose, t)
-        obstacles = self.static + tuple(self.detected)
-        vel = None
-        if self.loc.track_velocities:
-            vel = np.vstack([np.zeros((len(self.static), 2)), self.velocities])
-        static = None
-        if self.field is not None:  # the map's obstacles are the field's, the detected not
-            static = np.arange(len(obstacles)) < len(self.static)
+        obstacles, vel, static = self._scene_parts()
         scene = Scene(t, target, obstacles, self.bounds, vel, self.field, static)
-        y = measure(pose, target, obstacles, self.max_range, self._static_arrays)
-        y[0], y[1] = dg, thg  # the beacon's own reading (measure gives the same up to round-off)
+        # (d_g, theta_g: the beacon's own reading; the geometry gives the same up to round-off)
+        y = measure(pose, target, obstacles, self.max_range, self._static_arrays, (dg, thg))
         h = self.pf.health
         self._check_scans(t)
         self._check_lost(h.lost, t)
@@ -280,6 +275,26 @@ class LidarSensing:
             },
             "particle_poses": np.round(parts[:, :3], 4),
         }
+
+    def _scene_parts(self) -> tuple[tuple[Shape, ...], np.ndarray | None, np.ndarray | None]:
+        """The scene's obstacles (the map's, then the detected), their velocities (with
+        ``track_velocities``) and which the field covers: made anew when a scan changed the
+        detected ones (read-only arrays, shared by the scenes until then)."""
+        key = (self.detected, self.velocities)
+        last = self._parts
+        if last is not None and last[0][0] is key[0] and last[0][1] is key[1]:
+            return last[1]
+        obstacles = self.static + tuple(self.detected)
+        vel = None
+        if self.loc.track_velocities:
+            vel = np.vstack([np.zeros((len(self.static), 2)), self.velocities])
+            vel.setflags(write=False)
+        static = None
+        if self.field is not None:  # the map's obstacles are the field's, the detected not
+            static = np.arange(len(obstacles)) < len(self.static)
+            static.setflags(write=False)
+        self._parts = (key, (obstacles, vel, static))
+        return obstacles, vel, static
 
     def obstacles_at(self, t: float) -> list[Shape]:
         """The scene's obstacles as last sensed (the tracker's constraints), moved along their
