@@ -345,8 +345,8 @@ def test_compiled_lower_equals_the_shape_by_shape_reference():
 
 
 def test_a_static_scenes_grid_is_made_once_and_is_a_fresh_planners():
-    """Scenes with nothing but their field share its grids (read-only), the same values as a
-    new planner's; a detected obstacle or another field makes them anew."""
+    """Scenes with nothing but their field are given copies of one grid, the values of a new
+    planner's; a detected obstacle or another field makes them anew."""
     from mjnav.maps.field import DistanceField
 
     bounds = (0.0, 6.0, 0.0, 4.0)
@@ -362,14 +362,16 @@ def test_a_static_scenes_grid_is_made_once_and_is_a_fresh_planners():
     planner = AStarPlanner(cfg, robot, 0.1, 5.0)
     first = planner.grid(scene(field), np.array([0.5, 0.5]))
     again = planner.grid(scene(field), np.array([2.0, 3.0]))
-    assert all(a is b for a, b in zip(first, again, strict=True))
-    assert not any(a.flags.writeable for a in first)
+    assert all(np.array_equal(a, b) for a, b in zip(first, again, strict=True))
+    first[3][:] = 7.0  # the caller's copy
+    assert np.array_equal(planner.grid(scene(field))[3], again[3])
+    first = again
     fresh = AStarPlanner(cfg, robot, 0.1, 5.0).grid(scene(field), np.array([0.5, 0.5]))
     assert all(np.array_equal(a, b) for a, b in zip(first, fresh, strict=True))
     seen = planner.grid(scene(field, [Shape("circle", 4.5, 1.0, radius=0.3)]))
-    assert seen[3].flags.writeable and np.isinf(seen[3]).sum() > np.isinf(first[3]).sum()
+    assert np.isinf(seen[3]).sum() > np.isinf(first[3]).sum()
     other = DistanceField.from_shapes(bounds, static[:1], 0.1)
     anew = planner.grid(scene(other))
     assert anew[3] is not first[3] and np.isinf(anew[3]).sum() < np.isinf(first[3]).sum()
     path, cost, cells = planner.path(np.array([0.5, 0.5]), scene(other))
-    assert cost is anew[3] and cells > 10 and np.array_equal(path[-1], [5.5, 3.5])
+    assert np.array_equal(cost, anew[3]) and cells > 10 and np.array_equal(path[-1], [5.5, 3.5])

@@ -119,8 +119,8 @@ class AStarPlanner:
         expensive, so that a robot in an obstacle's way can still get out of it.
 
         A scene whose only obstacles are its distance field's (a field is immutable) gives
-        the grids of the last such scene with the same field and bounds, read-only: the same
-        arrays, made once.
+        copies of the grids of the last such scene with the same field and bounds: the same
+        values, made once.
         """
         xmin, xmax, ymin, ymax = scene.bounds
         res = self.cfg.resolution
@@ -130,7 +130,7 @@ class AStarPlanner:
         static = field is not None and not shapes and not swept
         last = self._static_grid
         if static and last is not None and last[0] is field and last[1] == tuple(scene.bounds):
-            return last[2]
+            return tuple(a.copy() for a in last[2])  # (writable: numba types read-only apart)
         xs = np.arange(xmin + res / 2, xmax, res)
         ys = np.arange(ymin + res / 2, ymax, res)
         margin = self.robot.radius + self.cfg.clearance
@@ -161,12 +161,10 @@ class AStarPlanner:
             inflation=self.cfg.clearance,
             base=cost,
         )
-        out = (xs, ys, clearance, cost)
         if static:
-            for a in out:
-                a.setflags(write=False)
-            self._static_grid = (field, tuple(scene.bounds), out)
-        return out
+            self._static_grid = (field, tuple(scene.bounds), (xs, ys, clearance, cost))
+            return xs.copy(), ys.copy(), clearance.copy(), cost.copy()
+        return xs, ys, clearance, cost
 
     def _swept(self, scene: Scene) -> list[Shape]:
         """Copies of each moving obstacle along its velocity over ``sweep_moving`` seconds

@@ -279,7 +279,8 @@ class LidarSensing:
     def _scene_parts(self) -> tuple[tuple[Shape, ...], np.ndarray | None, np.ndarray | None]:
         """The scene's obstacles (the map's, then the detected), their velocities (with
         ``track_velocities``) and which the field covers: made anew when a scan changed the
-        detected ones (read-only arrays, shared by the scenes until then)."""
+        detected ones, shared by the scenes until then (consumers read them; not read-only:
+        numba compiles read-only arrays as a type of their own, a first call in the run)."""
         key = (self.detected, self.velocities)
         last = self._parts
         if last is not None and last[0][0] is key[0] and last[0][1] is key[1]:
@@ -288,11 +289,9 @@ class LidarSensing:
         vel = None
         if self.loc.track_velocities:
             vel = np.vstack([np.zeros((len(self.static), 2)), self.velocities])
-            vel.setflags(write=False)
         static = None
         if self.field is not None:  # the map's obstacles are the field's, the detected not
             static = np.arange(len(obstacles)) < len(self.static)
-            static.setflags(write=False)
         self._parts = (key, (obstacles, vel, static))
         return obstacles, vel, static
 
