@@ -289,6 +289,8 @@ def _remember(
     ep.control_ms.append(control_ms)
     ep.deltas.append(delta)
     ep.tracker_info.append(control.info)
+    if log.record is None:  # (no record: the step's line is not made)
+        return
     log.step(
         {
             "k": k,
