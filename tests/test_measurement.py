@@ -260,3 +260,14 @@ def test_shape_distances_are_signed_distance():
         px, py = map(float, rng.uniform(-4, 4, 2))
         want = [float(s.signed_distance(px, py)) for s in shapes]
         np.testing.assert_array_equal(ShapeDistances(shapes).distances(px, py), want)
+
+
+def test_a_read_goal_replaces_only_the_target_terms():
+    """``goal=`` (a beacon's reading) stands in for d_g, theta_g; d_o, theta_o are the
+    geometry's, as without it."""
+    obstacles = (Shape("circle", 2.0, 1.0, radius=0.4), Shape("box", -1.0, 0.5, hx=0.3, hy=0.2))
+    pose, target = np.array([0.3, -0.2, 0.7]), np.array([4.0, 3.0])
+    plain = measure(pose, target, obstacles, 5.0, ShapeDistances(obstacles))
+    read = measure(pose, target, obstacles, 5.0, ShapeDistances(obstacles), (4.25, -0.125))
+    assert read.tolist() == [4.25, -0.125, plain[2], plain[3]]
+    assert plain[2] == pytest.approx(math.hypot(1.0, 0.5))  # the box's corner, nearer
