@@ -109,3 +109,18 @@ def test_bench_table_prints_a_saved_json_and_names_a_bad_file(tmp_path, capsys):
     )
     assert main(["bench", "--table", str(tmp_path / "none.json")]) == 2
     assert capsys.readouterr().err.endswith("none.json: No such file or directory\n")
+
+
+def test_timed_plant_counts_the_steps_cpu_time_apart_from_its_wall_time():
+    """A plant step that waits (a serial link, say) takes wall time but hardly any CPU: the
+    bench's plant rows report both."""
+    import time
+    from types import SimpleNamespace
+
+    from mjnav.study.measure import TimedPlant
+
+    plant = SimpleNamespace(dt=0.1, step=lambda u, brake=False: time.sleep(0.02) or "state")
+    timed = TimedPlant(plant)
+    assert timed.step(None) == "state" and timed.step(None, brake=True) == "state"
+    assert timed.steps == 2 and timed.seconds >= 0.04
+    assert 0.0 <= timed.cpu_seconds < 0.01

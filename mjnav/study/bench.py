@@ -479,9 +479,8 @@ def run_bench(
         loops[plant, sensing] = loop_rtf(
             "paper-static", plant, seed_list, "d1", "rfnn", "nmpc", sensing
         )
-    step_mj = float(np.median(loops["mujoco", "truth"]["step_ms_runs"]))
-    step_kin = float(np.median(loops["kinematic", "truth"]["step_ms_runs"]))
-    for label, step in (("MuJoCo", step_mj), ("  kinematic", step_kin)):
+    for label, plant in (("MuJoCo", "mujoco"), ("  kinematic", "kinematic")):
+        step = float(np.median(loops[plant, "truth"]["step_ms_runs"]))
         rows.append(
             bench_row(
                 f"{label} plant step (one {period_ms / 1e3:g} s control period)",
@@ -490,6 +489,7 @@ def run_bench(
                 "real time (control period)",
                 period_ms,
                 period_ms / step,
+                cpu=float(np.median(loops[plant, "truth"]["step_cpu_ms_runs"])),
             )
         )
     for (plant, sensing), r in loops.items():

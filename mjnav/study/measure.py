@@ -228,21 +228,24 @@ def planners(cfg, seed: int):
 
 
 class TimedPlant:
-    """A plant wrapper that adds up the wall time spent in ``step``."""
+    """A plant wrapper that adds up the wall time and the process's CPU time spent in
+    ``step``."""
 
     def __getattr__(self, name: str) -> Any:  # model, data, ... for sensing and video
         return getattr(self.plant, name)
 
     def __init__(self, plant) -> None:
         self.plant, self.dt, self.seconds, self.steps = plant, plant.dt, 0.0, 0
+        self.cpu_seconds = 0.0
 
     def reset(self, pose):
         return self.plant.reset(pose)
 
     def step(self, u, brake=False):
-        tic = time.perf_counter()
+        tic, cpu = time.perf_counter(), time.process_time()
         state = self.plant.step(u, brake)
         self.seconds += time.perf_counter() - tic
+        self.cpu_seconds += time.process_time() - cpu
         self.steps += 1
         return state
 
@@ -273,7 +276,7 @@ def loop_rtf(
         ],
     )
     sim = wall = in_plant = 0.0
-    outcomes, rtfs, step_ms, cpu_rtfs = [], [], [], []
+    outcomes, rtfs, step_ms, cpu_rtfs, step_cpu_ms = [], [], [], [], []
     for seed in seeds:
         nav = build_navigator(cfg, seed)  # building the world is not timed
         timed = TimedPlant(nav.plant)
@@ -285,6 +288,7 @@ def loop_rtf(
         rtfs.append(ep.final_t / w)
         cpu_rtfs.append(ep.final_t / max(sw.cpu_ms / 1e3, 1e-9))
         step_ms.append(1e3 * timed.seconds / max(timed.steps, 1))
+        step_cpu_ms.append(1e3 * timed.cpu_seconds / max(timed.steps, 1))
         sim += ep.final_t
         in_plant += timed.seconds
         outcomes.append(ep.outcome)
@@ -298,6 +302,7 @@ def loop_rtf(
         "rtf_runs": rtfs,
         "cpu_rtf_runs": cpu_rtfs,  # simulated time / the process's CPU time
         "step_ms_runs": step_ms,
+        "step_cpu_ms_runs": step_cpu_ms,  # the process's CPU time in a plant step
     }
 
 
