@@ -261,3 +261,20 @@ def test_the_rollout_steps_compile_without_reference_counting_on_this_numba():
 
     assert RK._without_refcounts() == {"_nrt": False}
     assert RK.rollout_steps.targetoptions.get("_nrt") is False
+
+
+@pytest.mark.parametrize(("given", "expected"), [(None, "PASSIVE"), ("active", "active")])
+def test_the_rollouts_openmp_threads_sleep_unless_the_user_says_otherwise(given, expected):
+    """Importing the rollout kernels sets OpenMP's wait policy to PASSIVE (idle workers sleep
+    between plans instead of spinning on the other cores), and keeps a value already set."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    if given is not None:
+        env["OMP_WAIT_POLICY"] = given
+    code = "import os, mjnav.planning.rfnn.kernels.rollout; print(os.environ['OMP_WAIT_POLICY'])"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True)  # fmt: skip
+    assert out.stdout.strip() == expected

@@ -12,6 +12,7 @@ the boundary is three named tuples: the scene (`SceneArrays`), the planner's sca
 from __future__ import annotations
 
 import math
+import os
 from typing import NamedTuple
 
 import numpy as np
@@ -27,6 +28,12 @@ from mjnav.planning.rfnn.kernels.geometry import (
 )
 from mjnav.planning.rfnn.kernels.network import ekf_update_split, ekf_work, firing_ws, output_ws
 from mjnav.planning.rfnn.network import N_RULES, N_W
+
+# The threads of `rollout_all` (numba's OpenMP layer) sleep between plans instead of spinning:
+# by default OpenMP's idle workers spin on their cores, which took a fifth of the process's
+# CPU in a two-core run of the loop at the same wall time (README, Performance). OpenMP reads
+# it once, when it starts (at the first plan, after this import); a value the user set is kept.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 
 def _without_refcounts() -> dict:
