@@ -1,7 +1,7 @@
 """The whole loop's real-time factor for two checkouts, interleaved on one core: M14's commands.
 
     python experiments/bench_loop_ab.py OLD_CHECKOUT NEW_CHECKOUT [--pairs 5] [--core 0]
-        [--runs 50hz,10hz,ctl,step] [--json]
+        [--runs 50hz,10hz,ctl,step,first] [--json]
 
 Each pair runs every command once with ``PYTHONPATH`` set to the old checkout and once with
 it set to the new one (old first in odd pairs, new first in even ones, so that a machine
@@ -18,6 +18,9 @@ into a temporary directory:
   best episode's wall time per control step [ms]. The best of four leaves out the bursts of a
   shared machine that a single run takes in: the figure that resolves a change of a few
   percent.
+- ``first``: the first of those episodes alone [ms per step]: what a fresh process pays once
+  (a kernel compiled or loaded inside the run, a cache built at the first plan), which the
+  best of four leaves out.
 
 A first run of each command per checkout is not counted (numba's caches). It prints each run,
 then per command the median and range of each version and the ratio of the medians (new over
@@ -44,12 +47,14 @@ COMMANDS = {
     "10hz": (_LIDAR, "rtf"),
     "ctl": (["paper-static", "--plant", "kinematic"], "control_time_ms_p50"),
     "step": ([], "step_ms"),
+    "first": ([], "first_ms"),
 }
 EPISODES = 4  # ``step``: episodes in one process
 
 
 def _steps() -> None:
-    """(In the child of ``step``.) The best of `EPISODES` 50 Hz episodes' wall ms per step."""
+    """(In the child of ``step`` and ``first``.) The best of `EPISODES` 50 Hz episodes' wall ms
+    per step, and the first episode's."""
     from mjnav.build import build_navigator
     from mjnav.config import load_config
     from mjnav.loop import run_episode
@@ -57,24 +62,25 @@ def _steps() -> None:
 
     cfg = load_config(_LIDAR[0], ['plant.kind="mujoco"', 'sensing.kind="lidar"',
                                   "loop.control_period=0.02"])  # fmt: skip
-    best = np.inf
+    per_step = []
     with tempfile.TemporaryDirectory() as out:
         for _ in range(EPISODES):
             ep = run_episode(cfg, build_navigator(cfg, 0), RunRecord(Path(out), cfg, 0))
-            best = min(best, 1e3 * ep.wall_time_s / len(ep.times))
-    print(json.dumps({"step_ms": best}))
+            per_step.append(1e3 * ep.wall_time_s / len(ep.times))
+    print(json.dumps({"step_ms": min(per_step), "first_ms": per_step[0]}))
 
 
 def run_once(checkout: str, args: list[str], figure: str, core: int) -> float:
     """One ``mjnav run`` of ``checkout`` on ``core``: the real-time factor or the tracker's
-    median step time [ms] of its summary (``step``: the loop's best time per step [ms])."""
+    median step time [ms] of its summary (``step``, ``first``: the loop's best and first
+    episode's time per step [ms])."""
     env = {**os.environ, "PYTHONPATH": os.path.abspath(checkout)}
     env.setdefault("MUJOCO_GL", "egl")
     pin = {"preexec_fn": lambda: os.sched_setaffinity(0, {core})}
-    if figure == "step_ms":
+    if figure in ("step_ms", "first_ms"):
         cmd = [sys.executable, os.path.abspath(__file__), "--_steps"]
         out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True, **pin)
-        return json.loads(out.stdout.strip().splitlines()[-1])["step_ms"]
+        return json.loads(out.stdout.strip().splitlines()[-1])[figure]
     with tempfile.TemporaryDirectory() as out:
         cmd = [sys.executable, "-m", "mjnav", "run", *args, "--no-video", "--no-plot",
                "--out", str(Path(out) / "run")]  # fmt: skip
@@ -93,7 +99,8 @@ def main() -> None:
     ap.add_argument("new")
     ap.add_argument("--pairs", type=int, default=5)
     ap.add_argument("--core", type=int, default=0)
-    ap.add_argument("--runs", default="50hz,10hz,ctl,step", help=f"of {', '.join(COMMANDS)}")
+    ap.add_argument("--runs", default="50hz,10hz,ctl,step,first",
+                    help=f"of {', '.join(COMMANDS)}")  # fmt: skip
     ap.add_argument("--json", action="store_true", help="also print the figures as JSON")
     args = ap.parse_args()
     names = [n.strip() for n in args.runs.split(",") if n.strip()]
