@@ -70,17 +70,25 @@ def _steps() -> None:
     print(json.dumps({"step_ms": min(per_step), "first_ms": per_step[0]}))
 
 
-def run_once(checkout: str, args: list[str], figure: str, core: int) -> float:
+def run_once(
+    checkout: str, args: list[str], figure: str, core: int, steps: dict | None = None
+) -> float:
     """One ``mjnav run`` of ``checkout`` on ``core``: the real-time factor or the tracker's
     median step time [ms] of its summary (``step``, ``first``: the loop's best and first
-    episode's time per step [ms])."""
+    episode's time per step [ms], from one child process: ``steps`` keeps its figures for
+    the other of the two)."""
     env = {**os.environ, "PYTHONPATH": os.path.abspath(checkout)}
     env.setdefault("MUJOCO_GL", "egl")
     pin = {"preexec_fn": lambda: os.sched_setaffinity(0, {core})}
     if figure in ("step_ms", "first_ms"):
-        cmd = [sys.executable, os.path.abspath(__file__), "--_steps"]
-        out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True, **pin)
-        return json.loads(out.stdout.strip().splitlines()[-1])[figure]
+        if not steps:
+            cmd = [sys.executable, os.path.abspath(__file__), "--_steps"]
+            out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True, **pin)
+            figures = json.loads(out.stdout.strip().splitlines()[-1])
+            if steps is None:
+                return figures[figure]
+            steps.update(figures)
+        return steps[figure]
     with tempfile.TemporaryDirectory() as out:
         cmd = [sys.executable, "-m", "mjnav", "run", *args, "--no-video", "--no-plot",
                "--out", str(Path(out) / "run")]  # fmt: skip
@@ -111,16 +119,18 @@ def main() -> None:
         if not (Path(src) / "mjnav" / "__init__.py").is_file():
             ap.error(f"{src}: not a checkout of mjnav (no mjnav/__init__.py)")
     for src in (args.old, args.new):  # numba's caches compiled or loaded once, not timed
+        steps: dict[str, float] = {}
         for n in names:
-            run_once(src, *COMMANDS[n], args.core)
+            run_once(src, *COMMANDS[n], args.core, steps)
     load0 = os.getloadavg()
     got: dict[str, dict[str, list[float]]] = {n: {"old": [], "new": []} for n in names}
     for k in range(args.pairs):
         order = (("old", args.old), ("new", args.new))
         for side, src in order if k % 2 == 0 else order[::-1]:  # ABBA: a drift hits both
+            steps = {}  # (``step`` and ``first`` of one child)
             for n in names:
                 cmd, figure = COMMANDS[n]
-                value = run_once(src, cmd, figure, args.core)
+                value = run_once(src, cmd, figure, args.core, steps)
                 got[n][side].append(value)
                 print(f"pair {k + 1} {side:3s} {n:4s} {value:.3f}", flush=True)
     load1 = os.getloadavg()

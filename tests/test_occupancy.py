@@ -72,17 +72,19 @@ def test_returns_at_is_scan_points_and_distance_at_to_the_bit():
         valid = rng.random(angles.size) < 0.8
         ok = valid & np.isfinite(ranges)
         offset = (float(rng.uniform(-0.2, 0.2)), float(rng.uniform(-0.1, 0.1)))
+        scan = Scan(0.0, angles, ranges, valid, 9.0, offset)
         ref_pts = Scan(0.0, angles, ranges, ok, 9.0, offset).points(pose)
         ref_d = grid.distance_at(ref_pts[:, 0], ref_pts[:, 1])
-        pts, d = grid.returns_at(pose, angles, ranges, ok, offset)
+        pts, d = grid.returns_at(pose, scan, ok)
         assert pts.shape == ref_pts.shape and d.shape == ref_d.shape
         assert np.array_equal(pts, ref_pts, equal_nan=True)
         assert np.array_equal(d, ref_d)
         checked += int(ok.sum())
-        # the NumPy path (not arrays, other dtypes) gives the same
-        p2, d2 = grid.returns_at(pose, angles.tolist(), ranges, ok, offset)
+        # the NumPy path (other dtypes: big-endian float64 here, the same values) too
+        wide = Scan(0.0, angles.astype(">f8"), ranges.astype(">f8"), valid, 9.0, offset)
+        p2, d2 = grid.returns_at(pose, wide, ok)
         assert np.array_equal(p2, pts, equal_nan=True) and np.array_equal(d2, d)
     assert checked > 50_000
-    off = grid.returns_at(np.array([50.0, 0.0, 0.0]), angles, np.ones(180), np.ones(180, bool),
-                          (0.0, 0.0))[1]  # fmt: skip
+    far = Scan(0.0, angles, np.ones(180), np.ones(180, bool), 9.0)
+    off = grid.returns_at(np.array([50.0, 0.0, 0.0]), far, np.ones(180, bool))[1]
     assert np.all(off == grid.distance_max)

@@ -125,7 +125,7 @@ class LidarSensing:
         self.online = online
         self._odo = self.start.copy()  # the dead-reckoned pose (online map)
         self._map_logged = -np.inf  # [s] when the online map last went into the record
-        self._parts: tuple | None = None  # `_scene_parts`: the detected it was made of, it
+        self._parts: tuple | None = None  # `_scene_parts`: (its key, what it made of it)
 
     # ------------------------------------------------------------------ the verb
 
@@ -341,7 +341,7 @@ class LidarSensing:
     def _detect(self, scan: Scan, pose: np.ndarray, t: float) -> None:
         ok = scan.valid & np.isfinite(scan.ranges)
         # the returns as world points and the map's field there (`Scan.points`, `distance_at`)
-        pts, dist = self.grid.returns_at(pose, scan.angles, scan.ranges, ok, scan.offset)
+        pts, dist = self.grid.returns_at(pose, scan, ok)
         c, s = np.cos(pose[2]), np.sin(pose[2])
         sensor = pose[:2] + np.array([c * scan.offset[0] - s * scan.offset[1],
                                       s * scan.offset[0] + c * scan.offset[1]])  # fmt: skip

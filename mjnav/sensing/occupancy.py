@@ -9,14 +9,18 @@ Moving obstacles are not in the map: the LIDAR sees them as points the map does 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
 from scipy.ndimage import distance_transform_edt
 
 from mjnav.world import Shape, clearance_grid
+
+if TYPE_CHECKING:
+    from mjnav.sensing.lidar import Scan
 
 MARGIN = 0.3  # [m] the grid reaches this far beyond the arena edge (walls are outside it)
 
@@ -56,36 +60,27 @@ class OccupancyGrid:
         return np.where(inside, self.distance[i, j], self.distance_max)
 
     def returns_at(
-        self,
-        pose: np.ndarray,
-        angles: np.ndarray,
-        ranges: np.ndarray,
-        ok: np.ndarray,
-        offset: tuple[float, float],
+        self, pose: np.ndarray, scan: Scan, ok: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """A scan's returns as world points (n, 2), seen from ``pose`` (the beams where
-        ``ok``, from the sensor at ``offset`` in the base frame), and the field there (n,):
-        ``Scan.points`` and `distance_at` of them in one compiled pass
-        (`_returns_kernel`), the same numbers; other dtypes take those two."""
-        x, y, th = (float(p) for p in pose)
-        c, s = np.cos(th), np.sin(th)
-        f64 = np.float64
+        """``scan``'s returns where ``ok`` as world points (n, 2), seen from ``pose``, and the
+        field there (n,): ``Scan.points`` and `distance_at` of them, in one compiled pass
+        (`_returns_kernel`, the same numbers) for float64 beams, else those two."""
+        angles, ranges = scan.angles, scan.ranges
         if not (
             type(angles) is type(ranges) is type(ok) is np.ndarray
-            and angles.dtype == ranges.dtype == self.distance.dtype == f64
+            and angles.dtype == ranges.dtype == self.distance.dtype == np.float64
             and ok.dtype == np.bool_
             and angles.ndim == ranges.ndim == ok.ndim == 1
             and angles.size == ranges.size == ok.size
         ):
-            a, r = np.asarray(angles)[ok], np.asarray(ranges)[ok]
-            bx, by = offset[0] + r * np.cos(a), offset[1] + r * np.sin(a)
-            pts = np.column_stack([x + c * bx - s * by, y + s * bx + c * by])
+            pts = replace(scan, valid=ok).points(pose)
             return pts, self.distance_at(pts[:, 0], pts[:, 1])
+        x, y, th = (float(p) for p in pose)
         return _returns_kernel(
             np.ascontiguousarray(angles), np.ascontiguousarray(ranges), np.ascontiguousarray(ok),
-            x, y, float(c), float(s), float(offset[0]), float(offset[1]),
-            np.ascontiguousarray(self.distance), float(self.origin[0]), float(self.origin[1]),
-            float(self.resolution), self.distance_max,
+            x, y, float(np.cos(th)), float(np.sin(th)), float(scan.offset[0]),
+            float(scan.offset[1]), np.ascontiguousarray(self.distance), float(self.origin[0]),
+            float(self.origin[1]), float(self.resolution), self.distance_max,
         )  # fmt: skip
 
     def centers(self) -> tuple[np.ndarray, np.ndarray]:
