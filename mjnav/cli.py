@@ -145,7 +145,8 @@ def _parser() -> argparse.ArgumentParser:
         help="barn: directories and barn-NNN.toml files (default ../shared/barn/worlds)",
     )
     e.add_argument(
-        "--rows", help="barn: rfnn-route,rfnn-single,astar-pid (comma-separated; rfnn-route)"
+        "--rows",
+        help="barn: rfnn-route,rfnn-single,rfnn-local,astar-pid (comma-separated; rfnn-route)",
     )
     e.add_argument("--engine", default="local", help="barn: local | ray (default local)")
     e.add_argument("--workers", type=int, help="barn: worker processes (default: every core)")

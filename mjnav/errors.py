@@ -1,8 +1,12 @@
-"""Typed exceptions. A user's mistake is a `UserError`; the CLI prints its one-line message."""
+"""Typed exceptions. A user's mistake is a `UserError`; the CLI prints its one-line message.
+And Ctrl-C through CasADi's solvers (`watch_interrupts`)."""
 
 from __future__ import annotations
 
 import os
+import signal
+import threading
+from types import FrameType
 
 
 class MjnavError(Exception):
@@ -84,3 +88,46 @@ def strict() -> bool:
     exception into a logged safe stop (a solver wrapper, a tracker) raises it instead, so that
     a bug in mjnav fails loudly. Off by default: a robot never drives on after an exception."""
     return os.environ.get("MJNAV_STRICT", "") not in ("", "0")
+
+
+# --------------------------------------------------------------------------- Ctrl-C
+# CasADi looks for an interrupt while it solves and, when it finds one, ends the solve as a
+# failed one instead of raising: ipopt returns ``NonIpopt_Exception_Thrown`` after a
+# ``WARNING("KeyboardInterruptException")``, and the KeyboardInterrupt never reaches Python. A
+# run would take that for a solver failure, fall back and drive on: Ctrl-C lost. So SIGINT is
+# counted, and a caller of a CasADi solve raises the KeyboardInterrupt itself when the count
+# moved during the call:
+#
+#     seen = interrupt_mark()
+#     solver(...)                        # may swallow a Ctrl-C
+#     raise_if_interrupted_since(seen)   # KeyboardInterrupt if one came
+
+_interrupts = 0  # SIGINTs seen since `watch_interrupts`
+
+
+def _on_sigint(signum: int, frame: FrameType | None) -> None:
+    global _interrupts
+    _interrupts += 1
+    raise KeyboardInterrupt
+
+
+def watch_interrupts() -> None:
+    """Count SIGINT from now on, keeping its effect (a KeyboardInterrupt), if SIGINT has
+    Python's default handler and this is the main thread; otherwise do nothing (a handler of
+    the user's is kept; off the main thread no handler can be set). Idempotent."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        signal.signal(signal.SIGINT, _on_sigint)
+
+
+def interrupt_mark() -> int:
+    """The SIGINTs seen so far (for `raise_if_interrupted_since`)."""
+    return _interrupts
+
+
+def raise_if_interrupted_since(seen: int) -> None:
+    """Raise KeyboardInterrupt if a SIGINT came since ``seen = interrupt_mark()``: one that a
+    solver swallowed (had it propagated, the caller would not be here)."""
+    if _interrupts != seen:
+        raise KeyboardInterrupt

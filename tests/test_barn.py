@@ -12,7 +12,7 @@ import pytest
 
 from mjnav.cli import main
 from mjnav.config import load_config
-from mjnav.experiments.barn import run_barn, world_files
+from mjnav.experiments.barn import ROWS, run_barn, world_files
 from mjnav.scenarios.barn import cell_to_world, optimal_length, score
 
 DATA = Path(__file__).parent / "data" / "barn"
@@ -88,6 +88,20 @@ def test_world_files_sorted_by_index_and_bad_names(tmp_path):
     assert [f.name for f in files] == ["barn-001.toml", "barn-100.toml", "barn-250.toml"]
     assert main(["experiment", "barn", "--worlds", str(tmp_path / "x")]) == 2
     assert main(["experiment", "barn", "--worlds", str(DATA), "--rows", "dwa"]) == 2
+
+
+def test_each_row_is_the_navigator_it_names():
+    got = {}
+    for row, sets in ROWS.items():
+        cfg = load_config(str(DATA / "barn-001.toml"), list(sets))
+        got[row] = (cfg.planner.kind, cfg.tracker.kind, cfg.planner.rfnn.route)
+        got[row] += (cfg.planner.rfnn.readings, cfg.planner.rfnn.firing)
+    assert got == {
+        "rfnn-route": ("rfnn", "nmpc", "grid", "mjnav", "normalised"),
+        "rfnn-single": ("rfnn", "nmpc", "none", "paper", "product"),  # the paper's planner
+        "rfnn-local": ("rfnn", "nmpc", "none", "mjnav", "normalised"),
+        "astar-pid": ("astar", "pid", "grid", "mjnav", "normalised"),  # (RFNN unused)
+    }
 
 
 def test_experiment_barn_writes_its_table(tmp_path):

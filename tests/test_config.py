@@ -39,6 +39,76 @@ def test_defaults_load():
     assert cfg.world.obstacles == ()
 
 
+# the seven RFNN knobs `planner.rfnn.readings` sets, and their values in each reading
+READ_KNOBS = (
+    "firing",
+    "obstacle_input",
+    "first_updates",
+    "output_headroom",
+    "start_speeds",
+    "warm_start",
+    "length_tolerance",
+)
+
+
+def _knobs(cfg: Config) -> dict:
+    return {k: getattr(cfg.planner.rfnn, k) for k in READ_KNOBS}
+
+
+def test_the_route_layer_reads_mjnav_and_the_single_layer_the_paper():
+    mjnav = {
+        "firing": "normalised",
+        "obstacle_input": "threat",
+        "first_updates": 10,
+        "output_headroom": 2.0,
+        "start_speeds": (1.0, 0.75),
+        "warm_start": True,
+        "length_tolerance": 0.02,
+    }
+    paper = {
+        "firing": "product",
+        "obstacle_input": "nearest",
+        "first_updates": 3,  # updates_per_step: the first step as every other
+        "output_headroom": 1.0,
+        "start_speeds": (1.0,),
+        "warm_start": False,
+        "length_tolerance": 0.0,
+    }
+    grid = config_from_dict({})
+    assert grid.planner.rfnn.route == "grid" and grid.planner.rfnn.readings == "mjnav"
+    assert _knobs(grid) == mjnav
+    single = load_config("paper-static", ['planner.rfnn.route="none"'])
+    assert single.planner.rfnn.readings == "paper"
+    assert _knobs(single) == paper
+    both = load_config(
+        "paper-static", ['planner.rfnn.route="none"', 'planner.rfnn.readings="mjnav"']
+    )
+    assert _knobs(both) == mjnav
+    routed_paper = config_from_dict({"planner": {"rfnn": {"readings": "paper"}}})
+    assert routed_paper.planner.rfnn.route == "grid" and _knobs(routed_paper) == paper
+
+
+def test_a_knob_set_by_hand_wins_over_the_reading():
+    raw = {"planner": {"rfnn": {"route": "none", "firing": "normalised", "updates_per_step": 5}}}
+    rfnn = config_from_dict(raw).planner.rfnn
+    assert rfnn.readings == "paper"
+    assert rfnn.firing == "normalised"  # set
+    assert rfnn.obstacle_input == "nearest"  # the paper's
+    assert rfnn.first_updates == 5  # the paper's: updates_per_step
+    rfnn = config_from_dict({"planner": {"rfnn": {"first_updates": 20}}}).planner.rfnn
+    assert (rfnn.readings, rfnn.first_updates, rfnn.warm_start) == ("mjnav", 20, True)
+
+
+def test_a_resolved_reading_round_trips_and_a_bad_one_is_named():
+    cfg = load_config("paper-dynamic", ['planner.rfnn.route="none"'])
+    data = config_to_dict(cfg)
+    assert data["planner"]["rfnn"]["readings"] == "paper"
+    assert data["planner"]["rfnn"]["start_speeds"] == [1.0]
+    assert config_from_dict(data) == cfg
+    e = _error({"planner": {"rfnn": {"readings": "printed"}}})
+    assert str(e) == "<dict>: planner.rfnn.readings = 'printed': allowed: auto, mjnav, paper"
+
+
 def test_builtin_scenarios():
     names = builtin_scenarios()
     assert {"paper-static", "paper-dynamic", "paper-indoor"} <= set(names)

@@ -56,6 +56,8 @@ def _numeric_leaves(cls: type, prefix: str = "") -> list[tuple[str, float, float
     hints = typing.get_type_hints(cls)
     for f in dataclasses.fields(cls):
         tp, key = hints[f.name], f"{prefix}{f.name}"
+        if typing.get_args(tp) in ((int, type(None)), (float, type(None))):  # unset or a number
+            tp = typing.get_args(tp)[0]
         if dataclasses.is_dataclass(tp):
             out += _numeric_leaves(tp, key + ".")
         elif tp in (int, float):

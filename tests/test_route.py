@@ -133,6 +133,16 @@ def test_product_firing_stalls_at_2_5_m():
     assert plan.commands[5:-10, 0].mean() < 0.6 * planner.speed
 
 
+def test_the_single_layer_plans_as_the_paper_prints():
+    """``route = "none"`` reads the paper as printed (``readings = "auto"``): its plan stalls
+    beside the 2.5 m row as the product firing does; with mjnav's readings it does not."""
+    planner, plan = _open_plan(2.5, route="none")
+    assert planner.cfg.readings == "paper" and planner.cfg.firing == "product"
+    assert plan.commands[5:-10, 0].mean() < 0.6 * planner.speed
+    planner, plan = _open_plan(2.5, route="none", readings="mjnav")
+    assert plan.commands[5:-10, 0].mean() >= 0.9 * planner.speed
+
+
 def test_starts_differ_in_speed_and_the_warm_start_carries_the_weights():
     scene = _scene((Shape("circle", 3.0, 0.05, radius=0.4),))
     planner = _rfnn(start_speeds=(1.0, 0.75), starts=4)

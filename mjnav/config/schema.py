@@ -320,6 +320,33 @@ class AStarConfig:
     )
 
 
+# The RFNN knobs where mjnav reads the paper otherwise than it prints (M11), by `readings`:
+# "paper" is each as printed (eq. 7's product, eq. 53's nearest obstacle, eq. 11's bound on the
+# command box, eq. 42's random starts at one speed, eq. 5's strict shortest, every step with
+# `updates_per_step` EKF updates: None), "mjnav" the readings of the two-layer navigator
+# (method notes; mjnav/planning/rfnn/planner.py says why each).
+READINGS: dict[str, dict[str, Any]] = {
+    "paper": {
+        "firing": "product",
+        "obstacle_input": "nearest",
+        "first_updates": None,
+        "output_headroom": 1.0,
+        "start_speeds": (1.0,),
+        "warm_start": False,
+        "length_tolerance": 0.0,
+    },
+    "mjnav": {
+        "firing": "normalised",
+        "obstacle_input": "threat",
+        "first_updates": 10,
+        "output_headroom": 2.0,
+        "start_speeds": (1.0, 0.75),
+        "warm_start": True,
+        "length_tolerance": 0.02,
+    },
+}
+
+
 @dataclass(frozen=True, kw_only=True)
 class RFNNConfig:
     """The RFNN planner (eqs. 4-19, 34-42). Defaults are Table 1's where the paper gives one."""
@@ -338,11 +365,11 @@ class RFNNConfig:
         choices=("dg_do_thg_tho", "eq53"),
     )
     gamma: float = _f(0.3, "recurrent self-feedback weight of eq. 8 (Table 1)", ge=0, lt=1)
-    firing: str = _f(
-        "normalised",
+    firing: str | None = _f(
+        None,
         "eq. 7's rule firing: normalised to sum to one (ours: TSK's weighted average; Table 1's "
         "d_o memberships are both ~0 between their centres, which stalled plans 2-3 m from an "
-        "obstacle), or the product as printed",
+        "obstacle), or the product as printed. Unset: as `readings` says",
         choices=("normalised", "product"),
     )
     consequent: str = _f(
@@ -352,31 +379,33 @@ class RFNNConfig:
         choices=("sum", "sum_abs", "constant"),
     )
     eta: tuple[float, float] = _f((0.3, 0.3), "output bound of eq. 11 per output (Table 1)", gt=0)
-    output_headroom: float = _f(
-        2.0,
+    output_headroom: float | None = _f(
+        None,
         "eq. 11's bound 1/eta is mapped onto this multiple of the plan's command box (the "
         "command is clipped to the box). At 1 the reference speed sits at 86% of the bound, "
-        "where eq. 11's slope is 1/49 of its slope at 0: the EKF lags it (0.55 of 0.6 m/s)",
+        "where eq. 11's slope is 1/49 of its slope at 0: the EKF lags it (0.55 of 0.6 m/s). "
+        "Unset: as `readings` says",
         ge=1,
     )
     starts: int = _f(8, "random initial weight sets tried per plan (eq. 42)", ge=1, le=64)
-    start_speeds: tuple[float, ...] = _f(
-        (1.0, 0.75),
+    start_speeds: tuple[float, ...] | None = _f(
+        None,
         "each start's reference speed as a fraction of `speed`, repeated over the starts (eq. "
-        "42's starts differ in it; see mjnav/planning/rfnn/planner.py)",
+        "42's starts differ in it; see mjnav/planning/rfnn/planner.py). Unset: as `readings` "
+        "says",
         gt=0,
         le=1,
     )
-    length_tolerance: float = _f(
-        0.02,
+    length_tolerance: float | None = _f(
+        None,
         "[-] plans no longer than the shortest by this fraction count as equally short (eq. 5), "
-        "and the quickest of them is taken",
+        "and the quickest of them is taken. Unset: as `readings` says",
         ge=0,
     )
-    warm_start: bool = _f(
-        True,
+    warm_start: bool | None = _f(
+        None,
         "start 0 begins from the weights the previous plan had trained by the time the new one "
-        "starts (a prior the EKF refines), not from random ones",
+        "starts (a prior the EKF refines), not from random ones. Unset: as `readings` says",
     )
     init_scale: float = _f(0.1, "std of the random initial weights", gt=0)
     p0: float = _f(1000.0, "initial EKF covariance P = p0 I", gt=0)
@@ -421,21 +450,22 @@ class RFNNConfig:
     updates_per_step: int = _f(
         3, "EKF updates of the weights before each rollout step is taken", ge=1, le=10
     )
-    obstacle_input: str = _f(
-        "threat",
+    obstacle_input: str | None = _f(
+        None,
         "the network's d_o, theta_o (eq. 53's obstacle inputs): 'threat' those of the obstacle "
         "the plan avoids at that step (the first on the straight way to the goal within reach, "
         "moving ones along their predicted motion), the nearest one's when none threatens; "
         "'nearest' the nearest obstacle's always, as eq. 53 prints it. The sensed y and the "
-        "Delta of eq. 18 use the nearest in both",
+        "Delta of eq. 18 use the nearest in both. Unset: as `readings` says",
         choices=("threat", "nearest"),
     )
-    first_updates: int = _f(
-        10,
+    first_updates: int | None = _f(
+        None,
         "EKF updates before a plan's first step: the initial weights (eq. 42's random ones, or "
         "the warm start) trained to the plan's context before its first command, so that a "
         "plan does not start slow (the first step of a plan in the open: 0.33 of 0.6 m/s with "
-        "3, 0.55 with 10, 0.59 with 20; 20 lets doorway's plans graze the margin)",
+        "3, 0.55 with 10, 0.59 with 20; 20 lets doorway's plans graze the margin). Unset: as "
+        "`readings` says (paper: `updates_per_step`, as every other step)",
         ge=1,
         le=100,
     )
@@ -446,6 +476,16 @@ class RFNNConfig:
         "layer, the RFNN toward the target",
         choices=("grid", "none"),
     )
+    readings: str = _f(
+        "auto",
+        "how the knobs left unset read the paper where mjnav departs from its print "
+        "(`READINGS`): 'mjnav' (normalised firing, the threatening obstacle, 10 first "
+        "updates, headroom 2, starts at 1 and 0.75 of the speed, the warm start, eq. 5's 2% "
+        "tie), 'paper' (each as printed: the product firing, the nearest obstacle, ...); "
+        "'auto': 'mjnav' with route = 'grid', 'paper' with route = 'none' (the paper's single "
+        "layer is the paper's planner). Resolved when the config is made",
+        choices=("auto", "mjnav", "paper"),
+    )
     lookahead: float = _f(
         3.0,
         "[m] with route = grid: the sub-goal is the farthest route point in line of sight "
@@ -455,6 +495,21 @@ class RFNNConfig:
     renew_distance: float = _f(
         1.0, "[m] with route = grid: a plan toward a sub-goal is renewed this far before it", ge=0
     )
+
+    def __post_init__(self) -> None:
+        """Resolve ``readings`` and the knobs it sets (`READINGS`): an unset knob takes the
+        reading's value, a set one is kept, so the config (and every run record) names the
+        values a run used."""
+        readings = self.readings
+        if readings == "auto":
+            readings = "paper" if self.route == "none" else "mjnav"
+        object.__setattr__(self, "readings", readings)
+        values = dict(READINGS[readings])
+        if values["first_updates"] is None:
+            values["first_updates"] = self.updates_per_step
+        for name, value in values.items():
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, value)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -1,8 +1,10 @@
 """``mjnav experiment barn``: the BARN benchmark's worlds, one run per world and row.
 
 Each row is a navigator: ``rfnn-route`` (the default: the paper's RFNN toward sub-goals on a
-global route, tube NMPC), ``rfnn-single`` (the paper's single layer, ``route = "none"``) and
-``astar-pid`` (the baseline). Every row runs every world through the sweep engine
+global route, tube NMPC), ``rfnn-single`` (the paper's single layer, ``route = "none"``: its
+RFNN reads the paper as printed, ``planner.rfnn.readings``), ``rfnn-local`` (mjnav's RFNN
+without the route: the single layer with mjnav's readings, which tells the route's part from
+theirs) and ``astar-pid`` (the baseline). Every row runs every world through the sweep engine
 (`mjnav.study.sweep`: a process pool, or Ray with ``engine = "ray"``; resumable: a finished
 run is not run again), one seed (the sweep's seed 0 of ``--seed``) and disturbance d1 unless
 ``--set`` says otherwise.
@@ -35,6 +37,12 @@ from mjnav.scenarios.barn import TOP_SPEED, find_index, optimal_of, score, world
 ROWS: dict[str, tuple[str, ...]] = {
     "rfnn-route": ('planner.kind="rfnn"', 'tracker.kind="nmpc"', 'planner.rfnn.route="grid"'),
     "rfnn-single": ('planner.kind="rfnn"', 'tracker.kind="nmpc"', 'planner.rfnn.route="none"'),
+    "rfnn-local": (
+        'planner.kind="rfnn"',
+        'tracker.kind="nmpc"',
+        'planner.rfnn.route="none"',
+        'planner.rfnn.readings="mjnav"',
+    ),
     "astar-pid": ('planner.kind="astar"', 'tracker.kind="pid"'),
 }
 DEFAULT_ROWS = ("rfnn-route",)

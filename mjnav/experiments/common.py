@@ -181,6 +181,8 @@ def header(name: str, cfg: Config, seeds: list[int], args_text: str) -> list[str
         f"- command: `mjnav experiment {name} {args_text}`".rstrip(),
         f"- scenario {h['scenario']}, plant **{h['plant']}**, sensing **{h['sensing']}**, "
         f"seeds {seeds[0]}..{seeds[-1]} ({len(seeds)})",
+        f"- RFNN rows: route **{cfg.planner.rfnn.route}**, readings "
+        f"**{cfg.planner.rfnn.readings}** (`planner.rfnn.readings`; paper: each knob as printed)",
         f"- mjnav {mjnav.__version__}, casadi {casadi.__version__}, numpy {np.__version__}, "
         f"Python {sys.version.split()[0]}",
         "- paper values: ../shared/design/method-notes.md (last section) and the paper's "

@@ -36,7 +36,12 @@ import time
 import numpy as np
 
 from mjnav.config import OptiConfig, RobotConfig
-from mjnav.errors import PlanningFailure
+from mjnav.errors import (
+    PlanningFailure,
+    interrupt_mark,
+    raise_if_interrupted_since,
+    watch_interrupts,
+)
 from mjnav.planning.astar import AStarPlanner
 from mjnav.planning.base import make_plan
 from mjnav.types import Plan, Scene, wrap_angle
@@ -175,9 +180,12 @@ class OptiPlanner:
         if c.max_cpu_time > 0:
             ipopt["max_cpu_time"] = c.max_cpu_time
         opti.solver("ipopt", {"expand": True, "print_time": False}, ipopt)
+        watch_interrupts()
+        seen = interrupt_mark()
         try:
             sol = opti.solve()
         except RuntimeError as exc:  # opti.solve raises on any unsuccessful return
+            raise_if_interrupted_since(seen)  # a Ctrl-C ipopt ended the solve for
             status = str(opti.stats().get("return_status", "unknown"))
             kind = OptiInfeasible if "Infeasible" in status else OptiSolveFailed
             raise kind(f"OPTI NLP ({n} steps): ipopt {status}: {exc}") from None

@@ -21,7 +21,9 @@ from mjnav.study.plotting import plot_localization, plot_planner, plot_tracking,
 
 
 def summary_header(cfg: Config) -> dict[str, Any]:
-    return {
+    """What a summary ran: the components, and for the RFNN its layers and readings (the paper's
+    single layer reads the paper as printed, `mjnav.config.schema.READINGS`)."""
+    head = {
         "mjnav_version": mjnav.__version__,
         "scenario": cfg.scenario.name,
         "plant": cfg.plant.kind,
@@ -30,6 +32,10 @@ def summary_header(cfg: Config) -> dict[str, Any]:
         "sensing": cfg.sensing.kind,
         "disturbance": cfg.disturbance.model,
     }
+    if cfg.planner.kind == "rfnn":
+        head["rfnn_route"] = cfg.planner.rfnn.route
+        head["rfnn_readings"] = cfg.planner.rfnn.readings
+    return head
 
 
 def run_seeds(

@@ -73,6 +73,7 @@ import numpy as np
 
 from mjnav.config import NMPCConfig, RobotConfig
 from mjnav.control.kernels import all_finite, pack_guess, slack_sums, violation
+from mjnav.errors import interrupt_mark, raise_if_interrupted_since, watch_interrupts
 
 NX = 5  # [x, y, theta, v_prev, omega_prev]
 NU = 2  # [v, omega]
@@ -313,6 +314,7 @@ class NMPCProblem:
         self, cfg: NMPCConfig, robot: RobotConfig, dt: float, solver: str | None = None
     ) -> None:
         self.cfg, self.robot, self.dt = cfg, robot, dt
+        watch_interrupts()  # CasADi's solvers swallow a Ctrl-C; `solve` raises it again
         self.n = cfg.horizon
         self.n_obs = cfg.obstacles
         self.solver_name = resolve_solver(solver or cfg.solver)
@@ -633,14 +635,17 @@ class NMPCProblem:
             what = ", ".join(bad) if bad else "initial guess"
             return self._failed(f"ValueError: non-finite {what}: not solved", tic)
         var = self._variant_for(p)
+        seen = interrupt_mark()
         try:
             var(p, guess)
             ms = 1e3 * (time.perf_counter() - tic)
             stats = var.stats()
         except RuntimeError as exc:  # CasADi's own errors; anything else is a bug (tracker)
+            raise_if_interrupted_since(seen)
             return self._failed(
                 f"{type(exc).__name__}: {str(exc).strip().splitlines()[-1][:200]}", tic
             )
+        raise_if_interrupted_since(seen)  # a Ctrl-C CasADi took for a failed solve
         wopt = var.x.copy()
         gval = var.g
         cost = float(var.f[0])

@@ -46,15 +46,25 @@ row 2, clearance (one-sided, active when the step would end closer than R):
 
 The network's input (``planner.rfnn.obstacle_input``). Eq. 53 gives the network the nearest
 obstacle; in clutter that is often one beside the robot, not the one in the way. With
-``"threat"`` (the default) the network's d_o, theta_o are those of the obstacle the step avoids
-(the threat test of row 1, moving obstacles along their predicted motion), the nearest one's
-when none threatens; ``"nearest"`` is eq. 53 as printed. The plan's predicted y (for the Delta
-of eq. 18) is eq. 53's in both, as the sensing measures it.
+``"threat"`` (mjnav's reading, below) the network's d_o, theta_o are those of the obstacle the
+step avoids (the threat test of row 1, moving obstacles along their predicted motion), the
+nearest one's when none threatens; ``"nearest"`` is eq. 53 as printed. The plan's predicted y
+(for the Delta of eq. 18) is eq. 53's in both, as the sensing measures it.
 
 A plan's first step trains the initial weights (eq. 42) with ``first_updates`` EKF updates
 (``updates_per_step`` at every later step): from fresh weights three updates leave the first
 command at about half the reference speed, and a plan renewed every second would start slow
 every second.
+
+Two readings (``planner.rfnn.readings``, `mjnav.config.schema.READINGS`)
+----------------------------------------------------------------------
+Seven knobs hold where mjnav reads the paper otherwise than it prints: the firing (eq. 7), the
+network's obstacle input (eq. 53), the first step's updates, eq. 11's headroom, the starts'
+speeds and the warm start (eq. 42), and eq. 5's tie. ``"mjnav"`` is the navigator's reading
+(above, and the config's docs); ``"paper"`` is each as printed. By default (``"auto"``) the
+two-layer navigator (``route = "grid"``) takes mjnav's and the paper's single layer
+(``route = "none"``) the paper's, so that ``route = "none"`` is the paper's planner, as
+Tables 2-4 report it beside the paper's; a knob set by hand wins over either.
 
 Two constants of the EKF and the moving horizon
 -----------------------------------------------
@@ -66,7 +76,8 @@ dates from the product firing of eq. 7, where smaller values let paper-static's 
 collide; with the normalised firing of M11 the value hardly matters there: q_ekf = 0.1, 1, 3,
 10 and 30 each reach paper-static in 3 of 3 seeds with one plan of 8 clear starts and 184-186
 control steps (``mjnav run paper-static --plant kinematic --seeds 3 --set
-planner.rfnn.q_ekf=Q --set 'loop.fallback="none"' --set 'planner.rfnn.route="none"'``). 10 is
+planner.rfnn.q_ekf=Q --set 'loop.fallback="none"' --set 'planner.rfnn.route="none"' --set
+'planner.rfnn.readings="mjnav"'``). 10 is
 kept so that the tables stay comparable across versions.
 
 Eq. 17 asks that a plan take less time than the interval it plans for. That interval is not

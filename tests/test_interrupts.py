@@ -1,0 +1,143 @@
+"""Ctrl-C through CasADi's solvers (`mjnav.errors.watch_interrupts`): CasADi ends a solve it finds
+interrupted as a failed solve, without raising; the NMPC's and OPTI's callers raise the
+KeyboardInterrupt again, so a run stops instead of falling back and driving on."""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+
+import numpy as np
+import pytest
+
+from mjnav.config import NMPCConfig, RobotConfig
+from mjnav.control.nmpc import NMPCProblem
+from mjnav.control.nmpc.problem import N_DIST
+from mjnav.errors import interrupt_mark, raise_if_interrupted_since, watch_interrupts
+
+
+@pytest.fixture
+def watched():
+    """`watch_interrupts` in this test only: Python's default SIGINT handler before and after."""
+    before = signal.getsignal(signal.SIGINT)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    watch_interrupts()
+    yield
+    signal.signal(signal.SIGINT, before)
+
+
+def _swallowing_solve(*_args) -> None:
+    """What CasADi does with a Ctrl-C in a solve: it sees it, and returns a failed solve."""
+    try:
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(1000):  # Python runs the handler between two bytecodes
+            pass
+    except KeyboardInterrupt:
+        return
+
+
+class _Swallowing:
+    lbg = ubg = np.zeros(0)
+
+    def __call__(self, p, guess):
+        _swallowing_solve()
+
+    def stats(self):
+        return {"success": False, "return_status": "NonIpopt_Exception_Thrown"}
+
+
+class _SwallowingThenRaising(_Swallowing):
+    def __call__(self, p, guess):
+        _swallowing_solve()
+        raise RuntimeError("Error in Function::call for 'nmpc' [FatropInterface]")
+
+
+def test_casadi_swallows_a_ctrl_c_and_the_count_raises_it_again(watched):
+    import casadi as ca
+
+    n = 200
+    x = ca.MX.sym("x", n)
+    g = ca.vertcat(*[ca.sin(x[i]) * x[(i + 1) % n] - 0.3 for i in range(n)])
+    nlp = {"x": x, "f": ca.sumsqr(x - 1) + ca.sum1(ca.cos(3 * x) ** 2), "g": g}
+    opts = {"max_iter": 100000, "tol": 1e-14, "print_level": 0, "sb": "yes"}
+    opts["hessian_approximation"] = "limited-memory"  # slow on purpose: seconds, not 0.1 s
+    solver = ca.nlpsol("slow", "ipopt", nlp, {"print_time": False, "ipopt": opts})
+    timer = threading.Timer(0.1, os.kill, (os.getpid(), signal.SIGINT))
+    seen = interrupt_mark()
+    with pytest.raises(KeyboardInterrupt):
+        timer.start()
+        solver(x0=np.random.default_rng(0).normal(size=n), lbg=0, ubg=0)
+        # here only if CasADi swallowed it (else KeyboardInterrupt came out of the call)
+        assert solver.stats()["return_status"] == "NonIpopt_Exception_Thrown"
+        assert interrupt_mark() == seen + 1
+        raise_if_interrupted_since(seen)
+    timer.join()
+
+
+@pytest.mark.parametrize("variant", [_Swallowing, _SwallowingThenRaising])
+def test_nmpc_solve_raises_a_ctrl_c_its_solver_swallowed(watched, monkeypatch, variant):
+    problem = NMPCProblem(NMPCConfig(), RobotConfig(), 0.1, solver="fatrop")
+    n = problem.n
+    z = np.column_stack([0.05 * np.arange(n + 1), np.zeros(n + 1), np.zeros(n + 1)])
+    v = np.tile([0.5, 0.0], (n, 1))
+    p = problem.params(np.zeros(3), np.zeros(2), z, v, np.zeros(N_DIST), np.zeros((0, 3)))
+    guess = problem.initial_guess(np.zeros(3), np.zeros(2), z, v)
+    assert problem.solve(p, guess).success  # the real solver, no Ctrl-C: solved
+    monkeypatch.setattr(problem, "_variant_for", lambda _p: variant())
+    with pytest.raises(KeyboardInterrupt):
+        problem.solve(p, guess)
+
+
+def test_watch_keeps_a_users_handler():
+    before = signal.getsignal(signal.SIGINT)
+    mine = lambda signum, frame: None  # noqa: E731
+    signal.signal(signal.SIGINT, mine)
+    try:
+        watch_interrupts()
+        assert signal.getsignal(signal.SIGINT) is mine
+    finally:
+        signal.signal(signal.SIGINT, before)
+
+
+def test_watch_off_the_main_thread_does_nothing():
+    before = signal.getsignal(signal.SIGINT)
+    errors: list[BaseException] = []
+
+    def off_main():
+        try:
+            watch_interrupts()
+        except BaseException as exc:  # signal.signal would raise ValueError here
+            errors.append(exc)
+
+    t = threading.Thread(target=off_main)
+    t.start()
+    t.join()
+    assert errors == [] and signal.getsignal(signal.SIGINT) is before
+
+
+def test_the_opti_planner_raises_a_ctrl_c_ipopt_swallowed(watched, monkeypatch):
+    import casadi as ca
+
+    from mjnav.config import load_config
+    from mjnav.planning import AStarPlanner
+    from mjnav.planning.opti import OptiPlanner, OptiSolveFailed
+    from mjnav.sensing.truth import scene_at
+    from mjnav.world import World
+
+    cfg = load_config("paper-static", ['planner.kind="opti"', "planner.opti.max_iter=1"])
+    scene = scene_at(World(cfg.world), 0.0)
+    astar = AStarPlanner(cfg.planner.astar, cfg.robot, cfg.planner.dt, cfg.sensing.max_range)
+    planner = OptiPlanner(cfg.planner.opti, cfg.robot, cfg.planner.dt, 10.0, astar)
+    start = np.asarray(cfg.world.start, float)
+    with pytest.raises(OptiSolveFailed):  # no Ctrl-C: ipopt's failure is the planner's
+        planner.plan(start, 0.0, scene)
+    solve = ca.Opti.solve
+
+    def swallowing(self):
+        _swallowing_solve()
+        return solve(self)  # fails (max_iter = 1) and raises, as an interrupted solve does
+
+    monkeypatch.setattr(ca.Opti, "solve", swallowing)
+    with pytest.raises(KeyboardInterrupt):
+        planner.plan(start, 0.0, scene)
