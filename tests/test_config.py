@@ -39,7 +39,7 @@ def test_defaults_load():
     assert cfg.world.obstacles == ()
 
 
-# the seven RFNN knobs `planner.rfnn.readings` sets, and their values in each reading
+# the eight RFNN knobs `planner.rfnn.readings` sets, and their values in each reading
 READ_KNOBS = (
     "firing",
     "obstacle_input",
@@ -48,6 +48,7 @@ READ_KNOBS = (
     "start_speeds",
     "warm_start",
     "length_tolerance",
+    "clearance_recovery",
 )
 
 
@@ -64,6 +65,7 @@ def test_the_route_layer_reads_mjnav_and_the_single_layer_the_paper():
         "start_speeds": (1.0, 0.75),
         "warm_start": True,
         "length_tolerance": 0.02,
+        "clearance_recovery": "ahead",
     }
     paper = {
         "firing": "product",
@@ -73,6 +75,7 @@ def test_the_route_layer_reads_mjnav_and_the_single_layer_the_paper():
         "start_speeds": (1.0,),
         "warm_start": False,
         "length_tolerance": 0.0,
+        "clearance_recovery": "any",  # the paper prints no such row: mjnav's before M11
     }
     grid = config_from_dict({})
     assert grid.planner.rfnn.route == "grid" and grid.planner.rfnn.readings == "mjnav"

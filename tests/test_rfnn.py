@@ -357,6 +357,28 @@ def test_numba_rollout_reproduces_numpy_reference_with_the_field_on_paper_indoor
     _numba_against_numpy(cfg, scene_at(world, 0.0, static_field(world, 0.05)))
 
 
+@pytest.mark.parametrize("scenario", ["paper-static", "paper-indoor"])
+def test_numba_rollout_reproduces_numpy_reference_with_the_papers_readings(scenario):
+    """The paper's single layer (`route = "none"`: the product firing, the nearest obstacle,
+    the clearance row recovering toward any obstacle, ...) in both backends."""
+    cfg = load_config(scenario, ['planner.rfnn.route="none"'])
+    assert cfg.planner.rfnn.clearance_recovery == "any"
+    world = World(cfg.world)
+    scene = scene_at(world, 0.0, static_field(world, 0.05))
+    pose = np.asarray(cfg.world.start, float)
+    args = (cfg.planner.rfnn, cfg.robot, cfg.planner.dt, cfg.sensing.max_range, 4)
+    nb_planner, np_planner = _pair(*args)
+    nb, ref = nb_planner.rollout(pose, scene), np_planner.rollout(pose, scene)
+    # the product firing carries rounding further than the normalised one (measured: 1.7e-10
+    # after 109 steps of one start on paper-static, 1e-12 or less in the others)
+    assert max(_gap(nb, ref, s).max() for s in range(cfg.planner.rfnn.starts)) < 1e-8
+    assert (nb.steps.tolist(), nb.reached.tolist(), nb.collided.tolist()) == (
+        ref.steps.tolist(),
+        ref.reached.tolist(),
+        ref.collided.tolist(),
+    )
+
+
 @pytest.mark.parametrize("seed", [0, 1])
 def test_field_queries_of_the_kernel_equal_the_numpy_reference_in_clutter(seed):
     """In dense clutter a rollout's one-sided clearance row sits at its bound (d = R), where

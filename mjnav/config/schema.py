@@ -323,8 +323,9 @@ class AStarConfig:
 # The RFNN knobs where mjnav reads the paper otherwise than it prints (M11), by `readings`:
 # "paper" is each as printed (eq. 7's product, eq. 53's nearest obstacle, eq. 11's bound on the
 # command box, eq. 42's random starts at one speed, eq. 5's strict shortest, every step with
-# `updates_per_step` EKF updates: None), "mjnav" the readings of the two-layer navigator
-# (method notes; mjnav/planning/rfnn/planner.py says why each).
+# `updates_per_step` EKF updates: None) and, for the clearance row the paper does not print,
+# mjnav's reading before M11 (recovering toward any obstacle); "mjnav" the readings of the
+# two-layer navigator (method notes; mjnav/planning/rfnn/planner.py says why each).
 READINGS: dict[str, dict[str, Any]] = {
     "paper": {
         "firing": "product",
@@ -334,6 +335,7 @@ READINGS: dict[str, dict[str, Any]] = {
         "start_speeds": (1.0,),
         "warm_start": False,
         "length_tolerance": 0.0,
+        "clearance_recovery": "any",
     },
     "mjnav": {
         "firing": "normalised",
@@ -343,6 +345,7 @@ READINGS: dict[str, dict[str, Any]] = {
         "start_speeds": (1.0, 0.75),
         "warm_start": True,
         "length_tolerance": 0.02,
+        "clearance_recovery": "ahead",
     },
 }
 
@@ -469,6 +472,13 @@ class RFNNConfig:
         ge=1,
         le=100,
     )
+    clearance_recovery: str | None = _f(
+        None,
+        "the clearance row's desired d_o (planning/rfnn/planner.py, row 2) recovers at the "
+        "reference speed toward an obstacle ahead only, held beside one ('ahead', M11), or "
+        "toward any ('any', before M11; the paper prints no such row). Unset: as `readings` says",
+        choices=("ahead", "any"),
+    )
     route: str = _f(
         "grid",
         "the global layer (mjnav/planning/route.py): 'grid' plans a route on the inflated "
@@ -481,7 +491,8 @@ class RFNNConfig:
         "how the knobs left unset read the paper where mjnav departs from its print "
         "(`READINGS`): 'mjnav' (normalised firing, the threatening obstacle, 10 first "
         "updates, headroom 2, starts at 1 and 0.75 of the speed, the warm start, eq. 5's 2% "
-        "tie), 'paper' (each as printed: the product firing, the nearest obstacle, ...); "
+        "tie, clearance recovered toward an obstacle ahead), 'paper' (each as printed: the "
+        "product firing, the nearest obstacle, ...; the clearance row as before M11); "
         "'auto': 'mjnav' with route = 'grid', 'paper' with route = 'none' (the paper's single "
         "layer is the paper's planner). Resolved when the config is made",
         choices=("auto", "mjnav", "paper"),

@@ -40,9 +40,11 @@ row 2, clearance (one-sided, active when the step would end closer than R):
     o_d2 = min(R, d_o,k + V dt max(cos theta_o,k, 0))
     Keep clearance, recovering at a reachable rate toward an obstacle ahead; one abeam or
     behind is held at the clearance it has (do not regress) rather than pushed away from,
-    which made the plan sidestep and slow down along every surface it passed. A bearing-only
-    avoidance term still grazes obstacles (method notes); this row is what keeps the footprint
-    off them. Inactive rows do not enter the update (``ekf.ekf_update`` masks them).
+    which made the plan sidestep and slow down along every surface it passed
+    (``clearance_recovery = "ahead"``; ``"any"`` recovers toward every obstacle,
+    o_d2 = min(R, d_o,k + V dt), mjnav's reading before M11 and the paper reading's). A
+    bearing-only avoidance term still grazes obstacles (method notes); this row is what keeps
+    the footprint off them. Inactive rows do not enter the update (``ekf.ekf_update`` masks them).
 
 The network's input (``planner.rfnn.obstacle_input``). Eq. 53 gives the network the nearest
 obstacle; in clutter that is often one beside the robot, not the one in the way. With
@@ -58,12 +60,14 @@ every second.
 
 Two readings (``planner.rfnn.readings``, `mjnav.config.schema.READINGS`)
 ----------------------------------------------------------------------
-Seven knobs hold where mjnav reads the paper otherwise than it prints: the firing (eq. 7), the
+Eight knobs hold where mjnav reads the paper otherwise than it prints: the firing (eq. 7), the
 network's obstacle input (eq. 53), the first step's updates, eq. 11's headroom, the starts'
-speeds and the warm start (eq. 42), and eq. 5's tie. ``"mjnav"`` is the navigator's reading
-(above, and the config's docs); ``"paper"`` is each as printed. By default (``"auto"``) the
-two-layer navigator (``route = "grid"``) takes mjnav's and the paper's single layer
-(``route = "none"``) the paper's, so that ``route = "none"`` is the paper's planner, as
+speeds and the warm start (eq. 42), eq. 5's tie, and the clearance row's recovery (row 2; the
+paper prints no such row). ``"mjnav"`` is the navigator's reading (above, and the config's
+docs); ``"paper"`` is each as printed, and the clearance row as mjnav read it before M11
+(so that the paper's single layer is the planner Tables 2-4 had before M11). By default
+(``"auto"``) the two-layer navigator (``route = "grid"``) takes mjnav's and the paper's single
+layer (``route = "none"``) the paper's, so that ``route = "none"`` is the paper's planner, as
 Tables 2-4 report it beside the paper's; a knob set by hand wins over either.
 
 Two constants of the EKF and the moving horizon
@@ -304,7 +308,8 @@ class RFNNPlanner:
             tha + np.clip(wrap_angle(t_star - tha), -W * dt, W * dt),
             thg - np.clip(thg, -W * dt, W * dt),
         )
-        desired[:, 2] = np.minimum(R, do + speeds * dt * np.maximum(np.cos(tho), 0.0))
+        ahead = 1.0 if self.cfg.clearance_recovery == "any" else np.maximum(np.cos(tho), 0.0)
+        desired[:, 2] = np.minimum(R, do + speeds * dt * ahead)
         y_in = y.copy()  # the network's input: its d_o, theta_o the threatening obstacle's
         if self.cfg.obstacle_input == "threat":
             y_in[:, 2] = np.where(threat, np.clip(da, 0.0, self.max_range), y[:, 2])
@@ -425,6 +430,7 @@ class RFNNPlanner:
             updates=int(cfg.updates_per_step),
             first_updates=int(cfg.first_updates),
             threat_input=cfg.obstacle_input == "threat",
+            recover_any=cfg.clearance_recovery == "any",
         )
         bounds = np.asarray(scene.bounds, dtype=float)
         set_threads()  # fewer threads on a busy machine: the same result, sooner

@@ -68,6 +68,7 @@ class RolloutParams(NamedTuple):
     updates: int  # EKF updates per rollout step
     first_updates: int  # EKF updates before the first step
     threat_input: bool  # the network's d_o, theta_o: the threatening obstacle's (else nearest)
+    recover_any: bool  # the clearance row recovers toward any obstacle (else one ahead only)
 
 
 @njit(cache=True, inline="always")
@@ -290,7 +291,8 @@ def rollout_steps(
             desired[1] = tha + min(max(wrap(t_star - tha), -W * dt), W * dt)
         else:
             desired[1] = thg - min(max(thg, -W * dt), W * dt)
-        desired[2] = min(R, do + speed * dt * max(math.cos(tho), 0.0))
+        ahead = 1.0 if params.recover_any else max(math.cos(tho), 0.0)
+        desired[2] = min(R, do + speed * dt * ahead)
         tau1 = tau + dt
         c0, s0 = math.cos(th), math.sin(th)
         total = firing_ws(yin, s3, net, gamma, s3_new, fws)  # the step's firing, eqs. 6-8
