@@ -30,7 +30,13 @@ import numpy as np
 
 from mjnav.config import Config, LoopConfig
 from mjnav.control.base import Tracker
-from mjnav.errors import LocalizationLost, PlanningFailure
+from mjnav.errors import (
+    LocalizationLost,
+    PlanningFailure,
+    interrupt_mark,
+    raise_if_interrupted_since,
+    watch_interrupts,
+)
 from mjnav.maps.field import DistanceField, field_along_plan
 from mjnav.planning.base import Planner
 from mjnav.plants.base import Plant
@@ -323,6 +329,8 @@ def run_episode(
     """
     loop, limit = cfg.loop, cfg.scenario.time_limit
     _warm_up()  # (numba's cached kernel loaded before the clock starts, as the planner's)
+    watch_interrupts()  # a Ctrl-C that something below swallows still stops the run
+    interrupts = interrupt_mark()
     ep, wall0 = Episode(), time.perf_counter()
     log = EventLog(ep, record)
     state = nav.plant.reset(np.asarray(cfg.world.start, dtype=float))
@@ -331,6 +339,7 @@ def run_episode(
     reason: str | None = "start"  # why the inner (tracking) loop ended; None: it goes on
     failures, k = 0, 0
     while seen is not None:
+        raise_if_interrupted_since(interrupts)
         if (reason is not None or loop.brake_on_entry) and seen.y[0] <= loop.beta:
             log.event("brake", state.t, d_g=float(seen.y[0]))  # inside beta: brake
             state = _brake(nav, state, limit)

@@ -141,3 +141,31 @@ def test_the_opti_planner_raises_a_ctrl_c_ipopt_swallowed(watched, monkeypatch):
     monkeypatch.setattr(ca.Opti, "solve", swallowing)
     with pytest.raises(KeyboardInterrupt):
         planner.plan(start, 0.0, scene)
+
+
+def test_a_ctrl_c_swallowed_anywhere_in_a_step_stops_the_run_at_the_next_step(watched):
+    """Whatever takes a Ctrl-C without raising (a solver, a library), the loop raises it at its
+    next step: the run stops instead of driving on."""
+    from mjnav.build import build_navigator
+    from mjnav.config import load_config
+    from mjnav.loop import run_episode
+
+    cfg = load_config(
+        "paper-static",
+        ['plant.kind="kinematic"', 'planner.kind="astar"', 'tracker.kind="pid"'],
+    )
+    nav = build_navigator(cfg, 0)
+    track, steps = nav.tracker.track, []
+
+    def swallowing_track(*args):
+        steps.append(1)
+        if len(steps) == 5:
+            _swallowing_solve()  # the tracker takes the Ctrl-C and returns its command
+        return track(*args)
+
+    nav.tracker.track = swallowing_track
+    with pytest.raises(KeyboardInterrupt):
+        run_episode(cfg, nav)
+    assert len(steps) == 5  # no step after the one that swallowed it
+    full = run_episode(cfg, build_navigator(cfg, 0))  # no Ctrl-C: the run as ever
+    assert full.outcome == "reached" and len(full.times) > 50
