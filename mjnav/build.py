@@ -15,7 +15,7 @@ from mjnav.config import Config
 from mjnav.config.kinds import PlannerKind, PlantKind, SensingKind, TrackerKind
 from mjnav.control import NMPCTracker, PIDTracker, Tracker
 from mjnav.disturbance import Disturbance
-from mjnav.errors import NotAvailableError
+from mjnav.errors import NotAvailableError, interrupt_mark, watch_interrupts
 from mjnav.loop import Navigator
 from mjnav.maps import DistanceField, static_field
 from mjnav.maps.online import LiveField, OnlineMap
@@ -167,6 +167,8 @@ def build_deciders(
 
 
 def build_navigator(cfg: Config, seed: int) -> Navigator:
+    watch_interrupts()  # CasADi can swallow a Ctrl-C while it builds a solver: the run sees it
+    interrupts = interrupt_mark()
     rngs = component_rngs(seed)
     around = build_surroundings(cfg, rngs)
     planner, tracker, fallback = build_deciders(cfg, rngs, around)
@@ -176,6 +178,7 @@ def build_navigator(cfg: Config, seed: int) -> Navigator:
         planner=planner,
         tracker=tracker,
         fallback=fallback,
+        interrupts=interrupts,
     )
 
 

@@ -140,6 +140,7 @@ class Navigator:
     tracker: Tracker
     fallback: Planner | None = None
     fallback_streak: int = 0  # fallback plans in a row (`make_plan`'s back-off)
+    interrupts: int | None = None  # SIGINTs counted before it was built (`watch_interrupts`)
 
 
 class EventLog:
@@ -329,8 +330,8 @@ def run_episode(
     """
     loop, limit = cfg.loop, cfg.scenario.time_limit
     _warm_up()  # (numba's cached kernel loaded before the clock starts, as the planner's)
-    watch_interrupts()  # a Ctrl-C that something below swallows still stops the run
-    interrupts = interrupt_mark()
+    watch_interrupts()  # a Ctrl-C that something swallows (building the navigator, a step)
+    interrupts = interrupt_mark() if nav.interrupts is None else nav.interrupts  # stops the run
     ep, wall0 = Episode(), time.perf_counter()
     log = EventLog(ep, record)
     state = nav.plant.reset(np.asarray(cfg.world.start, dtype=float))

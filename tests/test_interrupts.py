@@ -169,3 +169,29 @@ def test_a_ctrl_c_swallowed_anywhere_in_a_step_stops_the_run_at_the_next_step(wa
     assert len(steps) == 5  # no step after the one that swallowed it
     full = run_episode(cfg, build_navigator(cfg, 0))  # no Ctrl-C: the run as ever
     assert full.outcome == "reached" and len(full.times) > 50
+
+
+def test_a_ctrl_c_swallowed_while_the_navigator_was_built_stops_the_run(watched, monkeypatch):
+    """A Ctrl-C that CasADi takes while it builds a solver (before the first step) stops the
+    run at its first step."""
+    from mjnav import build
+    from mjnav.config import load_config
+    from mjnav.loop import run_episode
+
+    cfg = load_config(
+        "paper-static",
+        ['plant.kind="kinematic"', 'planner.kind="astar"', 'tracker.kind="pid"'],
+    )
+    deciders = build.build_deciders
+
+    def swallowing_deciders(*args):
+        _swallowing_solve()
+        return deciders(*args)
+
+    monkeypatch.setattr(build, "build_deciders", swallowing_deciders)
+    nav = build.build_navigator(cfg, 0)
+    track, steps = nav.tracker.track, []
+    nav.tracker.track = lambda *args: steps.append(1) or track(*args)
+    with pytest.raises(KeyboardInterrupt):
+        run_episode(cfg, nav)
+    assert steps == []
