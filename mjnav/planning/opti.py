@@ -82,6 +82,7 @@ class OptiPlanner:
         max_range: float,
         astar: AStarPlanner,
     ) -> None:
+        watch_interrupts()  # ipopt swallows a Ctrl-C; `plan` raises it again
         self.cfg = cfg
         self.robot = robot
         self.dt = dt
@@ -180,7 +181,6 @@ class OptiPlanner:
         if c.max_cpu_time > 0:
             ipopt["max_cpu_time"] = c.max_cpu_time
         opti.solver("ipopt", {"expand": True, "print_time": False}, ipopt)
-        watch_interrupts()
         seen = interrupt_mark()
         try:
             sol = opti.solve()
