@@ -1,11 +1,14 @@
 """Typed exceptions. A user's mistake is a `UserError`; the CLI prints its one-line message.
-And Ctrl-C through CasADi's solvers (`watch_interrupts`)."""
+And Ctrl-C through CasADi's solvers and finalisers (`watch_interrupts`)."""
 
 from __future__ import annotations
 
+import _thread
 import os
 import signal
+import sys
 import threading
+import time
 from types import FrameType
 
 
@@ -101,24 +104,71 @@ def strict() -> bool:
 #     seen = interrupt_mark()
 #     solver(...)                        # may swallow a Ctrl-C
 #     raise_if_interrupted_since(seen)   # KeyboardInterrupt if one came
+#
+# And CPython drops an exception raised in a finaliser (a ``__del__``, a weakref callback, during
+# a garbage collection): it reports "Exception ignored in ..." through `sys.unraisablehook` and
+# goes on. A Ctrl-C whose handler ran there was lost; during a cold numba compile, whose
+# llvmlite objects run ``__del__`` by the thousand, a run went on compiling for more than 10 s
+# after one. The hook below delivers such a Ctrl-C again, a moment later, to the code that the
+# finaliser interrupted (again and again if it lands in another finaliser).
 
 _interrupts = 0  # SIGINTs seen since `watch_interrupts`
+_redelivering = False  # the next SIGINT handler call is `_redeliver`'s, not a new Ctrl-C
+_raised_for = 0  # the count when `raise_if_interrupted_since` last raised one
+_next_unraisable_hook = sys.unraisablehook  # the hook `_on_unraisable` passes the rest to
+REDELIVERY_DELAY = 0.02  # s: time for the finaliser machinery to return before the re-delivery
 
 
 def _on_sigint(signum: int, frame: FrameType | None) -> None:
-    global _interrupts
-    _interrupts += 1
+    global _interrupts, _redelivering
+    if _redelivering:
+        _redelivering = False
+    else:
+        _interrupts += 1
     raise KeyboardInterrupt
 
 
+def _redeliver(main: int, dropped: int) -> None:
+    """(On a thread of its own.) Send SIGINT to the main thread again (a signal, so that it
+    also ends a blocking call there): it runs `_on_sigint` at its next bytecode, by then
+    outside the hook that dropped the first one. Not if `raise_if_interrupted_since` raised
+    the dropped Ctrl-C meanwhile: a second one would cut the clean-up that it started."""
+    global _redelivering
+    time.sleep(REDELIVERY_DELAY)
+    if _raised_for >= dropped:
+        return
+    _redelivering = True
+    signal.pthread_kill(main, signal.SIGINT)
+
+
+def _on_unraisable(unraisable: sys.UnraisableHookArgs) -> None:
+    """`sys.unraisablehook`: a KeyboardInterrupt of `_on_sigint`'s that CPython drops is
+    delivered again; anything else goes to the hook that was there before."""
+    if (
+        unraisable.exc_type is not None
+        and issubclass(unraisable.exc_type, KeyboardInterrupt)
+        and signal.getsignal(signal.SIGINT) is _on_sigint
+        and threading.current_thread() is threading.main_thread()
+    ):
+        args = (threading.main_thread().ident, _interrupts)
+        _thread.start_new_thread(_redeliver, args)  # and no bytecode after it: see _redeliver
+        return
+    _next_unraisable_hook(unraisable)
+
+
 def watch_interrupts() -> None:
-    """Count SIGINT from now on, keeping its effect (a KeyboardInterrupt), if SIGINT has
-    Python's default handler and this is the main thread; otherwise do nothing (a handler of
-    the user's is kept; off the main thread no handler can be set). Idempotent."""
+    """Count SIGINT from now on, keeping its effect (a KeyboardInterrupt, delivered again if a
+    finaliser drops it), if SIGINT has Python's default handler and this is the main thread;
+    otherwise do nothing (a handler of the user's is kept; off the main thread no handler can
+    be set). Idempotent."""
+    global _next_unraisable_hook
     if threading.current_thread() is not threading.main_thread():
         return
     if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
         signal.signal(signal.SIGINT, _on_sigint)
+    if signal.getsignal(signal.SIGINT) is _on_sigint and sys.unraisablehook is not _on_unraisable:
+        _next_unraisable_hook = sys.unraisablehook
+        sys.unraisablehook = _on_unraisable
 
 
 def interrupt_mark() -> int:
@@ -129,5 +179,7 @@ def interrupt_mark() -> int:
 def raise_if_interrupted_since(seen: int) -> None:
     """Raise KeyboardInterrupt if a SIGINT came since ``seen = interrupt_mark()``: one that a
     solver swallowed (had it propagated, the caller would not be here)."""
+    global _raised_for
     if _interrupts != seen:
+        _raised_for = _interrupts
         raise KeyboardInterrupt
