@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
 from mjnav import __version__
 from mjnav.config import PARTS, builtin_scenarios
-from mjnav.errors import UserError
+from mjnav.errors import UserError, interrupt_mark, interrupted_a_compile, watch_interrupts
 from mjnav.experiments.command import EXPERIMENTS
 
 DEFAULT_SCENARIO = "paper-static"
@@ -238,6 +239,8 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         return vehicle_sim(argv[1:])
     args = _parser().parse_args(argv)
+    watch_interrupts()
+    seen = interrupt_mark()
     try:
         return {
             "run": cmd_run,
@@ -251,8 +254,24 @@ def main(argv: list[str] | None = None) -> int:
         print(f"mjnav: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("mjnav: interrupted; finished runs are on disk", file=sys.stderr)
-        return 130
+        return _interrupted()
+    except Exception as exc:
+        if interrupt_mark() == seen:
+            raise
+        return _interrupted(exc)  # the error of a library that the Ctrl-C cut short
+
+
+def _interrupted(cut: Exception | None = None) -> int:
+    """Ctrl-C: one line, exit code 130. ``cut``: the error that a library raised instead of the
+    KeyboardInterrupt (numba: "no compiled object yet for ...")."""
+    print("mjnav: interrupted; finished runs are on disk", file=sys.stderr)
+    if cut is not None:
+        print(f"mjnav: (the Ctrl-C cut short: {type(cut).__name__}: {cut})", file=sys.stderr)
+    if interrupted_a_compile():  # numba's half-built LLVM objects can crash the exit's teardown
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(130)  # the run's children and files were closed as the interrupt unwound
+    return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

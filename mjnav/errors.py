@@ -111,16 +111,30 @@ def strict() -> bool:
 # llvmlite objects run ``__del__`` by the thousand, a run went on compiling for more than 10 s
 # after one. The hook below delivers such a Ctrl-C again, a moment later, to the code that the
 # finaliser interrupted (again and again if it lands in another finaliser).
+#
+# A Ctrl-C in the middle of a numba compile is not a clean one either: numba may turn the
+# KeyboardInterrupt into an error of its own ("RuntimeError: no compiled object yet for ..."),
+# and the half-built LLVM objects can crash the interpreter's exit (SIGSEGV after the run had
+# stopped). The handler notes that it cut a compile (`interrupted_a_compile`); the CLI takes
+# an error after a Ctrl-C for the Ctrl-C, and after a cut compile leaves without the teardown.
 
 _interrupts = 0  # SIGINTs seen since `watch_interrupts`
 _redelivering = False  # the next SIGINT handler call is `_redeliver`'s, not a new Ctrl-C
 _raised_for = 0  # the count when `raise_if_interrupted_since` last raised one
+_cut_a_compile = False  # a SIGINT came while this thread held numba's compiler lock
 _next_unraisable_hook = sys.unraisablehook  # the hook `_on_unraisable` passes the rest to
 REDELIVERY_DELAY = 0.02  # s: time for the finaliser machinery to return before the re-delivery
 
 
+def _numba_compiling() -> bool:
+    """This thread holds numba's compiler lock (numba is not imported: no)."""
+    lock = getattr(sys.modules.get("numba.core.compiler_lock"), "global_compiler_lock", None)
+    return lock is not None and lock.is_locked()
+
+
 def _on_sigint(signum: int, frame: FrameType | None) -> None:
-    global _interrupts, _redelivering
+    global _interrupts, _redelivering, _cut_a_compile
+    _cut_a_compile = _cut_a_compile or _numba_compiling()
     if _redelivering:
         _redelivering = False
     else:
@@ -169,6 +183,11 @@ def watch_interrupts() -> None:
     if signal.getsignal(signal.SIGINT) is _on_sigint and sys.unraisablehook is not _on_unraisable:
         _next_unraisable_hook = sys.unraisablehook
         sys.unraisablehook = _on_unraisable
+
+
+def interrupted_a_compile() -> bool:
+    """A SIGINT (counted by `watch_interrupts`) came in the middle of a numba compile."""
+    return _cut_a_compile
 
 
 def interrupt_mark() -> int:

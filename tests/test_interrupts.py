@@ -260,3 +260,78 @@ def test_a_ctrl_c_a_finaliser_dropped_is_delivered_again(finalisers):
     checked = run("checked", 600.0)  # raised by the check: not delivered a second time
     found = re.fullmatch(r"KeyboardInterrupt after [0-9.]+ s, count 1", checked.stdout.strip())
     assert found and checked.stderr.count("Exception ignored in") == 1, checked.stderr
+
+
+def test_a_ctrl_c_in_a_numba_compile_is_noted(watched, monkeypatch):
+    from numba.core.compiler_lock import global_compiler_lock
+
+    from mjnav import errors
+
+    monkeypatch.setattr(errors, "_cut_a_compile", False)
+    with pytest.raises(KeyboardInterrupt):
+        _raise_sigint_and_spin()
+    assert not errors.interrupted_a_compile()  # not in a compile: a Ctrl-C as any
+    with pytest.raises(KeyboardInterrupt), global_compiler_lock:
+        _raise_sigint_and_spin()
+    assert errors.interrupted_a_compile()
+
+
+def _raise_sigint_and_spin() -> None:
+    os.kill(os.getpid(), signal.SIGINT)
+    for _ in range(1000):  # Python runs the handler between two bytecodes
+        pass
+
+
+def test_an_error_a_ctrl_c_caused_ends_the_command_as_the_ctrl_c(watched, monkeypatch, capsys):
+    """numba, cut by a Ctrl-C in a compile, raises "RuntimeError: no compiled object yet"; the
+    CLI reports the interrupt (exit 130), not a traceback (exit 1). Without a Ctrl-C the
+    error is an error."""
+    from mjnav import cli
+
+    def cut(_args):
+        _swallowing_solve()  # the Ctrl-C, taken by the library
+        raise RuntimeError("no compiled object yet for <Library '_segment_ok'>")
+
+    monkeypatch.setattr(cli, "cmd_run", cut)
+    assert cli.main(["run", "paper-static"]) == 130
+    assert capsys.readouterr().err.splitlines() == [
+        "mjnav: interrupted; finished runs are on disk",
+        "mjnav: (the Ctrl-C cut short: RuntimeError: no compiled object yet for "
+        "<Library '_segment_ok'>)",
+    ]
+
+    def failing(_args):
+        raise RuntimeError("a bug")
+
+    monkeypatch.setattr(cli, "cmd_run", failing)
+    with pytest.raises(RuntimeError, match="a bug"):
+        cli.main(["run", "paper-static"])
+
+
+_CUT_COMPILE_SCRIPT = """
+import atexit, os, signal, sys
+from numba.core.compiler_lock import global_compiler_lock
+from mjnav import cli
+atexit.register(print, "teardown")
+def compiling(_args):
+    with global_compiler_lock if sys.argv[1] == "compile" else open(os.devnull):
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(1000):
+            pass
+cli.cmd_run = compiling
+sys.exit(cli.main(["run", "paper-static"]))
+"""
+
+
+@pytest.mark.parametrize("where", ["compile", "elsewhere"])
+def test_a_ctrl_c_that_cut_a_compile_leaves_without_the_teardown(where):
+    """After a Ctrl-C in a numba compile the interpreter's teardown could crash (SIGSEGV) in
+    the half-built LLVM objects: the CLI exits 130 at once. Elsewhere it returns as ever."""
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-c", _CUT_COMPILE_SCRIPT, where]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 130, done.stderr
+    assert done.stderr == "mjnav: interrupted; finished runs are on disk\n"
+    assert done.stdout == ("" if where == "compile" else "teardown\n")
