@@ -230,6 +230,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command line; ``argv`` None: this process's own (`sys.argv`), the process is the
+    command's, and a Ctrl-C that cut a numba compile ends it at once (`_interrupted`)."""
+    own_process = argv is None
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["vehicle-sim"]:  # its own parser (mjnav/plants/vehicle_sim.py)
         try:
@@ -254,20 +257,22 @@ def main(argv: list[str] | None = None) -> int:
         print(f"mjnav: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        return _interrupted()
+        return _interrupted(own_process)
     except Exception as exc:
         if interrupt_mark() == seen:
             raise
-        return _interrupted(exc)  # the error of a library that the Ctrl-C cut short
+        return _interrupted(own_process, exc)  # the error of a library the Ctrl-C cut short
 
 
-def _interrupted(cut: Exception | None = None) -> int:
+def _interrupted(own_process: bool, cut: Exception | None = None) -> int:
     """Ctrl-C: one line, exit code 130. ``cut``: the error that a library raised instead of the
-    KeyboardInterrupt (numba: "no compiled object yet for ...")."""
+    KeyboardInterrupt (numba: "no compiled object yet for ..."). In a process of its own, after
+    a Ctrl-C that cut a numba compile, the exit code at once: the interpreter's teardown could
+    crash in numba's half-built LLVM objects (SIGSEGV)."""
     print("mjnav: interrupted; finished runs are on disk", file=sys.stderr)
     if cut is not None:
         print(f"mjnav: (the Ctrl-C cut short: {type(cut).__name__}: {cut})", file=sys.stderr)
-    if interrupted_a_compile():  # numba's half-built LLVM objects can crash the exit's teardown
+    if own_process and interrupted_a_compile():
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(130)  # the run's children and files were closed as the interrupt unwound

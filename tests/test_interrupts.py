@@ -275,6 +275,14 @@ def test_a_ctrl_c_in_a_numba_compile_is_noted(watched, monkeypatch):
         _raise_sigint_and_spin()
     assert errors.interrupted_a_compile()
 
+    from mjnav import cli
+
+    def interrupted(_args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "cmd_run", interrupted)
+    assert cli.main(["run", "paper-static"]) == 130  # main(argv): the caller's process lives on
+
 
 def _raise_sigint_and_spin() -> None:
     os.kill(os.getpid(), signal.SIGINT)
@@ -313,20 +321,23 @@ import atexit, os, signal, sys
 from numba.core.compiler_lock import global_compiler_lock
 from mjnav import cli
 atexit.register(print, "teardown")
+where = sys.argv[1]
 def compiling(_args):
-    with global_compiler_lock if sys.argv[1] == "compile" else open(os.devnull):
+    with global_compiler_lock if where == "compile" else open(os.devnull):
         os.kill(os.getpid(), signal.SIGINT)
         for _ in range(1000):
             pass
 cli.cmd_run = compiling
-sys.exit(cli.main(["run", "paper-static"]))
+sys.argv[1:] = ["run", "paper-static"]
+sys.exit(cli.main())  # the process is the command's, as the `mjnav` script's is
 """
 
 
 @pytest.mark.parametrize("where", ["compile", "elsewhere"])
 def test_a_ctrl_c_that_cut_a_compile_leaves_without_the_teardown(where):
     """After a Ctrl-C in a numba compile the interpreter's teardown could crash (SIGSEGV) in
-    the half-built LLVM objects: the CLI exits 130 at once. Elsewhere it returns as ever."""
+    the half-built LLVM objects: the CLI exits 130 at once. Elsewhere it returns as ever, and
+    so does `main(argv)` called in a process of the caller's (the tests above)."""
     import subprocess
     import sys
 
