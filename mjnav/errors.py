@@ -1,5 +1,5 @@
 """Typed exceptions. A user's mistake is a `UserError`; the CLI prints its one-line message.
-And Ctrl-C through CasADi's solvers and finalisers (`watch_interrupts`)."""
+And Ctrl-C through CasADi's solvers, finalisers and callbacks (`watch_interrupts`)."""
 
 from __future__ import annotations
 
@@ -106,11 +106,13 @@ def strict() -> bool:
 #     raise_if_interrupted_since(seen)   # KeyboardInterrupt if one came
 #
 # And CPython drops an exception raised in a finaliser (a ``__del__``, a weakref callback, during
-# a garbage collection): it reports "Exception ignored in ..." through `sys.unraisablehook` and
-# goes on. A Ctrl-C whose handler ran there was lost; during a cold numba compile, whose
-# llvmlite objects run ``__del__`` by the thousand, a run went on compiling for more than 10 s
-# after one. The hook below delivers such a Ctrl-C again, a moment later, to the code that the
-# finaliser interrupted (again and again if it lands in another finaliser).
+# a garbage collection) or in a ctypes callback: it reports "Exception ignored ..." through
+# `sys.unraisablehook` and goes on. A Ctrl-C whose handler ran there was lost. A cold numba
+# compile runs llvmlite's ``__del__`` by the thousand, and LLVM calls numba's object-cache
+# notification (``ExecutionEngine._raw_object_cache_notify``) through ctypes: a serial run lost
+# a Ctrl-C in that callback and compiled on for more than 10 s. The hook below delivers such a
+# Ctrl-C again, a moment later, to the code that was interrupted (again if it lands in another
+# finaliser or callback).
 #
 # A Ctrl-C in the middle of a numba compile is not a clean one either: numba may turn the
 # KeyboardInterrupt into an error of its own ("RuntimeError: no compiled object yet for ..."),
@@ -123,7 +125,7 @@ _redelivering = False  # the next SIGINT handler call is `_redeliver`'s, not a n
 _raised_for = 0  # the count when `raise_if_interrupted_since` last raised one
 _cut_a_compile = False  # a SIGINT came while this thread held numba's compiler lock
 _next_unraisable_hook = sys.unraisablehook  # the hook `_on_unraisable` passes the rest to
-REDELIVERY_DELAY = 0.02  # s: time for the finaliser machinery to return before the re-delivery
+REDELIVERY_DELAY = 0.02  # s: for the finaliser or callback to return before the re-delivery
 
 
 def _numba_compiling() -> bool:
@@ -172,9 +174,9 @@ def _on_unraisable(unraisable: sys.UnraisableHookArgs) -> None:
 
 def watch_interrupts() -> None:
     """Count SIGINT from now on, keeping its effect (a KeyboardInterrupt, delivered again if a
-    finaliser drops it), if SIGINT has Python's default handler and this is the main thread;
-    otherwise do nothing (a handler of the user's is kept; off the main thread no handler can
-    be set). Idempotent."""
+    finaliser or a ctypes callback drops it), if SIGINT has Python's default handler and this
+    is the main thread; otherwise do nothing (a handler of the user's is kept; off the main
+    thread no handler can be set). Idempotent."""
     global _next_unraisable_hook
     if threading.current_thread() is not threading.main_thread():
         return

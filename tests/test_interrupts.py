@@ -197,20 +197,24 @@ def test_a_ctrl_c_swallowed_while_the_navigator_was_built_stops_the_run(watched,
     assert steps == []
 
 
-# A Ctrl-C whose handler runs inside a finaliser: CPython drops the KeyboardInterrupt there
-# ("Exception ignored in ...") and goes on. A cold numba compile runs llvmlite's __del__ by the
-# thousand, and a serial run went on compiling for more than 10 s after a Ctrl-C.
+# A Ctrl-C whose handler runs inside a finaliser or a ctypes callback: CPython drops the
+# KeyboardInterrupt there ("Exception ignored in ...", "Exception ignored on calling ctypes
+# callback function") and goes on. A cold numba compile runs llvmlite's __del__ by the thousand
+# and LLVM calls numba's object-cache notification through ctypes; a serial run went on
+# compiling for more than 10 s after a Ctrl-C lost in that callback.
 _FINALISER_SCRIPT = """
-import gc, os, signal, sys, threading, time
+import ctypes, gc, os, signal, sys, threading, time
 if sys.argv[1] != "plain":
     from mjnav.errors import interrupt_mark, raise_if_interrupted_since, watch_interrupts
     watch_interrupts()
     seen = interrupt_mark()
+def slow():  # bytecode for 0.3 s: the handler runs here
+    t = time.monotonic()
+    while time.monotonic() - t < 0.3:
+        pass
 class Slow:
-    def __del__(self):  # bytecode for 0.3 s: the handler runs here
-        t = time.monotonic()
-        while time.monotonic() - t < 0.3:
-            pass
+    def __del__(self):
+        slow()
 class Failing:
     def __del__(self):
         raise ValueError("not an interrupt")
@@ -220,11 +224,13 @@ def cycle(cls, n):
 gc.disable()
 cycle(Failing, 1)
 gc.collect()  # an exception that is not a Ctrl-C: reported as ever
-cycle(Slow, int(sys.argv[2]))
+where = sys.argv[2]  # "callback", or the number of finalisers
+cycle(Slow, 0 if where == "callback" else int(where))
+callback = ctypes.CFUNCTYPE(None)(slow)
 threading.Timer(0.1, os.kill, (os.getpid(), signal.SIGINT)).start()
 t = time.monotonic()
 try:
-    gc.collect()
+    callback() if where == "callback" else gc.collect()  # C calling Python, as LLVM does
     if sys.argv[1] == "checked":
         raise_if_interrupted_since(seen)  # the loop's check, before the re-delivery comes
     time.sleep(float(sys.argv[3]))  # a blocking call: a re-delivered Ctrl-C ends it too
@@ -236,14 +242,14 @@ except KeyboardInterrupt:
 """
 
 
-@pytest.mark.parametrize("finalisers", [1, 5])
-def test_a_ctrl_c_a_finaliser_dropped_is_delivered_again(finalisers):
+@pytest.mark.parametrize("where", ["1", "5", "callback"])
+def test_a_ctrl_c_a_finaliser_or_callback_dropped_is_delivered_again(where):
     import re
     import subprocess
     import sys
 
     def run(mode: str, sleep: float) -> subprocess.CompletedProcess:
-        cmd = [sys.executable, "-c", _FINALISER_SCRIPT, mode, str(finalisers), str(sleep)]
+        cmd = [sys.executable, "-c", _FINALISER_SCRIPT, mode, where, str(sleep)]
         try:
             return subprocess.run(cmd, capture_output=True, text=True, timeout=60)
         except subprocess.TimeoutExpired:
@@ -251,15 +257,16 @@ def test_a_ctrl_c_a_finaliser_dropped_is_delivered_again(finalisers):
 
     plain = run("plain", 0.5)  # CPython alone: the Ctrl-C is lost
     assert plain.stdout.strip() == "no KeyboardInterrupt"
-    assert "Exception ignored in" in plain.stderr and "KeyboardInterrupt" in plain.stderr
+    assert plain.stderr.count("Exception ignored") == 2  # the ValueError and the Ctrl-C
+    assert "KeyboardInterrupt" in plain.stderr
     watched = run("watched", 600.0)  # ended by the Ctrl-C (else the run's timeout fails this)
     found = re.fullmatch(r"KeyboardInterrupt after [0-9.]+ s, count 1", watched.stdout.strip())
     assert found, watched.stdout + watched.stderr
     assert "ValueError: not an interrupt" in watched.stderr  # other exceptions: reported
-    assert watched.stderr.count("Exception ignored in") == 1  # the Ctrl-C: not reported
+    assert watched.stderr.count("Exception ignored") == 1  # the Ctrl-C: not reported
     checked = run("checked", 600.0)  # raised by the check: not delivered a second time
     found = re.fullmatch(r"KeyboardInterrupt after [0-9.]+ s, count 1", checked.stdout.strip())
-    assert found and checked.stderr.count("Exception ignored in") == 1, checked.stderr
+    assert found and checked.stderr.count("Exception ignored") == 1, checked.stderr
 
 
 def test_a_ctrl_c_in_a_numba_compile_is_noted(watched, monkeypatch):
