@@ -5,7 +5,10 @@ KeyboardInterrupt again, so a run stops instead of falling back and driving on."
 from __future__ import annotations
 
 import os
+import re
 import signal
+import subprocess
+import sys
 import threading
 
 import numpy as np
@@ -244,10 +247,6 @@ except KeyboardInterrupt:
 
 @pytest.mark.parametrize("where", ["1", "5", "callback"])
 def test_a_ctrl_c_a_finaliser_or_callback_dropped_is_delivered_again(where):
-    import re
-    import subprocess
-    import sys
-
     def run(mode: str, sleep: float) -> subprocess.CompletedProcess:
         cmd = [sys.executable, "-c", _FINALISER_SCRIPT, mode, where, str(sleep)]
         try:
@@ -345,9 +344,6 @@ def test_a_ctrl_c_that_cut_a_compile_leaves_without_the_teardown(where):
     """After a Ctrl-C in a numba compile the interpreter's teardown could crash (SIGSEGV) in
     the half-built LLVM objects: the CLI exits 130 at once. Elsewhere it returns as ever, and
     so does `main(argv)` called in a process of the caller's (the tests above)."""
-    import subprocess
-    import sys
-
     cmd = [sys.executable, "-c", _CUT_COMPILE_SCRIPT, where]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert done.returncode == 130, done.stderr
