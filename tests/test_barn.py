@@ -121,6 +121,15 @@ def test_experiment_barn_writes_its_table(tmp_path):
     assert json.loads((out / "barn.json").read_text())["worlds"] == [1]
 
 
+def test_experiment_barn_says_which_files_it_wrote(tmp_path, capsys):
+    out = tmp_path / "barn"
+    args = ["experiment", "barn", "--worlds", str(DATA / "barn-001.toml"), "--rows", "astar-pid"]
+    assert main([*args, "--workers", "1", "--out", str(out), "--no-plot"]) == 0
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert re.fullmatch(rf"wrote {re.escape(str(out / 'barn.md'))}, barn\.json in [0-9.]+ s", last)
+    assert sorted(f.name for f in out.glob("barn.*")) == ["barn.json", "barn.md"]
+
+
 def test_a_success_within_the_goal_radius_only_while_braking_is_timed_at_its_end(tmp_path):
     """BARN 237 with the online map ended 0.4915 m from the target: its recorded poses stay
     outside beta (0.5 m) and it came within it while braking: AT is the run's end, not None

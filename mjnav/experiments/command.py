@@ -210,5 +210,6 @@ def _barn(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     print((out / "barn.md").read_text())
-    print(f"wrote {out / 'barn.md'}, barn.json and barn.png in {time.perf_counter() - tic:.1f} s")
+    files = "barn.json" if args.no_plot else "barn.json and barn.png"
+    print(f"wrote {out / 'barn.md'}, {files} in {time.perf_counter() - tic:.1f} s")
     return 0
