@@ -30,31 +30,7 @@ from pathlib import Path
 import numpy as np
 
 import mjnav
-
-
-def children(pid: int) -> set[int]:
-    """Every descendant of ``pid`` (from /proc)."""
-    parents: dict[int, int] = {}
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            parents[int(entry.name)] = int(fields[1])
-    out, frontier = set(), {pid}
-    while frontier:
-        frontier = {c for c, p in parents.items() if p in frontier} - out
-        out |= frontier
-    return out
-
-
-def alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except OSError:
-        return False
-    return state != "Z"
+from mjnav.link.timing import alive, descendants
 
 
 def empty_numba_cache() -> int:
@@ -76,7 +52,7 @@ def one_try(delay: float, out: Path) -> dict[str, object]:
                 return {"delay": delay, "result": f"did not start (exit {proc.poll()})"}
             time.sleep(0.1)
         time.sleep(delay)
-        kids = children(proc.pid)
+        kids = descendants(proc.pid)
         got: list[bytes] = []
         reader = threading.Thread(target=lambda: got.append(proc.stdout.read()), daemon=True)
         reader.start()
@@ -104,7 +80,7 @@ def one_try(delay: float, out: Path) -> dict[str, object]:
     finally:
         if proc.poll() is None:
             proc.kill()
-        for k in children(proc.pid):
+        for k in descendants(proc.pid):
             os.kill(k, signal.SIGKILL)
 
 

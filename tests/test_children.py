@@ -11,34 +11,10 @@ import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import pytest
 
-
-def _children(pid: int) -> set[int]:
-    """Every descendant of ``pid`` (from /proc)."""
-    parents: dict[int, int] = {}
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            parents[int(entry.name)] = int(fields[1])
-    out, frontier = set(), {pid}
-    while frontier:
-        frontier = {c for c, p in parents.items() if p in frontier} - out
-        out |= frontier
-    return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except OSError:
-        return False
-    return state != "Z"  # a zombie has exited; only its parent's wait is missing
+from mjnav.link.timing import alive, descendants
 
 
 @pytest.mark.slow
@@ -53,7 +29,7 @@ def test_a_killed_serial_run_leaves_no_child_behind(tmp_path, sig):
         deadline = time.monotonic() + 60.0
         kids: set[int] = set()
         while time.monotonic() < deadline:  # until the emulator, tracker and link all run
-            kids = _children(proc.pid)
+            kids = descendants(proc.pid)
             if len(kids) >= 3 and (tmp_path / "o" / "seed-0" / "steps.jsonl").exists():
                 break
             assert proc.poll() is None, proc.stdout.read().decode() if proc.stdout else ""
@@ -72,7 +48,7 @@ def test_a_killed_serial_run_leaves_no_child_behind(tmp_path, sig):
         out = got[0]
         proc.wait(5.0)
         time.sleep(max(0.0, 2.0 - (time.monotonic() - killed)))
-        left = sorted(k for k in kids if _alive(k))
+        left = sorted(k for k in kids if alive(k))
         assert left == [], f"alive 2 s after {sig.name}: {left}"
         assert eof <= 2.0, f"the output stream ended {eof:.2f} s after {sig.name}"
         if sig == signal.SIGINT:
@@ -81,5 +57,25 @@ def test_a_killed_serial_run_leaves_no_child_behind(tmp_path, sig):
     finally:
         if proc.poll() is None:
             proc.kill()
-        for k in _children(proc.pid):
+        for k in descendants(proc.pid):
             os.kill(k, signal.SIGKILL)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_descendants_and_alive_read_the_process_tree():
+    """Against what the processes say of themselves: a shell's child's pid, printed."""
+    shell = subprocess.Popen(
+        ["sh", "-c", "sleep 30 & echo $!; wait"], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        child = int(shell.stdout.readline())
+        assert descendants(shell.pid) == {child}
+        assert descendants(os.getpid()) >= {shell.pid, child}
+        assert alive(shell.pid) and alive(child)
+        os.kill(child, signal.SIGKILL)
+        shell.wait(10.0)  # the shell's wait returns: the child is gone, the shell exits
+        assert not alive(child) and not alive(shell.pid)
+        assert descendants(shell.pid) == set()
+    finally:
+        if shell.poll() is None:
+            shell.kill()

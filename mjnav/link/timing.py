@@ -1,6 +1,7 @@
 """Timing shared by both ends of the serial link (docs/protocol.md): the 50 Hz period, the
 watchdog, the period statistics of a send or arrival log, real-time scheduling, and the tie of
-a child process (link, emulator, sweep worker) to the life of its parent."""
+a child process (link, emulator, sweep worker) to the life of its parent, and (Linux) the
+descendants of a process that are still alive, to check that tie."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import math
 import os
 import signal
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -76,3 +78,31 @@ def exit_with_parent(parent: int, *, quiet: bool = True) -> str:
             os.dup2(null, fd)
         os.close(null)
     return how
+
+
+def descendants(pid: int) -> set[int]:
+    """Every descendant of ``pid``, from Linux's /proc (empty elsewhere)."""
+    parents: dict[int, int] = {}
+    proc = Path("/proc")
+    for entry in proc.iterdir() if proc.is_dir() else ():
+        if entry.name.isdigit():
+            try:
+                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            parents[int(entry.name)] = int(fields[1])
+    out, frontier = set(), {pid}
+    while frontier:
+        frontier = {c for c, p in parents.items() if p in frontier} - out
+        out |= frontier
+    return out
+
+
+def alive(pid: int) -> bool:
+    """Process ``pid`` runs (Linux /proc); a zombie has exited, only its parent's wait is
+    missing."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
