@@ -96,6 +96,8 @@ def main() -> int:
     )
     ap.add_argument("--warm", action="store_true", help="keep numba's cache")
     args = ap.parse_args()
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:  # started by `&` without job control:
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # the runs would inherit it
     rng = np.random.default_rng(args.seed)
     bad = 0
     with tempfile.TemporaryDirectory() as tmp:

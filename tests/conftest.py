@@ -1,8 +1,17 @@
 import os
+import signal
 
 import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+# A shell without job control starts a background command (`pytest ... &` in a script) with
+# SIGINT ignored, and every process started from it inherits that: the tests of Ctrl-C
+# (tests/test_interrupts.py, tests/test_children.py) would send SIGINT to runs that ignore it,
+# as mjnav rightly does when its caller asked for that. The suite tests Ctrl-C, so it gives
+# SIGINT Python's usual handler; a handler resets to the default at exec, for every child.
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture
