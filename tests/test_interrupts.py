@@ -30,12 +30,16 @@ def watched():
     signal.signal(signal.SIGINT, before)
 
 
+def _raise_sigint_and_spin() -> None:
+    os.kill(os.getpid(), signal.SIGINT)
+    for _ in range(1000):  # Python runs the handler between two bytecodes
+        pass
+
+
 def _swallowing_solve(*_args) -> None:
     """What CasADi does with a Ctrl-C in a solve: it sees it, and returns a failed solve."""
     try:
-        os.kill(os.getpid(), signal.SIGINT)
-        for _ in range(1000):  # Python runs the handler between two bytecodes
-            pass
+        _raise_sigint_and_spin()
     except KeyboardInterrupt:
         return
 
@@ -288,12 +292,6 @@ def test_a_ctrl_c_in_a_numba_compile_is_noted(watched, monkeypatch):
 
     monkeypatch.setattr(cli, "cmd_run", interrupted)
     assert cli.main(["run", "paper-static"]) == 130  # main(argv): the caller's process lives on
-
-
-def _raise_sigint_and_spin() -> None:
-    os.kill(os.getpid(), signal.SIGINT)
-    for _ in range(1000):  # Python runs the handler between two bytecodes
-        pass
 
 
 def test_an_error_a_ctrl_c_caused_ends_the_command_as_the_ctrl_c(watched, monkeypatch, capsys):

@@ -364,19 +364,9 @@ def test_numba_rollout_reproduces_numpy_reference_with_the_papers_readings(scena
     cfg = load_config(scenario, ['planner.rfnn.route="none"'])
     assert cfg.planner.rfnn.clearance_recovery == "any"
     world = World(cfg.world)
-    scene = scene_at(world, 0.0, static_field(world, 0.05))
-    pose = np.asarray(cfg.world.start, float)
-    args = (cfg.planner.rfnn, cfg.robot, cfg.planner.dt, cfg.sensing.max_range, 4)
-    nb_planner, np_planner = _pair(*args)
-    nb, ref = nb_planner.rollout(pose, scene), np_planner.rollout(pose, scene)
     # the product firing carries rounding further than the normalised one (measured: 1.7e-10
     # after 109 steps of one start on paper-static, 1e-12 or less in the others)
-    assert max(_gap(nb, ref, s).max() for s in range(cfg.planner.rfnn.starts)) < 1e-8
-    assert (nb.steps.tolist(), nb.reached.tolist(), nb.collided.tolist()) == (
-        ref.steps.tolist(),
-        ref.reached.tolist(),
-        ref.collided.tolist(),
-    )
+    _numba_against_numpy(cfg, scene_at(world, 0.0, static_field(world, 0.05)), tol=1e-8)
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -414,7 +404,7 @@ def test_field_queries_of_the_kernel_equal_the_numpy_reference_in_clutter(seed):
     assert np.any(index == world.n_obstacles - 1)  # the moving one was nearest somewhere
 
 
-def _numba_against_numpy(cfg: Config, scene: Scene) -> None:
+def _numba_against_numpy(cfg: Config, scene: Scene, tol: float = 1e-10) -> None:
     pose = np.asarray(cfg.world.start, float)
     args = (cfg.planner.rfnn, cfg.robot, cfg.planner.dt, cfg.sensing.max_range, 4)
     nb_planner, np_planner = _pair(*args)
@@ -425,7 +415,7 @@ def _numba_against_numpy(cfg: Config, scene: Scene) -> None:
     # rounding level and the test let half the starts go)
     for s in range(S):
         d = _gap(nb, ref, s)
-        assert d.max() <= 1e-10, (s, int(np.argmax(d > 1e-10)), d.max())
+        assert d.max() <= tol, (s, int(np.argmax(d > tol)), d.max())
         assert (nb.steps[s], nb.reached[s], nb.collided[s]) == (
             ref.steps[s],
             ref.reached[s],
